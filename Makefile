@@ -1,0 +1,40 @@
+# omnimpc: `make demo` and `make test` do all the set-up on a fresh machine
+# (Python >= 3.11, a C compiler and CMake are all they need).
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.omnimpc-installed
+CORE_BUILD := build/core
+C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c) src/omnimpc/_core.c
+
+.PHONY: all demo test test-c test-py lint bench clean
+
+all: $(STAMP)
+
+# The environment: venv + omnimpc (editable: Python edits take effect at
+# once; a change to the C sources re-runs this rule and rebuilds the extension).
+$(STAMP): pyproject.toml CMakeLists.txt core/CMakeLists.txt $(C_SOURCES)
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --upgrade pip
+	$(PY) -m pip install -e ".[test]"
+	touch $@
+
+demo: $(STAMP)
+	$(VENV)/bin/omnimpc reproduce all --out results/
+
+test: test-c lint test-py
+
+test-c: $(STAMP)
+	cmake -S core -B $(CORE_BUILD) -DCMAKE_BUILD_TYPE=Release -DOMNIMPC_BUILD_TESTS=ON
+	cmake --build $(CORE_BUILD) -j2
+	ctest --test-dir $(CORE_BUILD) --output-on-failure
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests $(wildcard benchmarks)
+
+test-py: $(STAMP)
+	$(PY) -m pytest -q
+
+clean:
+	rm -rf build $(VENV) results

@@ -1,0 +1,107 @@
+/*
+ * boxqp.h - dense, small, box-constrained convex QP
+ *
+ *     minimise   1/2 z'H z + g'z      subject to   lb <= z <= ub
+ *
+ * H (n x n, symmetric positive definite) is fixed at setup; g, lb, ub change
+ * every solve.  This is the QP left of the paper's eq. (19) once u_f is
+ * eliminated with eq. (16) (A_E u_a = b_E has the unique solution
+ * u_f = -B_d^-1 K_d sgn(x)) and the constraint rows of eq. (23) are written
+ * as bounds on the first input block.
+ *
+ * Two methods share the API:
+ *   OMQ_METHOD_IPM        primal-dual interior point, eqs. (24)-(29) of the
+ *                         paper, Mehrotra predictor-corrector for mu, fraction
+ *                         to the boundary tau (default 0.995, eq. 29);
+ *   OMQ_METHOD_ACTIVE_SET primal active-set method, exact in finitely many
+ *                         steps (solution to machine precision).
+ *
+ * Memory: omq_calculate_size(n) bytes, handed to omq_assign(); nothing is
+ * allocated anywhere else, nothing is printed, and z is always finite.
+ * Error codes (setup) are kept apart from solve status (omq_status).
+ */
+#ifndef OMNIMPC_BOXQP_H
+#define OMNIMPC_BOXQP_H
+
+#include <stddef.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Largest problem supported (3 inputs x control horizon 16). */
+#define OMQ_NMAX 48
+
+/* Setup / usage errors (returned by omq_assign, omq_setup). */
+typedef enum {
+    OMQ_OK = 0,
+    OMQ_ERR_DIMENSION = 1,   /* n < 1 or n > OMQ_NMAX */
+    OMQ_ERR_MEMORY = 2,      /* buffer NULL or smaller than omq_calculate_size(n) */
+    OMQ_ERR_SETTINGS = 3,    /* a settings field out of range */
+    OMQ_ERR_NOT_PD = 4,      /* H not symmetric positive definite (or not finite) */
+    OMQ_ERR_NULL = 5         /* a required pointer is NULL */
+} omq_error;
+
+/* Outcome of one solve. */
+typedef enum {
+    OMQ_SOLVED = 0,          /* converged to tolerance */
+    OMQ_MAX_ITER = 1,        /* iteration limit hit; z is the last (interior) iterate */
+    OMQ_INFEASIBLE = 2,      /* lb_i > ub_i for some i (the only way a box QP is infeasible) */
+    OMQ_NUMERICAL = 3,       /* breakdown (non-finite iterate); z holds a safe point */
+    OMQ_INVALID_INPUT = 4    /* NaN in g, lb or ub, or lb = +inf / ub = -inf */
+} omq_status;
+
+typedef enum {
+    OMQ_METHOD_IPM = 0,
+    OMQ_METHOD_ACTIVE_SET = 1
+} omq_method;
+
+typedef struct {
+    int method;          /* omq_method; default OMQ_METHOD_IPM */
+    int max_iter;        /* default 50 (IPM) - active set uses max(max_iter, 4n) */
+    double tol;          /* KKT tolerance (inf-norm, scaled), default 1e-10 */
+    double tau;          /* fraction to the boundary, eq. (29); default 0.995 */
+    int warm_start;      /* active set: start from the previous active set; default 1 */
+} omq_settings;
+
+typedef struct {
+    int status;          /* omq_status */
+    int iterations;      /* IPM Newton steps, or active-set changes */
+    double prim_res;     /* max bound violation of the returned z (>= 0) */
+    double dual_res;     /* inf-norm of H z + g - y_l + y_u with the returned multipliers */
+    double gap;          /* complementarity: max_i (y_l,i (z-lb)_i, y_u,i (ub-z)_i) */
+    double obj;          /* 1/2 z'Hz + g'z */
+} omq_info;
+
+typedef struct omq_solver omq_solver;
+
+/* Defaults as documented above. */
+void omq_default_settings(omq_settings *settings);
+
+/* Bytes needed for a problem of n variables (0 if n out of range). */
+size_t omq_calculate_size(int n);
+
+/* Place a solver in caller-owned memory (aligned to 8 bytes, at least
+ * omq_calculate_size(n) bytes).  Returns OMQ_OK and sets *solver. */
+int omq_assign(int n, void *memory, size_t size, omq_solver **solver);
+
+/* Factor and store H (column-major or row-major: H is symmetric) and the
+ * settings.  May be called again to change H or settings. */
+int omq_setup(omq_solver *solver, const double *H, const omq_settings *settings);
+
+/* Solve for this g, lb, ub (length n each; +-INFINITY allowed in lb / ub).
+ * z (length n) receives the solution; y (length n, may be NULL) receives the
+ * bound multipliers as y = y_l - y_u (so H z + g - y = 0 at the solution).
+ * Returns the status (also in info->status).  info may be NULL. */
+int omq_solve(omq_solver *solver, const double *g, const double *lb, const double *ub,
+              double *z, double *y, omq_info *info);
+
+/* Names for the enums ("solved", "max_iter", ...); never NULL. */
+const char *omq_status_string(int status);
+const char *omq_error_string(int error);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

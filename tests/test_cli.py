@@ -1,0 +1,56 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from omnimpc import TABLE_I, load_params
+from omnimpc.cli import main
+from omnimpc.model import continuous_model
+
+
+def test_params_prints_loadable_toml(tmp_path, capsys):
+    assert main(["params"]) == 0
+    f = tmp_path / "robot.toml"
+    f.write_text(capsys.readouterr().out)
+    assert load_params(f) == TABLE_I
+    assert main(["params", "--params", str(f)]) == 0
+    assert capsys.readouterr().out == f.read_text()
+
+
+def test_model_json(capsys):
+    assert main(["model", "--json", "--ts", "0.02"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {"A", "B", "K", "Ad", "Bd", "Kd"} <= set(out)
+    np.testing.assert_allclose(out["A"], continuous_model(TABLE_I).A)
+    assert out["T_s"] == 0.02
+
+
+def test_bad_params_file_exit_code(tmp_path, capsys):
+    f = tmp_path / "bad.toml"
+    f.write_text("M = 1.0\n")
+    assert main(["model", "--json", "--params", str(f)]) == 2
+    assert "missing" in capsys.readouterr().err
+
+
+def test_console_script_and_extension():
+    import omnimpc._core as core
+
+    assert core.version() == "0.1.0"
+    out = subprocess.run([sys.executable, "-m", "omnimpc.cli", "params"], capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.startswith("# omnimpc robot parameters")
+
+
+def test_reproduce_fig2(tmp_path):
+    assert main(["reproduce", "fig2", "--out", str(tmp_path)]) == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())["fig2"]
+    assert abs(metrics["steady_v_model_mps"] - 0.78) < 0.01
+    assert abs(metrics["steady_v_robot_mps"] - metrics["steady_v_model_mps"]) < 0.01
+    # plant dead zone set by static friction, model's by Coulomb friction (2 cos(d) k_u U = C)
+    assert metrics["deadzone_model_V"] < metrics["deadzone_plant_V"]
+    assert metrics["deadzone_plant_V"] <= metrics["breakaway_theory_V"]
+    assert metrics["breakaway_theory_V"] < metrics["first_moving_plant_V"]
+    for name in ("fig2a_open_loop.png", "fig2b_dead_zone.png", "fig2a_open_loop.csv",
+                 "fig2b_dead_zone.csv", "report.md"):
+        assert (tmp_path / name).stat().st_size > 0
