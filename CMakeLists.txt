@@ -10,3 +10,8 @@ find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
 Python_add_library(_core MODULE WITH_SOABI src/omnimpc/_core.c)
 target_link_libraries(_core PRIVATE omnimpc_core)
 install(TARGETS _core DESTINATION omnimpc)
+
+# Robot-link framing (core/src/link.c) for Python.
+Python_add_library(_link MODULE WITH_SOABI src/omnimpc/_link.c)
+target_link_libraries(_link PRIVATE omnimpc_core)
+install(TARGETS _link DESTINATION omnimpc)

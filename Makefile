@@ -6,7 +6,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.omnimpc-installed
 CORE_BUILD := build/core
-C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c) src/omnimpc/_core.c
+C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src/omnimpc/*.c)
 
 .PHONY: all demo test test-c test-py lint bench clean
 

@@ -54,3 +54,45 @@ def test_reproduce_fig2(tmp_path):
     for name in ("fig2a_open_loop.png", "fig2b_dead_zone.png", "fig2a_open_loop.csv",
                  "fig2b_dead_zone.csv", "report.md"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+def test_solve_jsonl(tmp_path, capsys, dmodel):
+    from reference_qp import reference_u
+
+    lines = [
+        json.dumps({"x": [0.1, 0.0, 0.2], "ref": [[0.3, 0.3, 0.0]] * 3}),
+        "{not json",
+        json.dumps({"x": [0.1, 0.0], "ref": [[0.3, 0.3, 0.0]] * 3}),
+        json.dumps({"x": [0.0, 0.0, 0.0], "ref": [[0.6, 0.6, 0.0]] * 3, "ubar": [[1, 1, 1]] * 3}),
+        json.dumps({"x": [0.0, 0.0, 0.0], "reff": []}),
+    ]
+    f = tmp_path / "in.jsonl"
+    f.write_text("\n".join(lines) + "\n")
+    assert main(["solve", "--input", str(f)]) == 1
+    cap = capsys.readouterr()
+    out = [json.loads(line) for line in cap.out.splitlines()]
+    assert len(out) == 5
+    u_ref, _, _ = reference_u(dmodel, np.array([0.1, 0.0, 0.2]), [[0.3, 0.3, 0.0]] * 3)
+    np.testing.assert_allclose(out[0]["u"], u_ref, atol=1e-6)
+    assert out[0]["status"] == "solved" and out[3]["status"] == "solved"
+    u_ref, _, _ = reference_u(dmodel, np.zeros(3), [[0.6, 0.6, 0.0]] * 3, ubar=np.ones((3, 3)))
+    np.testing.assert_allclose(out[3]["u"], u_ref, atol=1e-6)
+    assert out[1]["line"] == 2 and out[2]["line"] == 3 and out[4]["line"] == 5
+    for n in (2, 3, 5):
+        assert f"in.jsonl:{n}:" in cap.err
+    assert "shape [2]" in cap.err and "unknown key" in cap.err
+
+
+def test_solve_flags(tmp_path, capsys, dmodel):
+    from reference_qp import reference_u
+
+    f = tmp_path / "in.jsonl"
+    f.write_text(json.dumps({"x": [0.0, 0.2, 0.0], "ref": [[2.0, 0.0, 3.0]] * 5}) + "\n")
+    args = ["solve", "--input", str(f), "--hp", "5", "--hu", "2", "--q", "50", "--r", "0.1",
+            "--umax", "4"]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    u_ref, _, _ = reference_u(dmodel, np.array([0.0, 0.2, 0.0]), [[2.0, 0.0, 3.0]] * 5,
+                              Q=50.0, R=0.1, H_p=5, H_u=2, u_max=4.0)
+    np.testing.assert_allclose(out["u"], u_ref, atol=1e-6)
+    assert max(abs(v) for v in out["u"]) <= 4.0 + 1e-12

@@ -14,7 +14,7 @@ from .params import dump_params, load_params
 __all__ = ["main"]
 
 # figure name -> module under omnimpc.experiments with run(out_dir, params)
-FIGURES = {"fig2": "fig2"}
+FIGURES = {"fig2": "fig2", "fig4": "fig4", "fig5": "fig5", "fig6": "fig6"}
 
 
 def _cmd_params(args) -> int:
@@ -68,6 +68,93 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _controller_from_args(args, params, ubar: str = "zero"):
+    """MPC-COMP for the robot in ``params`` with the CLI's tuning flags."""
+    from .discretize import discretize
+    from .model import continuous_model
+    from .mpc import MPCComp, MPCTuning
+
+    tuning = MPCTuning(Q=args.q, R=args.r, H_p=args.hp, H_u=args.hu, u_max=args.umax,
+                       bound=args.bound, solver=args.solver, ubar=ubar)
+    return MPCComp(discretize(continuous_model(params)), tuning, u_max=params.u_max,
+                   compensation=not args.no_compensation)
+
+
+def _solve_line(ctrl, text: str):
+    """Parse one JSONL request; returns (x, ref, ubar) or raises InputError."""
+    import numpy as np
+
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"not JSON: {exc.msg} at column {exc.colno}") from exc
+    if not isinstance(obj, dict):
+        raise InputError("expected a JSON object with keys x and ref")
+    unknown = set(obj) - {"x", "ref", "ubar"}
+    if unknown:
+        raise InputError(f"unknown key(s) {sorted(unknown)}; allowed: x, ref, ubar")
+
+    def array(key, shape):
+        if key not in obj:
+            raise InputError(f"missing key {key!r}")
+        try:
+            a = np.array(obj[key], dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{key} = {obj[key]!r}: not numbers") from exc
+        if a.shape != shape:
+            raise InputError(f"{key}: shape {list(a.shape)}, expected {list(shape)}")
+        return a
+
+    x = array("x", (3,))
+    ref = array("ref", (ctrl.H_p, 3))
+    ubar = array("ubar", (ctrl.H_u, 3)) if "ubar" in obj else np.zeros((ctrl.H_u, 3))
+    return x, ref, ubar
+
+
+def _cmd_solve(args) -> int:
+    from .mpc import Status
+
+    params = load_params(args.params)
+    # ubar "given" with zeros is ubar = 0; lines may carry their own ubar
+    ctrl = _controller_from_args(args, params, ubar="given")
+    source = sys.stdin if args.input == "-" else open(args.input, encoding="utf-8")  # noqa: SIM115
+    failures = 0
+    with source:
+        for lineno, text in enumerate(source, start=1):
+            if not text.strip():
+                continue
+            try:
+                x, ref, ubar = _solve_line(ctrl, text)
+            except InputError as exc:
+                failures += 1
+                print(f"omnimpc: error: {args.input}:{lineno}: {exc}", file=sys.stderr)
+                print(json.dumps({"line": lineno, "error": str(exc)}), flush=True)
+                continue
+            r = ctrl.step(x, ref, ubar)
+            out = {
+                "u": list(r.u),
+                "u_c": list(r.u_c),
+                "u_f": list(r.u_f),
+                "status": Status(r.status).name.lower(),
+                "iterations": r.iterations,
+                "fallback": r.fallback,
+            }
+            print(json.dumps(out), flush=True)
+    return 1 if failures else 0
+
+
+def _add_tuning_flags(p) -> None:
+    p.add_argument("--hp", type=int, default=3, help="prediction horizon H_p (default 3)")
+    p.add_argument("--hu", type=int, default=3, help="control horizon H_u (default 3)")
+    p.add_argument("--q", type=float, default=100.0, help="state weight, Q = q I (default 100)")
+    p.add_argument("--r", type=float, default=0.01, help="input weight, R = r I (default 0.01)")
+    p.add_argument("--umax", type=float, default=None, help="voltage bound [V] (default u_max)")
+    p.add_argument("--bound", choices=["first", "horizon"], default="first",
+                   help="bound u(k) only (paper) or every move of the horizon")
+    p.add_argument("--solver", choices=["ipm", "active_set"], default="ipm")
+    p.add_argument("--no-compensation", action="store_true", help="u_f = 0 (MPC-NOCOMP)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="omnimpc",
@@ -86,11 +173,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(func=_cmd_model)
 
+    p = sub.add_parser("solve", help="MPC-COMP steps for JSON lines {x, ref[, ubar]}")
+    p.add_argument("--input", required=True, metavar="FILE.jsonl", help="requests ('-': stdin)")
+    p.add_argument("--params", metavar="FILE.toml")
+    _add_tuning_flags(p)
+    p.set_defaults(func=_cmd_solve)
+
     p = sub.add_parser("reproduce", help="reproduce the paper's figures in simulation")
     p.add_argument("figure", choices=[*FIGURES, "all"])
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--params", metavar="FILE.toml")
     p.set_defaults(func=_cmd_reproduce)
+
+    from . import identify_cli
+    from .link import cli as link_cli
+
+    link_cli.add_parsers(sub)
+    identify_cli.add_parsers(sub)
     return parser
 
 

@@ -7,6 +7,7 @@
 #define OMNIMPC_VERSION_PATCH 0
 
 #include "omnimpc/boxqp.h"
+#include "omnimpc/mpc.h"
 
 #ifdef __cplusplus
 extern "C" {

@@ -1,0 +1,130 @@
+/*
+ * mpc.h - the per-step computation of MPC-COMP (Barreto S. et al. 2014,
+ * eqs. 16-23) in one call: sgn(x), u_f, QP gradient and bounds, solve, u.
+ *
+ * Everything that does not depend on x(k) and the references is computed at
+ * setup (omnimpc.mpc in Python builds the arrays of omc_data; a code
+ * generator can emit them as constants).  With u_f eliminated by eq. (16)
+ * the QP (19) in U = [u_c(k); ...; u_c(k+H_u-1)] is
+ *
+ *     min 1/2 U'H U + g'U,   g = Gp p,   p = [x; u_f; xbar(k+1..k+H_p); ubar(k..k+H_u-1)]
+ *     -u_max - u_f <= u_c(k) <= u_max - u_f                      (eq. 23)
+ *
+ * (optionally |u_c(k+j)| <= u_max for j > 0 too).  The unbounded part of U
+ * is condensed at setup, so the solver sees only the nb bounded variables:
+ * Hr = H_bb - H_bf H_ff^-1 H_fb, gr = Gr p, and U_f = Pp p + Pz U_b.
+ *
+ * Memory: omc_calculate_size() bytes for omc_assign(); no allocation and no
+ * printing afterwards; u is always finite and within +-u_max.
+ */
+#ifndef OMNIMPC_MPC_H
+#define OMNIMPC_MPC_H
+
+#include <stddef.h>
+
+#include "omnimpc/boxqp.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define OMC_HU_MAX 16
+#define OMC_HP_MAX 64
+/* |x|, |xbar|, |ubar| above this are rejected as absurd (OMC_STATUS_INVALID_INPUT). */
+#define OMC_INPUT_LIMIT 1e6
+
+typedef enum {
+    OMC_SIGN_ZERO = 0,       /* sgn(0) = 0: the paper; no compensation at rest */
+    OMC_SIGN_REFERENCE = 1   /* |x_i| <= threshold_i: use sgn(xbar_i(k+1)) */
+} omc_sign_mode;
+
+typedef enum {
+    OMC_UBAR_ZERO = 0,       /* ubar = 0 (the paper) */
+    OMC_UBAR_STEADY = 1,     /* steady-state input of the reference (computed here) */
+    OMC_UBAR_GIVEN = 2       /* the caller passes ubar */
+} omc_ubar_mode;
+
+/* Outcome of one controller step (kept apart from setup error codes). */
+typedef enum {
+    OMC_STATUS_SOLVED = 0,        /* QP solved to tolerance; u is its first move */
+    OMC_STATUS_MAX_ITER = 1,      /* iteration limit: u from the last (feasible) iterate */
+    OMC_STATUS_INFEASIBLE = 2,    /* bounds crossed (cannot happen with u_max > 0) */
+    OMC_STATUS_NUMERICAL = 3,     /* solver breakdown: fallback applied */
+    OMC_STATUS_INVALID_INPUT = 4  /* NaN/inf or absurd x/xbar/ubar: fallback applied */
+} omc_status;
+
+typedef enum {
+    OMC_OK = 0,
+    OMC_ERR_DIMENSION = 1,   /* horizons out of range */
+    OMC_ERR_MEMORY = 2,      /* buffer NULL, small or misaligned */
+    OMC_ERR_DATA = 3,        /* non-finite data, u_max <= 0, bad option */
+    OMC_ERR_SOLVER = 4,      /* the QP solver refused Hr (not positive definite) */
+    OMC_ERR_NULL = 5
+} omc_error;
+
+/* Dimensions and options: fixed for a controller's life. */
+typedef struct {
+    int hp;                  /* prediction horizon H_p >= H_u */
+    int hu;                  /* control horizon H_u >= 1 */
+    int bound_all;           /* 0: |u(k)| <= u_max only (paper); 1: every step of the horizon */
+    int compensate;          /* 1: MPC-COMP (eq. 16); 0: u_f = 0 (MPC-NOCOMP) */
+    int sign_mode;           /* omc_sign_mode */
+    int ubar_mode;           /* omc_ubar_mode */
+    double sign_threshold[3];/* [m/s, m/s, rad/s], used by OMC_SIGN_REFERENCE */
+    double u_max;            /* [V] */
+    omq_settings qp;         /* solver settings (method, tolerances) */
+} omc_config;
+
+/* Arrays computed at setup (row-major).  nz = 3 hu; nb = 3 or nz; nf = nz - nb;
+ * np = 6 + 3 hp + 3 hu. */
+typedef struct {
+    const double *F;         /* 3x3: u_f = F sgn(x), F = -Bd^-1 Kd (eq. 16) */
+    const double *Mss;       /* 3x3: steady input of the linear model, Bd^-1 (I - Ad) */
+    const double *Hr;        /* nb x nb reduced Hessian */
+    const double *Gr;        /* nb x np reduced gradient map */
+    const double *Pz;        /* nf x nb (NULL if nf = 0) */
+    const double *Pp;        /* nf x np (NULL if nf = 0) */
+} omc_data;
+
+typedef struct {
+    double u[3];             /* applied voltage u(k) = u_c(k) + u_f(k) [V] */
+    double u_c[3];           /* [V] */
+    double u_f[3];           /* [V] */
+    double sgn[3];           /* the sign vector used for u_f */
+    int status;              /* omc_status */
+    int qp_status;           /* omq_status of the solve (or -1 if not solved) */
+    int iterations;
+    int fallback;            /* 1 if u is the fallback, not this step's solution */
+    double prim_res, dual_res, gap;
+} omc_result;
+
+typedef struct omc_controller omc_controller;
+
+void omc_default_config(omc_config *config);
+size_t omc_calculate_size(const omc_config *config);
+int omc_assign(const omc_config *config, void *memory, size_t size, omc_controller **ctrl);
+/* Copy the data in and hand Hr to the solver. */
+int omc_setup(omc_controller *ctrl, const omc_data *data);
+/* Forget the stored plan (after a reset of the robot). */
+void omc_reset(omc_controller *ctrl);
+/* One control step.  x: 3; xbar: 3 hp (x(k+1)..x(k+hp) row by row);
+ * ubar: 3 hu, read only with OMC_UBAR_GIVEN (may be NULL otherwise).
+ * Fallback (status other than SOLVED / MAX_ITER): the previous plan shifted
+ * by one step, clipped to +-u_max; zero volts once the plan is used up. */
+int omc_step(omc_controller *ctrl, const double *x, const double *xbar, const double *ubar,
+             omc_result *result);
+
+int omc_nz(const omc_controller *ctrl);
+int omc_nb(const omc_controller *ctrl);
+int omc_np(const omc_controller *ctrl);
+/* Current plan u(k..k+hu-1) (3 hu values) of the last step. */
+const double *omc_plan(const omc_controller *ctrl);
+
+const char *omc_status_string(int status);
+const char *omc_error_string(int error);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif

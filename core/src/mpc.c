@@ -1,0 +1,349 @@
+/* mpc.c - MPC-COMP controller step (Barreto S. et al. 2014, eqs. 16-23). */
+#include "omnimpc/mpc.h"
+
+#include <math.h>
+#include <string.h>
+
+struct omc_controller {
+    omc_config cfg;
+    int nz, nb, nf, np;
+    double *F, *Mss, *Hr, *Gr, *Pz, *Pp;   /* setup data (copied in) */
+    double *p, *gr, *lb, *ub, *zb, *y;     /* per-step work */
+    double *p_last, *zb_last;              /* last solved step, for the fallback plan */
+    double *plan;                          /* u(k..k+hu-1) of the last solved step */
+    int have_plan;                         /* a solved step exists */
+    int plan_fresh;                        /* plan[] matches p_last / zb_last */
+    int plan_pos;                          /* index into plan of the last applied move */
+    omq_solver *qp;
+    int ready;
+};
+
+static size_t align8(size_t n) { return (n + 7u) & ~(size_t)7u; }
+
+void omc_default_config(omc_config *c)
+{
+    if (!c) return;
+    c->hp = 3;
+    c->hu = 3;
+    c->bound_all = 0;
+    c->compensate = 1;
+    c->sign_mode = OMC_SIGN_ZERO;
+    c->ubar_mode = OMC_UBAR_ZERO;
+    c->sign_threshold[0] = c->sign_threshold[1] = c->sign_threshold[2] = 0.0;
+    c->u_max = 6.0;
+    omq_default_settings(&c->qp);
+}
+
+static int dims(const omc_config *c, int *nz, int *nb, int *np)
+{
+    if (!c || c->hu < 1 || c->hu > OMC_HU_MAX || c->hp < c->hu || c->hp > OMC_HP_MAX) return 0;
+    *nz = 3 * c->hu;
+    *nb = c->bound_all ? *nz : 3;
+    *np = 6 + 3 * c->hp + 3 * c->hu;
+    return 1;
+}
+
+size_t omc_calculate_size(const omc_config *c)
+{
+    int nz, nb, np;
+    size_t doubles;
+    if (!dims(c, &nz, &nb, &np)) return 0;
+    {
+        int nf = nz - nb;
+        doubles = (size_t)(9 + 9 + nb * nb + nb * np + nf * nb + nf * np) /* data */
+                  + (size_t)(np + 5 * nb) + (size_t)(np + nb) + (size_t)nz;
+    }
+    return align8(sizeof(struct omc_controller)) + doubles * sizeof(double) +
+           omq_calculate_size(nb);
+}
+
+int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **out)
+{
+    int nz, nb, np, nf, err;
+    omc_controller *m;
+    double *d;
+    unsigned char *qp_mem;
+    size_t need;
+    if (!c || !out) return OMC_ERR_NULL;
+    if (!dims(c, &nz, &nb, &np)) return OMC_ERR_DIMENSION;
+    need = omc_calculate_size(c);
+    if (!memory || size < need || ((size_t)memory & 7u)) return OMC_ERR_MEMORY;
+    if (!(c->u_max > 0.0) || !isfinite(c->u_max) || c->sign_mode < 0 || c->sign_mode > 1 ||
+        c->ubar_mode < 0 || c->ubar_mode > 2)
+        return OMC_ERR_DATA;
+    {
+        int i;
+        for (i = 0; i < 3; ++i)
+            if (!(c->sign_threshold[i] >= 0.0) || !isfinite(c->sign_threshold[i]))
+                return OMC_ERR_DATA;
+    }
+    nf = nz - nb;
+    memset(memory, 0, need);
+    m = (omc_controller *)memory;
+    m->cfg = *c;
+    m->nz = nz;
+    m->nb = nb;
+    m->nf = nf;
+    m->np = np;
+    d = (double *)((unsigned char *)memory + align8(sizeof(struct omc_controller)));
+    m->F = d; d += 9;
+    m->Mss = d; d += 9;
+    m->Hr = d; d += nb * nb;
+    m->Gr = d; d += nb * np;
+    m->Pz = d; d += nf * nb;
+    m->Pp = d; d += nf * np;
+    m->p = d; d += np;
+    m->gr = d; d += nb;
+    m->lb = d; d += nb;
+    m->ub = d; d += nb;
+    m->zb = d; d += nb;
+    m->y = d; d += nb;
+    m->p_last = d; d += np;
+    m->zb_last = d; d += nb;
+    m->plan = d; d += nz;
+    qp_mem = (unsigned char *)d;
+    err = omq_assign(nb, qp_mem, omq_calculate_size(nb), &m->qp);
+    if (err != OMQ_OK) return OMC_ERR_MEMORY;
+    *out = m;
+    return OMC_OK;
+}
+
+static int all_finite(const double *a, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i)
+        if (!isfinite(a[i])) return 0;
+    return 1;
+}
+
+int omc_setup(omc_controller *m, const omc_data *data)
+{
+    int nb, nf, np;
+    if (!m || !data || !data->F || !data->Mss || !data->Hr || !data->Gr) return OMC_ERR_NULL;
+    nb = m->nb;
+    nf = m->nf;
+    np = m->np;
+    if (nf > 0 && (!data->Pz || !data->Pp)) return OMC_ERR_NULL;
+    if (!all_finite(data->F, 9) || !all_finite(data->Mss, 9) || !all_finite(data->Hr, nb * nb) ||
+        !all_finite(data->Gr, nb * np) || (nf > 0 && (!all_finite(data->Pz, nf * nb) ||
+                                                      !all_finite(data->Pp, nf * np))))
+        return OMC_ERR_DATA;
+    memcpy(m->F, data->F, 9 * sizeof(double));
+    memcpy(m->Mss, data->Mss, 9 * sizeof(double));
+    memcpy(m->Hr, data->Hr, (size_t)(nb * nb) * sizeof(double));
+    memcpy(m->Gr, data->Gr, (size_t)(nb * np) * sizeof(double));
+    if (nf > 0) {
+        memcpy(m->Pz, data->Pz, (size_t)(nf * nb) * sizeof(double));
+        memcpy(m->Pp, data->Pp, (size_t)(nf * np) * sizeof(double));
+    }
+    {
+        int err = omq_setup(m->qp, m->Hr, &m->cfg.qp);
+        if (err == OMQ_ERR_SETTINGS) return OMC_ERR_DATA;
+        if (err != OMQ_OK) return OMC_ERR_SOLVER;
+    }
+    omc_reset(m);
+    m->ready = 1;
+    return OMC_OK;
+}
+
+void omc_reset(omc_controller *m)
+{
+    if (!m) return;
+    m->have_plan = 0;
+    m->plan_fresh = 0;
+    m->plan_pos = 0;
+    memset(m->plan, 0, (size_t)m->nz * sizeof(double));
+}
+
+static double sgn(double a) { return (double)((a > 0.0) - (a < 0.0)); }
+
+static double clip(double a, double lim) { return a > lim ? lim : (a < -lim ? -lim : a); }
+
+static int inputs_ok(const double *a, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i)
+        if (!(fabs(a[i]) <= OMC_INPUT_LIMIT)) return 0; /* also false for NaN */
+    return 1;
+}
+
+/* plan = [u(k); u_c(k+1); ...] from the last solved step: U_f = Pp p + Pz U_b. */
+static void refresh_plan(omc_controller *m)
+{
+    int i, j, nb = m->nb, np = m->np;
+    if (m->plan_fresh) return;
+    for (i = 0; i < 3; ++i) m->plan[i] = m->zb_last[i] + m->p_last[3 + i]; /* + u_f */
+    for (i = 3; i < nb; ++i) m->plan[i] = m->zb_last[i];
+    for (i = 0; i < m->nf; ++i) {
+        const double *pp = m->Pp + i * np, *pz = m->Pz + i * nb;
+        double acc = 0.0;
+        for (j = 0; j < np; ++j) acc += pp[j] * m->p_last[j];
+        for (j = 0; j < nb; ++j) acc += pz[j] * m->zb_last[j];
+        m->plan[nb + i] = acc;
+    }
+    m->plan_fresh = 1;
+}
+
+const double *omc_plan(const omc_controller *m)
+{
+    if (!m) return NULL;
+    refresh_plan((omc_controller *)m);
+    return m->plan;
+}
+
+/* Fallback: the previous plan shifted by one step, clipped; zero once used up. */
+static void apply_fallback(omc_controller *m, omc_result *r, int status)
+{
+    int i;
+    r->status = status;
+    r->fallback = 1;
+    if (m->plan_pos < m->cfg.hu) m->plan_pos += 1;
+    if (m->have_plan && m->plan_pos < m->cfg.hu) {
+        refresh_plan(m);
+        for (i = 0; i < 3; ++i) r->u[i] = clip(m->plan[3 * m->plan_pos + i], m->cfg.u_max);
+    } else {
+        for (i = 0; i < 3; ++i) r->u[i] = 0.0;
+    }
+    for (i = 0; i < 3; ++i) {
+        if (!isfinite(r->u[i])) r->u[i] = 0.0;
+        r->u_c[i] = r->u[i];
+        r->u_f[i] = 0.0;
+    }
+}
+
+int omc_step(omc_controller *m, const double *x, const double *xbar, const double *ubar,
+             omc_result *r)
+{
+    const omc_config *c;
+    int i, j, nb, np, hp, hu, qs;
+    double *p;
+    omq_info info;
+    if (!m || !r) return OMC_STATUS_INVALID_INPUT;
+    memset(r, 0, sizeof(*r));
+    r->qp_status = -1;
+    if (!m->ready || !x || !xbar || (m->cfg.ubar_mode == OMC_UBAR_GIVEN && !ubar)) {
+        apply_fallback(m, r, OMC_STATUS_INVALID_INPUT);
+        return r->status;
+    }
+    c = &m->cfg;
+    nb = m->nb;
+    np = m->np;
+    hp = c->hp;
+    hu = c->hu;
+    if (!inputs_ok(x, 3) || !inputs_ok(xbar, 3 * hp) ||
+        (c->ubar_mode == OMC_UBAR_GIVEN && !inputs_ok(ubar, 3 * hu))) {
+        apply_fallback(m, r, OMC_STATUS_INVALID_INPUT);
+        return r->status;
+    }
+    p = m->p;
+    /* sgn(x(k)), with the paper's sgn(0) = 0 or the reference's sign at rest */
+    for (i = 0; i < 3; ++i) {
+        double s = sgn(x[i]);
+        if (c->sign_mode == OMC_SIGN_REFERENCE && fabs(x[i]) <= c->sign_threshold[i])
+            s = sgn(xbar[i]);
+        r->sgn[i] = s;
+    }
+    /* u_f = -Bd^-1 Kd sgn(x) (eq. 16) */
+    for (i = 0; i < 3; ++i) {
+        double uf = 0.0;
+        if (c->compensate)
+            uf = m->F[3 * i] * r->sgn[0] + m->F[3 * i + 1] * r->sgn[1] + m->F[3 * i + 2] * r->sgn[2];
+        p[i] = x[i];
+        p[3 + i] = uf;
+        r->u_f[i] = uf;
+    }
+    memcpy(p + 6, xbar, (size_t)(3 * hp) * sizeof(double));
+    {
+        double *pu = p + 6 + 3 * hp;
+        if (c->ubar_mode == OMC_UBAR_GIVEN) {
+            memcpy(pu, ubar, (size_t)(3 * hu) * sizeof(double));
+        } else if (c->ubar_mode == OMC_UBAR_STEADY) {
+            /* ubar(k+j) holds xbar(k+j+1) in steady state; for j = 0 it is the total
+             * input u(k), so it carries the friction term when compensating */
+            for (j = 0; j < hu; ++j) {
+                const double *xr = xbar + 3 * j;
+                for (i = 0; i < 3; ++i) {
+                    double a = m->Mss[3 * i] * xr[0] + m->Mss[3 * i + 1] * xr[1] +
+                               m->Mss[3 * i + 2] * xr[2];
+                    if (j == 0 && c->compensate)
+                        a += m->F[3 * i] * sgn(xr[0]) + m->F[3 * i + 1] * sgn(xr[1]) +
+                             m->F[3 * i + 2] * sgn(xr[2]);
+                    pu[3 * j + i] = a;
+                }
+            }
+        } else {
+            memset(pu, 0, (size_t)(3 * hu) * sizeof(double));
+        }
+    }
+    /* reduced gradient (eq. 21 condensed) and bounds (eq. 23) */
+    for (i = 0; i < nb; ++i) {
+        const double *row = m->Gr + i * np;
+        double acc = 0.0;
+        for (j = 0; j < np; ++j) acc += row[j] * p[j];
+        m->gr[i] = acc;
+    }
+    for (i = 0; i < 3; ++i) {
+        m->lb[i] = -c->u_max - p[3 + i];
+        m->ub[i] = c->u_max - p[3 + i];
+    }
+    for (i = 3; i < nb; ++i) {
+        m->lb[i] = -c->u_max;
+        m->ub[i] = c->u_max;
+    }
+    qs = omq_solve(m->qp, m->gr, m->lb, m->ub, m->zb, m->y, &info);
+    r->qp_status = qs;
+    r->iterations = info.iterations;
+    r->prim_res = info.prim_res;
+    r->dual_res = info.dual_res;
+    r->gap = info.gap;
+    if (qs != OMQ_SOLVED && qs != OMQ_MAX_ITER) {
+        apply_fallback(m, r, qs == OMQ_INFEASIBLE ? OMC_STATUS_INFEASIBLE
+                             : qs == OMQ_INVALID_INPUT ? OMC_STATUS_INVALID_INPUT
+                                                      : OMC_STATUS_NUMERICAL);
+        return r->status;
+    }
+    for (i = 0; i < 3; ++i) {
+        r->u_c[i] = m->zb[i];
+        r->u[i] = clip(m->zb[i] + r->u_f[i], c->u_max); /* clip only removes rounding */
+    }
+    if (!all_finite(r->u, 3)) {
+        apply_fallback(m, r, OMC_STATUS_NUMERICAL);
+        return r->status;
+    }
+    memcpy(m->p_last, p, (size_t)np * sizeof(double));
+    memcpy(m->zb_last, m->zb, (size_t)nb * sizeof(double));
+    m->have_plan = 1;
+    m->plan_fresh = 0;
+    m->plan_pos = 0;
+    r->status = qs == OMQ_SOLVED ? OMC_STATUS_SOLVED : OMC_STATUS_MAX_ITER;
+    return r->status;
+}
+
+int omc_nz(const omc_controller *m) { return m ? m->nz : 0; }
+int omc_nb(const omc_controller *m) { return m ? m->nb : 0; }
+int omc_np(const omc_controller *m) { return m ? m->np : 0; }
+
+const char *omc_status_string(int s)
+{
+    switch (s) {
+    case OMC_STATUS_SOLVED: return "solved";
+    case OMC_STATUS_MAX_ITER: return "max_iter";
+    case OMC_STATUS_INFEASIBLE: return "infeasible";
+    case OMC_STATUS_NUMERICAL: return "numerical";
+    case OMC_STATUS_INVALID_INPUT: return "invalid_input";
+    default: return "unknown";
+    }
+}
+
+const char *omc_error_string(int e)
+{
+    switch (e) {
+    case OMC_OK: return "ok";
+    case OMC_ERR_DIMENSION: return "dimension";
+    case OMC_ERR_MEMORY: return "memory";
+    case OMC_ERR_DATA: return "data";
+    case OMC_ERR_SOLVER: return "solver";
+    case OMC_ERR_NULL: return "null";
+    default: return "unknown";
+    }
+}

@@ -1,0 +1,131 @@
+"""Fig. 5: dead-zone compensation (Sec. IV-B).
+
+A reference vbar(t) = 0.3 sin(2 pi t / 8 s) m/s (v_n = w = 0) crosses zero
+six times in 24 s.  Every controller of :data:`CONTROLLERS_FIG5` drives the
+same simulated robot (stick-slip, Cs = 1.25 C).  Panels: v against vbar,
+the per-step computation time, the motor voltages.
+
+Dead-zone metrics (``stuck`` = the true v is exactly 0 while vbar(t) != 0):
+
+* ``deadzone_width_mps``: the largest |vbar| at which the robot is stuck.
+* ``deadzone_span_mps``: for each episode at rest (true v = 0) during
+  which vbar != 0, the span max(vbar) - min(vbar) of the reference it sat
+  through; the largest span.  This is the width the paper's Fig. 5(a) shows: with the
+  paper's sgn(0) = 0 a robot at rest gets no compensation, so MPC-COMP and
+  MPC-NOCOMP break away from rest at the same |vbar| (same width), but the
+  compensated robot keeps moving down to vbar ~ 0 where the uncompensated one
+  sticks early (smaller span).  MPC-COMP-REF (reference sign at rest)
+  compensates at rest too and shrinks both.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .. import plots
+from ..controllers import make_controller
+from ..guidance import VelocityProfile
+from ..loop import run_closed_loop
+from ..params import TABLE_I, RobotParams
+from .setup import robot
+
+__all__ = ["run", "CONTROLLERS_FIG5", "AMPLITUDE", "PERIOD", "deadzone_metrics"]
+
+CONTROLLERS_FIG5 = ["MPC-COMP", "MPC-COMP-REF", "MPC-NOCOMP"]
+AMPLITUDE, PERIOD, DURATION = 0.3, 8.0, 24.0
+
+
+def reference(t: float) -> list[float]:
+    """[vbar, 0, 0] [m/s] at time t [s]."""
+    return [AMPLITUDE * math.sin(2.0 * math.pi * t / PERIOD), 0.0, 0.0]
+
+
+def deadzone_metrics(v_true: np.ndarray, vbar: np.ndarray) -> tuple[float, float]:
+    """(width, span) [m/s] of the dead zone; see the module docstring."""
+    stuck = (v_true == 0.0) & (vbar != 0.0)
+    width = float(np.abs(vbar[stuck]).max()) if stuck.any() else 0.0
+    span = 0.0
+    rest = v_true == 0.0
+    k = 0
+    while k < rest.size:  # each episode at rest: the reference span it sat through
+        j = k
+        while j < rest.size and rest[j]:
+            j += 1
+        if j > k and stuck[k:j].any():
+            span = max(span, float(vbar[k:j].max() - vbar[k:j].min()))
+        k = j + 1
+    return width, span
+
+
+def run(out_dir: str | Path, params: RobotParams = TABLE_I,
+        controllers=None) -> tuple[dict, str]:
+    """Run Fig. 5 into ``out_dir``; return ``(metrics, report_md)``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(controllers or CONTROLLERS_FIG5)
+    runs = {}
+    for name in names:
+        ctrl = make_controller(name, params)
+        res = run_closed_loop(ctrl, VelocityProfile(reference, params.T_s), robot(params),
+                              DURATION, log_path=out / f"fig5_{name}.csv", stop_when_done=False)
+        runs[name] = res
+
+    fig, ax = plots.new_axes("Fig. 5(a): velocity v, dead zone", "t [s]", "v [m/s]")
+    t = runs[names[0]]["t_s"]
+    vbar = np.array([reference(tk)[0] for tk in t])
+    for name in names:
+        ax.plot(t, runs[name]["v_true"], label=name)
+    ax.plot(t, vbar, "k", **plots.REF_STYLE, label="vbar")
+    ax.legend(fontsize=8)
+    plots.save(fig, out / "fig5a_velocity.png")
+
+    fig, ax = plots.new_axes("Fig. 5(b): computation time per step", "t [s]", "time [ms]")
+    for name in names:
+        res = runs[name]
+        ax.plot(res["t_s"], res["step_time_s"] * 1e3, label=name, linewidth=0.8)
+    ax.set_yscale("log")
+    ax.legend(fontsize=8)
+    plots.save(fig, out / "fig5b_step_time.png")
+
+    fig, axes = plots.plt.subplots(len(names), 1, figsize=(6.4, 2.2 * len(names)),
+                                   sharex=True, constrained_layout=True)
+    axes = np.atleast_1d(axes)
+    for ax, name in zip(axes, names, strict=True):
+        res = runs[name]
+        for i in range(3):
+            ax.plot(res["t_s"], res[f"u{i + 1}"], color=plots.COLORS[i], label=f"u{i + 1}")
+        ax.set_title(f"Fig. 5(c): motor voltages, {name}", fontsize=9)
+        ax.set_ylabel("u [V]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(ncol=3, fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    plots.save(fig, out / "fig5c_voltages.png")
+
+    width, span, times = {}, {}, {}
+    for name in names:
+        res = runs[name]
+        width[name], span[name] = deadzone_metrics(res["v_true"], vbar)
+        st = res["step_time_s"] * 1e3
+        times[name] = {"median": float(np.median(st)), "max": float(st.max())}
+    metrics = {"fig5": {"deadzone_width_mps": width, "deadzone_span_mps": span,
+                        "step_time_ms": times, "reference": {
+                            "amplitude_mps": AMPLITUDE, "period_s": PERIOD}}}
+    lines = ["## Fig. 5 - dead-zone compensation", "",
+             f"vbar(t) = {AMPLITUDE} sin(2 pi t / {PERIOD:.0f} s) m/s for {DURATION:.0f} s, "
+             "same robot and limits for every controller.", "",
+             "| controller | dead-zone width (max stuck abs(vbar)) | dead-zone span | "
+             "step time median / max |", "|---|---|---|---|"]
+    for name in names:
+        lines.append(f"| {name} | {width[name]:.4f} m/s | {span[name]:.4f} m/s | "
+                     f"{times[name]['median']:.4f} / {times[name]['max']:.4f} ms |")
+    lines += ["", "Paper: the dead zone of MPC-COMP is considerably smaller than MPC-LMI's,",
+              "but not eliminated; MPC-COMP has the lower computation time.",
+              "With the paper's sgn(0) = 0, MPC-COMP and MPC-NOCOMP are the same controller",
+              "while the robot is at rest, so they break away at the same |vbar| (equal",
+              "width); compensation shows in the span: the compensated robot follows vbar",
+              "down to zero, the uncompensated one sticks early.  MPC-COMP-REF takes the",
+              "reference's sign at rest and shrinks the width too.", ""]
+    return metrics, "\n".join(lines)

@@ -1,0 +1,286 @@
+"""MPC-COMP: linear MPC on the body velocities with friction compensation (eqs. 16-23).
+
+Per step the input is u(k) = u_c(k) + u_f(k) with B_d u_f = -K_d sgn(x(k))
+(eq. 16), so the prediction is linear in u_c (eq. 17):
+x(k+i+1) = A_d x(k+i) + B_d u_c(k+i), inputs held after H_u.  The cost (18)
+
+    sum_{i=1..H_p} |x(k+i) - xbar(k+i)|_Q^2 + sum_{j=0..H_u-1} |u(k+j) - ubar(k+j)|_R^2
+
+with u(k) = u_c(k) + u_f(k) and u(k+j) = u_c(k+j) for j > 0 (why R_c of
+eq. 20 couples the first and last blocks) is a QP in U = [u_c(k), ...,
+u_c(k+H_u-1)] once u_f is eliminated: eq. (16) has the unique solution
+u_f = -B_d^-1 K_d sgn(x) (B_d has full rank), which is the equality
+constraint A_E u_a = b_E of eq. (22).  Then
+
+    H = 2 (Theta' Q_c Theta + R_c)        (eq. 20, factor 2 for the 1/2 U'HU form)
+    g = 2 (Theta' Q_c (Phi x - Xbar) + R_c (E_0 u_f - Ubar))      (eq. 21 = -G)
+
+and eq. (23) becomes bounds -u_max - u_f <= u_c(k) <= u_max - u_f.  (The
+paper's eq. 21 writes u_a where it means ubar.)  Everything but x, the
+references and sgn(x) is fixed, so H, its condensation onto the bounded
+block and every gradient map are computed here once; the step is one C
+call (core/src/mpc.c) that runs the interior-point method of eqs. (24)-(29)
+or the exact active-set method on the bounded block only.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _core
+from .discretize import DiscreteModel
+from .errors import ParameterError
+
+__all__ = ["MPCTuning", "MPCComp", "Status", "StepResult"]
+
+StepResult = _core.StepResult
+
+
+class Status(enum.IntEnum):
+    """Outcome of a controller step (``StepResult.status``); see ``omnimpc/mpc.h``."""
+
+    SOLVED = 0
+    MAX_ITER = 1
+    INFEASIBLE = 2
+    NUMERICAL = 3
+    INVALID_INPUT = 4
+
+
+_BOUNDS = {"first": 0, "horizon": 1}
+_UBAR = {"zero": 0, "steady": 1, "given": 2}
+_SIGN = {"zero": 0, "reference": 1}
+_SOLVERS = {"ipm": _core.METHOD_IPM, "active_set": _core.METHOD_ACTIVE_SET}
+
+
+def _weight(name: str, value) -> np.ndarray:
+    W = np.asarray(value, dtype=float)
+    if W.ndim == 0:
+        W = W * np.eye(3)
+    elif W.ndim == 1 and W.shape == (3,):
+        W = np.diag(W)
+    if W.shape != (3, 3) or not np.all(np.isfinite(W)):
+        raise ParameterError(name, value, "must be a scalar, 3 diagonal values or a 3x3 matrix")
+    if not np.allclose(W, W.T, rtol=1e-12, atol=1e-14):
+        raise ParameterError(name, value, "must be symmetric")
+    if np.min(np.linalg.eigvalsh(W)) < 0.0:
+        raise ParameterError(name, value, "must be positive semidefinite")
+    return W
+
+
+@dataclass(frozen=True)
+class MPCTuning:
+    """Tuning of MPC-COMP; the defaults are the paper's (Sec. IV).
+
+    Attributes
+    ----------
+    Q, R : float, (3,) or (3, 3)
+        State and input weights (scalar -> scalar * I).  Paper: Q = 100 I, R = 0.01 I.
+    H_p, H_u : int
+        Prediction and control horizons [samples], H_p >= H_u >= 1.  Paper: 3, 3.
+    u_max : float or None
+        Voltage bound [V]; None takes the robot's ``u_max`` (6 V).
+    bound : {"first", "horizon"}
+        ``"first"`` bounds u(k) only (the paper, eq. 23); ``"horizon"`` also
+        bounds u(k+1..k+H_u-1).
+    ubar : {"zero", "steady", "given"}
+        Input reference: 0 (the paper); the steady-state input of the
+        reference, B_d^-1 ((I - A_d) xbar - K_d sgn(xbar)) for u(k) and
+        B_d^-1 (I - A_d) xbar for the later, compensation-free moves; or
+        passed to ``step``.
+    sign_at_rest : {"zero", "reference"}
+        ``"zero"``: sgn(0) = 0 as in the paper, so a robot measured at rest
+        gets no compensation.  ``"reference"``: where |x_i| <= sign_threshold_i
+        the sign of xbar_i(k+1) is used instead.
+    sign_threshold : (3,)
+        [m/s, m/s, rad/s] for ``"reference"``; default (0.01, 0.01, 0.05).
+    solver : {"ipm", "active_set"}
+        The paper's primal-dual interior-point method (eqs. 24-29, Mehrotra
+        predictor-corrector, tau = 0.995) or the exact active-set method.
+    max_iter, tol, tau : int, float, float
+        Solver iteration limit, KKT tolerance, fraction to the boundary (eq. 29).
+    """
+
+    Q: object = 100.0
+    R: object = 0.01
+    H_p: int = 3
+    H_u: int = 3
+    u_max: float | None = None
+    bound: str = "first"
+    ubar: str = "zero"
+    sign_at_rest: str = "zero"
+    sign_threshold: tuple = (0.01, 0.01, 0.05)
+    solver: str = "ipm"
+    max_iter: int = 50
+    tol: float = 1e-10
+    tau: float = 0.995
+    Qm: np.ndarray = field(init=False, repr=False, compare=False)
+    Rm: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "Qm", _weight("Q", self.Q))
+        object.__setattr__(self, "Rm", _weight("R", self.R))
+        for name, lo, hi in (("H_u", 1, 16), ("H_p", 1, 64)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+                raise ParameterError(name, v, f"must be an integer in {lo}..{hi}")
+        if self.H_p < self.H_u:
+            raise ParameterError("H_p", self.H_p, f"must be >= H_u = {self.H_u}")
+        if self.u_max is not None and not (math.isfinite(self.u_max) and self.u_max > 0):
+            raise ParameterError("u_max", self.u_max, "must be a finite voltage > 0")
+        for name, table in (("bound", _BOUNDS), ("ubar", _UBAR), ("sign_at_rest", _SIGN),
+                            ("solver", _SOLVERS)):
+            if getattr(self, name) not in table:
+                raise ParameterError(name, getattr(self, name), f"must be one of {list(table)}")
+        thr = np.asarray(self.sign_threshold, dtype=float)
+        if thr.shape != (3,) or not np.all(np.isfinite(thr)) or np.any(thr < 0):
+            raise ParameterError("sign_threshold", self.sign_threshold, "need 3 values >= 0")
+        if not (isinstance(self.max_iter, int) and 1 <= self.max_iter <= 10000):
+            raise ParameterError("max_iter", self.max_iter, "must be an integer in 1..10000")
+        if not (0.0 < self.tol < 1.0):
+            raise ParameterError("tol", self.tol, "must be in (0, 1)")
+        if not (0.0 < self.tau < 1.0):
+            raise ParameterError("tau", self.tau, "must be in (0, 1)")
+
+
+def prediction_matrices(model: DiscreteModel, H_p: int, H_u: int):
+    """Phi (3H_p x 3) and Theta (3H_p x 3H_u) with X = Phi x(k) + Theta U (eq. 17).
+
+    Inputs after k+H_u-1 are held at u_c(k+H_u-1), so Theta's last block
+    column sums the powers that input feeds.
+    """
+    Ad, Bd = model.Ad, model.Bd
+    powers = [np.eye(3)]
+    for _ in range(H_p):
+        powers.append(Ad @ powers[-1])
+    Phi = np.vstack(powers[1:])
+    Theta = np.zeros((3 * H_p, 3 * H_u))
+    for i in range(1, H_p + 1):  # x(k+i)
+        for j in range(i):  # u(k+j) reaches x(k+i) through A_d^(i-1-j) B_d
+            m = min(j, H_u - 1)
+            Theta[3 * (i - 1) : 3 * i, 3 * m : 3 * m + 3] += powers[i - 1 - j] @ Bd
+    return Phi, Theta
+
+
+class MPCComp:
+    """The friction-compensated MPC of the paper (MPC-COMP), built once per robot.
+
+    Parameters
+    ----------
+    model : DiscreteModel
+        A_d, B_d, K_d of eq. (15) at the controller's sample time.
+    tuning : MPCTuning
+        Weights, horizons, bounds and options (paper defaults).
+    u_max : float
+        Voltage bound [V] used when ``tuning.u_max`` is None (default 6 V).
+    compensation : bool
+        True: MPC-COMP.  False: the same MPC with u_f = 0 (MPC-NOCOMP).
+    name : str or None
+        Label in logs and plots; default "MPC-COMP" / "MPC-NOCOMP".
+
+    Notes
+    -----
+    ``step(x, xbar[, ubar])`` is a single C call; x is [v, v_n, w]
+    [m/s, m/s, rad/s], xbar the references x(k+1..k+H_p) as an (H_p, 3)
+    array, ubar (``ubar="given"`` only) u(k..k+H_u-1) as (H_u, 3) [V].  It
+    returns a :class:`StepResult` with ``u``, ``u_c``, ``u_f`` [V],
+    ``status`` (an int; :class:`Status` names it), ``iterations``,
+    ``fallback`` and ``solve_time`` [s].  When the solve fails or the input
+    is NaN, infinite or larger than 1e6, u is the previous plan shifted one
+    step and clipped to +-u_max (zero once the plan is used up), and
+    ``fallback`` is True.
+    """
+
+    def __init__(
+        self,
+        model: DiscreteModel,
+        tuning: MPCTuning | None = None,
+        *,
+        u_max: float = 6.0,
+        compensation: bool = True,
+        name: str | None = None,
+    ) -> None:
+        t = tuning or MPCTuning()
+        self.model = model
+        self.tuning = t
+        self.compensation = bool(compensation)
+        self.name = name or ("MPC-COMP" if compensation else "MPC-NOCOMP")
+        self.u_max = float(t.u_max if t.u_max is not None else u_max)
+        if not (math.isfinite(self.u_max) and self.u_max > 0):
+            raise ParameterError("u_max", u_max, "must be a finite voltage > 0")
+        self.H_p, self.H_u = t.H_p, t.H_u
+        if np.linalg.matrix_rank(model.Bd) < 3:
+            raise ParameterError("Bd", model.Bd.tolist(), "must have full rank (eq. 16)")
+
+        Bd_inv = np.linalg.inv(model.Bd)
+        self.F = -Bd_inv @ model.Kd  # u_f = F sgn(x), eq. (16)
+        self.Mss = Bd_inv @ (np.eye(3) - model.Ad)  # steady input of eq. (17)
+        Phi, Theta = prediction_matrices(model, t.H_p, t.H_u)
+        Qc = np.kron(np.eye(t.H_p), t.Qm)
+        Rc = np.kron(np.eye(t.H_u), t.Rm)
+        E0 = np.zeros((3 * t.H_u, 3))
+        E0[:3] = np.eye(3)
+        self.H = 2.0 * (Theta.T @ Qc @ Theta + Rc)  # eq. (20)
+        self.H = 0.5 * (self.H + self.H.T)
+        # g = Gp @ p, p = [x; u_f; Xbar; Ubar]  (eq. 21)
+        self.Gp = 2.0 * np.hstack([Theta.T @ Qc @ Phi, Rc @ E0, -Theta.T @ Qc, -Rc])
+        if np.min(np.linalg.eigvalsh(self.H)) <= 1e-12 * np.max(np.abs(self.H)):
+            raise ParameterError("Q", t.Q, "with this R the QP Hessian is not positive definite")
+
+        nz = 3 * t.H_u
+        nb = nz if t.bound == "horizon" else 3
+        Hbb, Hbf, Hff = self.H[:nb, :nb], self.H[:nb, nb:], self.H[nb:, nb:]
+        if nb < nz:  # condense the unbounded moves (their minimiser is linear)
+            K = np.linalg.solve(Hff, Hbf.T).T  # Hbf Hff^-1
+            Hr = Hbb - K @ Hbf.T
+            Gr = self.Gp[:nb] - K @ self.Gp[nb:]
+            Pz = -np.linalg.solve(Hff, Hbf.T)
+            Pp = -np.linalg.solve(Hff, self.Gp[nb:])
+        else:
+            Hr, Gr, Pz, Pp = Hbb, self.Gp, None, None
+        self.Hr = 0.5 * (Hr + Hr.T)
+        self.Gr = Gr
+        c = lambda a: None if a is None else np.ascontiguousarray(a, dtype=float)  # noqa: E731
+        self._ctrl = _core.Controller(
+            hp=t.H_p,
+            hu=t.H_u,
+            bound_all=nb == nz,
+            compensate=self.compensation,
+            sign_mode=_SIGN[t.sign_at_rest],
+            ubar_mode=_UBAR[t.ubar],
+            sign_threshold=np.asarray(t.sign_threshold, dtype=float),
+            u_max=self.u_max,
+            method=_SOLVERS[t.solver],
+            max_iter=t.max_iter,
+            tol=t.tol,
+            tau=t.tau,
+            F=c(self.F),
+            Mss=c(self.Mss),
+            Hr=c(self.Hr),
+            Gr=c(self.Gr),
+            Pz=c(Pz),
+            Pp=c(Pp),
+        )
+        # the per-step call goes straight to C
+        self.step = self._ctrl.step
+        self.step_into = self._ctrl.step_into
+
+    def reset(self) -> None:
+        """Forget the stored plan (the fallback starts from zero volts)."""
+        self._ctrl.reset()
+
+    def plan(self) -> np.ndarray:
+        """The last solved input plan u(k..k+H_u-1), shape (H_u, 3) [V]."""
+        return np.array(self._ctrl.plan()).reshape(self.H_u, 3)
+
+    def friction_input(self, sgn) -> np.ndarray:
+        """u_f [V] for a sign vector (eq. 16); 0 without compensation."""
+        return self.F @ np.asarray(sgn, dtype=float) if self.compensation else np.zeros(3)
+
+    def __repr__(self) -> str:
+        t = self.tuning
+        return (f"MPCComp(name={self.name!r}, H_p={t.H_p}, H_u={t.H_u}, "
+                f"u_max={self.u_max}, solver={t.solver!r}, bound={t.bound!r})")
