@@ -52,7 +52,7 @@ def test_compensation_shrinks_the_dead_zone(tmp_path):
     span = metrics["fig5"]["deadzone_span_mps"]
     # paper's sgn(0) = 0: same break-away, smaller span; with the reference sign: smaller width
     assert span["MPC-COMP"] < span["MPC-NOCOMP"]
-    assert width["MPC-COMP-REF"] < width["MPC-NOCOMP"]
+    assert all(width["MPC-COMP-REF"] < width[n] for n in ("MPC-NOCOMP", "MPC-LMI", "PID"))
     assert width["MPC-COMP"] <= width["MPC-NOCOMP"]
     assert width["MPC-NOCOMP"] > 0  # stick-slip really is in the plant
 
@@ -74,11 +74,16 @@ def test_runner_is_deterministic(tmp_path):
 def test_reproduce_all(tmp_path):
     assert main(["reproduce", "all", "--out", str(tmp_path)]) == 0
     m = json.loads((tmp_path / "metrics.json").read_text())
-    assert len(m["fig6"]["time_to_goal_s"]) == 4
-    for key in ("peak_position_error_m", "max_orientation_error_deg", "max_abs_u_V"):
-        assert m["fig6"][key] is not None
-    assert set(m["fig5"]["deadzone_width_mps"]) >= {"MPC-COMP", "MPC-NOCOMP"}
+    names = {"MPC-COMP", "MPC-NOCOMP", "MPC-LMI", "PID"}
+    for key in ("time_to_goal_s", "peak_position_error_m", "max_orientation_error_deg",
+                "max_abs_u_V"):
+        assert set(m["fig6"][key]) >= names
+    assert len(m["fig6"]["time_to_goal_s"]["MPC-COMP"]) == 4
+    assert set(m["fig5"]["deadzone_width_mps"]) >= names
     assert set(m["fig5"]["step_time_ms"]["MPC-COMP"]) == {"median", "max"}
+    # the paper's computational claim, measured in the same run
+    t = m["fig5"]["step_time_ms"]
+    assert t["MPC-COMP"]["median"] < t["MPC-LMI"]["median"]
     assert len(m["fig4"]["steady_state_error"]) == 4
     for e in m["fig4"]["steady_state_error"].values():
         assert max(e) < 0.01

@@ -143,6 +143,24 @@ def _cmd_solve(args) -> int:
     return 1 if failures else 0
 
 
+def _cmd_compare(args) -> int:
+    from .controllers import CONTROLLERS
+    from .experiments import compare
+    from .experiments.output import write_metrics
+
+    params = load_params(args.params)
+    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
+    for n in names:
+        if n not in CONTROLLERS:
+            raise ParameterError("controllers", n, f"unknown; choose from {', '.join(CONTROLLERS)}")
+    out = Path(args.out)
+    metrics, report = compare.run(out, names, args.experiment, params, args.waypoints)
+    write_metrics(out / "metrics.json", metrics)
+    (out / "report.md").write_text(report, encoding="utf-8")
+    print(report)
+    return 0
+
+
 def _add_tuning_flags(p) -> None:
     p.add_argument("--hp", type=int, default=3, help="prediction horizon H_p (default 3)")
     p.add_argument("--hu", type=int, default=3, help="control horizon H_u (default 3)")
@@ -184,6 +202,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--params", metavar="FILE.toml")
     p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("compare", help="compare controllers on one experiment")
+    p.add_argument("--controllers", default="MPC-COMP,MPC-LMI,PID",
+                   help="comma-separated names (MPC-COMP, MPC-COMP-REF, MPC-NOCOMP, MPC-LMI, PID)")
+    p.add_argument("--experiment", default="square",
+                   choices=["square", "deadzone", "circle", "figure8", "waypoints"])
+    p.add_argument("--waypoints", metavar="FILE.csv", help="t,x,y,theta rows (waypoints)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--params", metavar="FILE.toml")
+    p.set_defaults(func=_cmd_compare)
 
     from . import identify_cli
     from .link import cli as link_cli

@@ -7,6 +7,7 @@ robot parameters it was built from, and returns an object with ``name``,
 
 from __future__ import annotations
 
+from .baselines import MPCLMI, PID, LMITuning
 from .discretize import discretize
 from .errors import ParameterError
 from .model import continuous_model
@@ -24,6 +25,10 @@ CONTROLLERS = {
     ),
     # the same MPC without friction compensation (u_f = 0)
     "MPC-NOCOMP": lambda d, p: MPCComp(d, u_max=p.u_max, compensation=False),
+    # Araujo et al. (2011), the paper's comparison: incremental model, LMI cost bound
+    "MPC-LMI": lambda d, p: MPCLMI(d, LMITuning(u_max=p.u_max)),
+    # PI per body axis with anti-windup (gains from the model)
+    "PID": lambda d, p: PID(continuous_model(p), d, u_max=p.u_max),
 }
 
 

@@ -1,7 +1,8 @@
 """Fig. 5: dead-zone compensation (Sec. IV-B).
 
-A reference vbar(t) = 0.3 sin(2 pi t / 8 s) m/s (v_n = w = 0) crosses zero
-six times in 24 s.  Every controller of :data:`CONTROLLERS_FIG5` drives the
+A reference vbar(t) = 0.3 sin(2 pi t / 16 s) m/s (v_n = w = 0) crosses zero
+four times in 32 s (slow enough near zero, 6 mm/s per sample, to resolve the
+dead zone).  Every controller of :data:`CONTROLLERS_FIG5` drives the
 same simulated robot (stick-slip, Cs = 1.25 C).  Panels: v against vbar,
 the per-step computation time, the motor voltages.
 
@@ -34,8 +35,8 @@ from .setup import robot
 
 __all__ = ["run", "CONTROLLERS_FIG5", "AMPLITUDE", "PERIOD", "deadzone_metrics"]
 
-CONTROLLERS_FIG5 = ["MPC-COMP", "MPC-COMP-REF", "MPC-NOCOMP"]
-AMPLITUDE, PERIOD, DURATION = 0.3, 8.0, 24.0
+CONTROLLERS_FIG5 = ["MPC-COMP", "MPC-COMP-REF", "MPC-NOCOMP", "MPC-LMI", "PID"]
+AMPLITUDE, PERIOD, DURATION = 0.3, 16.0, 32.0
 
 
 def reference(t: float) -> list[float]:
@@ -122,10 +123,39 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
         lines.append(f"| {name} | {width[name]:.4f} m/s | {span[name]:.4f} m/s | "
                      f"{times[name]['median']:.4f} / {times[name]['max']:.4f} ms |")
     lines += ["", "Paper: the dead zone of MPC-COMP is considerably smaller than MPC-LMI's,",
-              "but not eliminated; MPC-COMP has the lower computation time.",
-              "With the paper's sgn(0) = 0, MPC-COMP and MPC-NOCOMP are the same controller",
-              "while the robot is at rest, so they break away at the same |vbar| (equal",
-              "width); compensation shows in the span: the compensated robot follows vbar",
-              "down to zero, the uncompensated one sticks early.  MPC-COMP-REF takes the",
-              "reference's sign at rest and shrinks the width too.", ""]
+              "but not eliminated; MPC-COMP has the lower computation time.", ""]
+    lines += _findings(width, span, times)
     return metrics, "\n".join(lines)
+
+
+def _findings(width: dict, span: dict, times: dict) -> list[str]:
+    """Plain statements computed from this run's numbers."""
+    out = []
+    if "MPC-COMP" in width and "MPC-NOCOMP" in width:
+        out.append(
+            f"- MPC-COMP vs MPC-NOCOMP: width {width['MPC-COMP']:.4f} vs "
+            f"{width['MPC-NOCOMP']:.4f} m/s, span {span['MPC-COMP']:.4f} vs "
+            f"{span['MPC-NOCOMP']:.4f} m/s.  With the paper's sgn(0) = 0 both are the same "
+            "controller while the robot is at rest, so they break away at the same reference; "
+            "the compensation shows in the span (the compensated robot follows vbar down to "
+            "zero, the uncompensated one sticks early)."
+        )
+    if "MPC-COMP-REF" in width:
+        others = {k: v for k, v in width.items() if k != "MPC-COMP-REF"}
+        best = all(width["MPC-COMP-REF"] < v for v in others.values())
+        out.append(
+            f"- MPC-COMP-REF (reference sign at rest) has width {width['MPC-COMP-REF']:.4f} m/s"
+            + (", the smallest of all." if best else ".")
+        )
+    if "MPC-LMI" in width and "MPC-COMP" in width:
+        rel = "smaller" if width["MPC-COMP"] < width["MPC-LMI"] else "not smaller"
+        out.append(
+            f"- MPC-COMP's width is {rel} than MPC-LMI's ({width['MPC-COMP']:.4f} vs "
+            f"{width['MPC-LMI']:.4f} m/s).  MPC-LMI's incremental model has integral action: "
+            "while the robot is stuck its voltage keeps rising (1 V per step at most) until it "
+            "breaks away."
+        )
+        ratio = times["MPC-LMI"]["median"] / times["MPC-COMP"]["median"]
+        out.append(f"- Median step time: MPC-LMI / MPC-COMP = {ratio:.0f} (same run, same "
+                   "machine; MPC-LMI solves an SDP with Clarabel through cvxpy).")
+    return out + [""]

@@ -103,7 +103,7 @@ def _panels(out: Path, runs: dict) -> None:
     ax.legend(fontsize=8, loc="center")
     plots.save(fig, out / "fig6a_trajectory.png")
 
-    name, res = next(iter(runs.items()))
+    name, res = next(iter(runs.items()))  # the first controller's detail panels
     t = res["t_s"]
     goal_of = np.searchsorted(np.array(res.arrivals), t, side="right")
     goal_of = np.minimum(goal_of, len(TABLE_II) - 1)
@@ -131,49 +131,65 @@ def _panels(out: Path, runs: dict) -> None:
     plots.save(fig, out / "fig6d_voltages.png")
 
 
+CONTROLLERS_FIG6 = ("MPC-COMP", "MPC-NOCOMP", "MPC-LMI", "PID")
+METRICS = ("time_to_goal_s", "peak_position_error_m", "max_orientation_error_deg",
+           "max_abs_u_V", "completed", "heading_transition")
+
+
 def run(out_dir: str | Path, params: RobotParams = TABLE_I,
-        controllers=("MPC-COMP",)) -> tuple[dict, str]:
-    """Run the square into ``out_dir``; return ``(metrics, report_md)``."""
+        controllers=CONTROLLERS_FIG6) -> tuple[dict, str]:
+    """Run the square for each controller into ``out_dir``; return ``(metrics, report_md)``.
+
+    ``metrics["fig6"][metric][controller]`` for each metric of :func:`square_metrics`.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    runs, metrics = {}, {}
+    runs, per = {}, {}
     for name in controllers:
         res = run_closed_loop(make_controller(name, params), GoalGuidance(TABLE_II),
                               robot(params), 40.0, log_path=out / f"fig6_{name}.csv")
         runs[name] = res
-        metrics[name] = square_metrics(res)
+        per[name] = square_metrics(res)
     _panels(out, runs)
-    main = metrics[controllers[0]]
-    fig6 = {k: main[k] for k in ("time_to_goal_s", "peak_position_error_m",
-                                 "max_orientation_error_deg", "max_abs_u_V",
-                                 "heading_transition", "completed")}
-    fig6["controller"] = controllers[0]
-    fig6["by_controller"] = metrics
+    fig6 = {m: {name: per[name][m] for name in controllers} for m in METRICS}
+    return {"fig6": fig6}, _report(per, controllers)
+
+
+def _report(per: dict, controllers) -> str:
     fmt = ", ".join
     lines = ["## Fig. 6 / Table II - the square", "",
-             f"Controller {controllers[0]}, arrival tolerance 2 cm, simulated robot of Table I.",
-             "", "| metric | ours | paper |", "|---|---|---|",
-             f"| time to goal G1..G4 | {fmt(f'{v:.2f}' for v in main['time_to_goal_s'])} s | "
-             f"{fmt(str(v) for v in PAPER['time_to_goal_s'])} s |",
-             f"| peak position error (distance to the leg) | "
-             f"{100 * main['peak_position_error_m']:.2f} cm | < 5 cm |",
-             f"| max orientation error after the transition | "
-             f"{_deg(main['max_orientation_error_deg'])} | < 10 deg |",
-             f"| max abs(u) | {main['max_abs_u_V']:.2f} V | 5 V (limit 6 V) |", "",
-             "Heading transitions after each goal switch (reported apart from the error):", "",
-             "| leg | heading step | 2 % settling | error at arrival | overshoot |",
-             "|---|---|---|---|---|"]
-    for e in main["heading_transition"]:
+             "Every controller drives the same simulated robot (Table I, stick-slip) from",
+             "(0, 0, 0) at rest; arrival tolerance 2 cm; same voltage limit 6 V.", "",
+             "| controller | time to goal G1..G4 [s] | peak position error | "
+             "max orientation error after transition | max abs(u) | completed |",
+             "|---|---|---|---|---|---|",
+             f"| paper (real robot, MPC-COMP) | {fmt(str(v) for v in PAPER['time_to_goal_s'])} "
+             "| < 5 cm | < 10 deg | 5 V | yes |"]
+    for name in controllers:
+        m = per[name]
+        lines.append(f"| {name} | {fmt(f'{v:.2f}' for v in m['time_to_goal_s'])} | "
+                     f"{100 * m['peak_position_error_m']:.2f} cm | "
+                     f"{_deg(m['max_orientation_error_deg'])} | {m['max_abs_u_V']:.2f} V | "
+                     f"{'yes' if m['completed'] else 'no'} |")
+    main = controllers[0]
+    lines += ["", f"Heading transitions of {main} after each goal switch (reported apart from",
+              "the orientation error):", "",
+              "| leg | heading step | 2 % settling | error at arrival | overshoot |",
+              "|---|---|---|---|---|"]
+    for e in per[main]["heading_transition"]:
         st = "not settled" if e["settling_time_s"] is None else f"{e['settling_time_s']:.2f} s"
         lines.append(f"| {e['goal']} | {e['heading_step_deg']:.0f} deg | {st} | "
                      f"{_deg(e['error_at_arrival_deg'])} | {e['overshoot_deg']:.2f} deg |")
     lines += ["", "Why the times differ from the paper's: the simulated robot is the model",
               "of Table I with stick-slip friction, so it covers each 1 m leg at v_nav",
-              "almost exactly (1 m / 0.2 m/s = 5 s, 1 m / 0.5 m/s = 2 s).  The paper's",
-              "6.45 / 2.3 / 6.25 / 2.3 s were measured on the real robot over a radio link,",
-              "with unmodelled carpet friction, wheel slip and delays; and the paper does",
-              "not say when a goal counted as reached.", ""]
-    return {"fig6": fig6}, "\n".join(lines)
+              "almost exactly (1 m / 0.2 m/s = 5 s, 1 m / 0.5 m/s = 2 s, less the 2 cm",
+              "arrival tolerance).  The paper's 6.45 / 2.3 / 6.25 / 2.3 s were measured on",
+              "the real robot over a radio link, with unmodelled carpet friction, wheel slip",
+              "and delays, and the paper does not say when a goal counted as reached.",
+              "The heading reference of eq. (31) is the error itself (a unit gain), so a",
+              "90 deg turn decays with a 1 s time constant and cannot settle within a 2 s",
+              "leg: the error at arrival is about 90 deg x e^-2.", ""]
+    return "\n".join(lines)
 
 
 def _deg(v) -> str:
