@@ -38,3 +38,8 @@ test-py: $(STAMP)
 
 clean:
 	rm -rf build $(VENV) results
+
+bench: $(STAMP)
+	cmake -S core -B $(CORE_BUILD) -DCMAKE_BUILD_TYPE=Release
+	cmake --build $(CORE_BUILD) -j2 --target omnimpc_bench
+	$(VENV)/bin/omnimpc bench --c-bench $(CORE_BUILD)/omnimpc_bench --json results/bench.json

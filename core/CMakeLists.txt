@@ -2,6 +2,7 @@ cmake_minimum_required(VERSION 3.15)
 project(omnimpc_core LANGUAGES C)
 
 option(OMNIMPC_BUILD_TESTS "Build the C unit tests" ON)
+option(OMNIMPC_BUILD_BENCH "Build the C benchmark program omnimpc_bench" ON)
 
 set(CMAKE_C_STANDARD 99)
 set(CMAKE_C_STANDARD_REQUIRED ON)
@@ -31,4 +32,10 @@ if(OMNIMPC_BUILD_TESTS)
     target_compile_options(${name} PRIVATE ${OMNIMPC_WARNINGS})
     add_test(NAME ${name} COMMAND ${name})
   endforeach()
+endif()
+
+if(OMNIMPC_BUILD_BENCH)
+  add_executable(omnimpc_bench ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_step.c)
+  target_link_libraries(omnimpc_bench PRIVATE omnimpc_core)
+  target_compile_options(omnimpc_bench PRIVATE ${OMNIMPC_WARNINGS})
 endif()

@@ -161,6 +161,31 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_bench(args) -> int:
+    from . import bench
+
+    exe = Path(args.c_bench) if args.c_bench else Path("build/core/omnimpc_bench")
+    c_bench = None
+    if not args.no_c:
+        if exe.exists():
+            c_bench = bench.c_bench_runner(exe.resolve(), rounds=args.rounds)
+        else:
+            print(f"omnimpc bench: no C benchmark at {exe} (build it: make bench); "
+                  "C rows left out", file=sys.stderr)
+    result = bench.run_bench(n_random=args.random, rounds=args.rounds, c_bench=c_bench)
+    print(bench.format_table(result))
+    if args.json:
+        text = bench.to_json(result)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(text + "\n", encoding="utf-8")
+            Path(args.json).with_suffix(".full.json").write_text(
+                json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
 def _add_tuning_flags(p) -> None:
     p.add_argument("--hp", type=int, default=3, help="prediction horizon H_p (default 3)")
     p.add_argument("--hu", type=int, default=3, help="control horizon H_u (default 3)")
@@ -212,6 +237,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--params", metavar="FILE.toml")
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("bench", help="time the controller step against peer QP solvers")
+    p.add_argument("--json", metavar="FILE", help="write the rows as JSON ('-': stdout)")
+    p.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds (default 5)")
+    p.add_argument("--random", type=int, default=1500, help="random instances beside the "
+                   "closed-loop ones (default 1500)")
+    p.add_argument("--c-bench", metavar="PATH", help="C benchmark program "
+                   "(default build/core/omnimpc_bench)")
+    p.add_argument("--no-c", action="store_true", help="leave out the C rows")
+    p.set_defaults(func=_cmd_bench)
 
     from . import identify_cli
     from .link import cli as link_cli

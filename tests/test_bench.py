@@ -1,0 +1,63 @@
+"""The benchmark asserts correctness only (never a time)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from omnimpc import bench
+from omnimpc.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+C_BENCH = ROOT / "build" / "core" / "omnimpc_bench"
+
+
+@pytest.fixture(scope="module")
+def result():
+    runner = bench.c_bench_runner(C_BENCH, rounds=1) if C_BENCH.exists() else None
+    return bench.run_bench(n_random=150, rounds=1, c_bench=runner)
+
+
+def test_every_solver_is_accurate(result):
+    names = {r["solver"] for r in result["rows"]}
+    assert {"omnimpc-python", "daqp", "proxsuite", "quadprog", "osqp", "piqp"} <= names
+    for r in result["rows"]:
+        assert r["max_err"] <= 1e-6, r
+        assert r["median_us"] > 0 and r["p99_us"] >= r["median_us"]
+    assert result["active_bound_instances"] > 0 and result["zero_sign_instances"] > 0
+
+
+def test_c_rows_present(result):
+    assert C_BENCH.exists(), "build the C benchmark first (make test-c or make bench)"
+    rows = {r["solver"]: r for r in result["rows"] if r["from"] == "c"}
+    assert set(rows) == {"omnimpc-c", "omnimpc-c (ipm)"}
+    py = {r["solver"]: r for r in result["rows"] if r["from"] == "python"}
+    # the C program and the binding run the same code: same iteration totals
+    assert rows["omnimpc-c"]["iterations"] == py["omnimpc-python"]["iterations"]
+    assert rows["omnimpc-c (ipm)"]["iterations"] == py["omnimpc-python (ipm)"]["iterations"]
+
+
+def test_reference_is_the_qp_solution(result):
+    # the reference against a KKT check of the 9-variable QP on a few instances
+    from omnimpc.discretize import discretize
+    from omnimpc.model import continuous_model
+    from omnimpc.mpc import MPCComp
+    from omnimpc.params import TABLE_I
+
+    ctrl = MPCComp(discretize(continuous_model(TABLE_I)))
+    inst = bench.make_instances(20)
+    u_ref = bench.reference_solutions(ctrl, inst)
+    for k in range(0, len(inst), 37):
+        g, lb, ub, u_f = bench.qp_data(ctrl, inst.x[k], inst.xbar[k])
+        z = np.linalg.solve(ctrl.H, -g)
+        if np.all(z[:3] >= lb[:3]) and np.all(z[:3] <= ub[:3]):
+            np.testing.assert_allclose(u_ref[k], z[:3] + u_f, atol=1e-12)
+
+
+def test_bench_cli_json(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--random", "20", "--rounds", "1", "--no-c", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    assert {"omnimpc-python"} <= {r["solver"] for r in rows}
+    assert all(set(r) == {"solver", "median_us", "p99_us", "max_err"} for r in rows)
