@@ -78,7 +78,7 @@ def square_metrics(res, goals=TABLE_II, start=(0.0, 0.0, 0.0)) -> dict:
             post.append(float(np.abs(err[settled[0]:]).max()))
         transitions.append(entry)
         prev_heading = g.theta
-    ttg = [b - a for a, b in zip(bounds, bounds[1:], strict=False)]
+    ttg = [round(b - a, 9) for a, b in zip(bounds, bounds[1:], strict=False)]
     return {
         "time_to_goal_s": ttg,
         "completed": len(arrivals) == len(goals),

@@ -1,0 +1,146 @@
+/* test_mpc.c - the controller step (mpc.h) on problems with a known solution. */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "omnimpc/mpc.h"
+
+static int failures = 0;
+#define CHECK(c)                                                              \
+    do {                                                                      \
+        if (!(c)) {                                                           \
+            ++failures;                                                       \
+            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #c); \
+        }                                                                     \
+    } while (0)
+
+static double mem[4096];
+
+/* hp = hu = 1: g = -2 xbar, Hr = 2 I, so u_c = xbar clipped to the bounds
+ * -u_max - u_f <= u_c <= u_max - u_f, with u_f = F sgn(x), F = 0.5 I. */
+static omc_controller *make(int method, double u_max)
+{
+    static double F[9], Mss[9], Hr[9], Gr[3 * 12];
+    omc_config c;
+    omc_controller *ctrl;
+    omc_data d;
+    int i;
+    omc_default_config(&c);
+    c.hp = 1;
+    c.hu = 1;
+    c.u_max = u_max;
+    c.qp.method = method;
+    memset(F, 0, sizeof F);
+    memset(Mss, 0, sizeof Mss);
+    memset(Hr, 0, sizeof Hr);
+    memset(Gr, 0, sizeof Gr);
+    for (i = 0; i < 3; ++i) {
+        F[4 * i] = 0.5;
+        Hr[4 * i] = 2.0;
+        Gr[12 * i + 6 + i] = -2.0; /* p = [x; u_f; xbar; ubar] */
+    }
+    if (omc_assign(&c, mem, sizeof mem, &ctrl) != OMC_OK) return NULL;
+    d.F = F;
+    d.Mss = Mss;
+    d.Hr = Hr;
+    d.Gr = Gr;
+    d.Pz = NULL;
+    d.Pp = NULL;
+    if (omc_setup(ctrl, &d) != OMC_OK) return NULL;
+    return ctrl;
+}
+
+static double clip(double a, double lo, double hi) { return a < lo ? lo : (a > hi ? hi : a); }
+
+static void known_solution(int method)
+{
+    omc_controller *ctrl = make(method, 6.0);
+    omc_result r;
+    double x[3] = {0.2, 0.0, -1.0}, xbar[3] = {1.0, -9.0, 4.0};
+    double uf[3] = {0.5, 0.0, -0.5};
+    int i;
+    CHECK(ctrl != NULL);
+    if (!ctrl) return;
+    CHECK(omc_step(ctrl, x, xbar, NULL, &r) == OMC_STATUS_SOLVED);
+    for (i = 0; i < 3; ++i) {
+        double uc = clip(xbar[i], -6.0 - uf[i], 6.0 - uf[i]);
+        CHECK(fabs(r.u_f[i] - uf[i]) < 1e-15);
+        CHECK(fabs(r.u_c[i] - uc) < 1e-9);
+        CHECK(fabs(r.u[i] - (uc + uf[i])) < 1e-9);
+        CHECK(fabs(r.u[i]) <= 6.0);
+    }
+    CHECK(r.sgn[0] == 1.0 && r.sgn[1] == 0.0 && r.sgn[2] == -1.0);
+    CHECK(r.fallback == 0);
+}
+
+static void fallback_and_bad_input(void)
+{
+    omc_controller *ctrl = make(OMQ_METHOD_IPM, 6.0);
+    omc_result r;
+    double x[3] = {0.1, 0.1, 0.1}, xbar[3] = {1.0, 2.0, 3.0};
+    double nanx[3] = {0.1, NAN, 0.1}, huge[3] = {1e9, 0.0, 0.0}, infx[3] = {INFINITY, 0, 0};
+    int i;
+    CHECK(ctrl != NULL);
+    if (!ctrl) return;
+    /* no plan yet: zero volts */
+    CHECK(omc_step(ctrl, nanx, xbar, NULL, &r) == OMC_STATUS_INVALID_INPUT);
+    CHECK(r.fallback == 1 && r.u[0] == 0.0 && r.u[1] == 0.0 && r.u[2] == 0.0);
+    CHECK(omc_step(ctrl, x, xbar, NULL, &r) == OMC_STATUS_SOLVED);
+    /* hu = 1: the plan holds one move; after it, zero volts, always finite */
+    CHECK(omc_step(ctrl, x, huge, NULL, &r) == OMC_STATUS_INVALID_INPUT);
+    CHECK(r.fallback == 1);
+    for (i = 0; i < 3; ++i) CHECK(r.u[i] == 0.0);
+    CHECK(omc_step(ctrl, infx, xbar, NULL, &r) == OMC_STATUS_INVALID_INPUT);
+    for (i = 0; i < 3; ++i) CHECK(isfinite(r.u[i]) && fabs(r.u[i]) <= 6.0);
+    CHECK(omc_step(ctrl, NULL, xbar, NULL, &r) == OMC_STATUS_INVALID_INPUT);
+}
+
+static void setup_errors(void)
+{
+    omc_config c;
+    omc_controller *ctrl;
+    omc_default_config(&c);
+    CHECK(omc_assign(&c, mem, 16, &ctrl) == OMC_ERR_MEMORY);
+    CHECK(omc_assign(&c, NULL, sizeof mem, &ctrl) == OMC_ERR_MEMORY);
+    CHECK(omc_assign(&c, (char *)mem + 1, sizeof mem - 8, &ctrl) == OMC_ERR_MEMORY);
+    c.hu = 0;
+    CHECK(omc_assign(&c, mem, sizeof mem, &ctrl) == OMC_ERR_DIMENSION);
+    CHECK(omc_calculate_size(&c) == 0);
+    omc_default_config(&c);
+    c.hp = 2; /* hp < hu = 3 */
+    CHECK(omc_assign(&c, mem, sizeof mem, &ctrl) == OMC_ERR_DIMENSION);
+    omc_default_config(&c);
+    c.u_max = -1.0;
+    CHECK(omc_assign(&c, mem, sizeof mem, &ctrl) == OMC_ERR_DATA);
+    c.u_max = NAN;
+    CHECK(omc_assign(&c, mem, sizeof mem, &ctrl) == OMC_ERR_DATA);
+    CHECK(make(OMQ_METHOD_IPM, 0.0) == NULL);
+    CHECK(strcmp(omc_status_string(OMC_STATUS_MAX_ITER), "max_iter") == 0);
+    CHECK(strcmp(omc_error_string(OMC_ERR_SOLVER), "solver") == 0);
+}
+
+static void not_pd_rejected(void)
+{
+    double F[9] = {0}, Mss[9] = {0}, Hr[9] = {1, 0, 0, 0, -1, 0, 0, 0, 1}, Gr[36] = {0};
+    omc_config c;
+    omc_controller *ctrl;
+    omc_data d = {F, Mss, Hr, Gr, NULL, NULL};
+    omc_default_config(&c);
+    c.hp = 1;
+    c.hu = 1;
+    CHECK(omc_assign(&c, mem, sizeof mem, &ctrl) == OMC_OK);
+    CHECK(omc_setup(ctrl, &d) == OMC_ERR_SOLVER);
+    Hr[4] = NAN;
+    CHECK(omc_setup(ctrl, &d) == OMC_ERR_DATA);
+}
+
+int main(void)
+{
+    known_solution(OMQ_METHOD_IPM);
+    known_solution(OMQ_METHOD_ACTIVE_SET);
+    fallback_and_bad_input();
+    setup_errors();
+    not_pd_rejected();
+    if (failures) fprintf(stderr, "test_mpc: %d failure(s)\n", failures);
+    return failures ? 1 : 0;
+}
