@@ -30,12 +30,14 @@ def random_instance(rng):
 
 
 @pytest.mark.parametrize("bound", ["first", "horizon"])
-@pytest.mark.parametrize("solver", ["ipm", "active_set"])
-def test_agrees_with_quadprog_on_random_instances(dmodel, bound, solver):
-    ctrl = MPCComp(dmodel, MPCTuning(bound=bound, solver=solver))
+@pytest.mark.parametrize("solver,polish,tol", [("ipm", 2, 1e-10), ("ipm", 0, 1e-14),
+                                               ("active_set", 2, 1e-10)])
+def test_agrees_with_quadprog_on_random_instances(dmodel, bound, solver, polish, tol):
+    # the pure IPM (polish 0) converges like sqrt(mu) on degenerate steps: tol 1e-14
+    ctrl = MPCComp(dmodel, MPCTuning(bound=bound, solver=solver, polish=polish, tol=tol))
     rng = np.random.default_rng(2014)
     worst, n_active, n_zero_sign = 0.0, 0, 0
-    for _ in range(N_RANDOM // 2):  # 2 solvers x 5000 = 10 000 per bound option
+    for _ in range(N_RANDOM // 2):  # 5000 per solver and bound option: 30 000 in all
         x, xbar = random_instance(rng)
         u_ref, uf_ref, active = reference_u(dmodel, x, xbar, bound=bound)
         r = ctrl.step(x, xbar)
@@ -168,3 +170,18 @@ def test_tuning_validation(dmodel):
         MPCComp(dmodel, MPCTuning(Q=0.0, R=0.0))
     with pytest.raises(ValueError, match="xbar"):
         MPCComp(dmodel).step([0, 0, 0], np.zeros((2, 3)))
+
+
+def test_iteration_counts_repeat_exactly(dmodel):
+    """Iterations are the solvers' exact regression measure: identical run to run."""
+    from omnimpc import bench
+
+    inst = bench.make_instances(n_random=200)
+    totals = []
+    for _ in range(2):
+        for solver in ("ipm", "active_set"):
+            ctrl = MPCComp(dmodel, MPCTuning(solver=solver))
+            totals.append([ctrl.step(inst.x[k], inst.xbar[k]).iterations
+                           for k in range(len(inst))])
+    assert totals[0] == totals[2] and totals[1] == totals[3]
+    assert max(totals[0]) <= 25 and max(totals[1]) <= 4 * 3  # IPM / active-set limits

@@ -163,7 +163,7 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
 {
     static char *kwlist[] = {"hp", "hu", "bound_all", "compensate", "sign_mode", "ubar_mode",
                              "sign_threshold", "u_max", "method", "max_iter", "tol", "tau",
-                             "F", "Mss", "Hr", "Gr", "Pz", "Pp", NULL};
+                             "F", "Mss", "Hr", "Gr", "Pz", "Pp", "polish", NULL};
     omc_config c;
     PyObject *thr, *oF, *oM, *oH, *oG, *oPz, *oPp;
     omc_data data;
@@ -171,10 +171,10 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
     int err, nz, nb, nf, np, rc = -1;
     size_t size;
     omc_default_config(&c);
-    if (!PyArg_ParseTupleAndKeywords(args, kw, "iippiiOdiiddOOOOOO", kwlist, &c.hp, &c.hu,
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "iippiiOdiiddOOOOOO|i", kwlist, &c.hp, &c.hu,
                                      &c.bound_all, &c.compensate, &c.sign_mode, &c.ubar_mode,
                                      &thr, &c.u_max, &c.qp.method, &c.qp.max_iter, &c.qp.tol,
-                                     &c.qp.tau, &oF, &oM, &oH, &oG, &oPz, &oPp))
+                                     &c.qp.tau, &oF, &oM, &oH, &oG, &oPz, &oPp, &c.qp.polish))
         return -1;
     if (read_doubles(thr, c.sign_threshold, 3, "sign_threshold") < 0) return -1;
     size = omc_calculate_size(&c);
@@ -366,11 +366,12 @@ static PyTypeObject ControllerType = {
 
 /* ---- QP solver, for tests and benchmarks ---------------------------- */
 
-/* solve_qp(H, g, lb, ub, method=0, max_iter=50, tol=1e-10, tau=0.995)
+/* solve_qp(H, g, lb, ub, method=0, max_iter=50, tol=1e-10, tau=0.995, polish=2)
  *   -> (z, y, status, iterations, prim_res, dual_res, gap) */
 static PyObject *core_solve_qp(PyObject *self, PyObject *args, PyObject *kw)
 {
-    static char *kwlist[] = {"H", "g", "lb", "ub", "method", "max_iter", "tol", "tau", NULL};
+    static char *kwlist[] = {"H", "g", "lb", "ub", "method", "max_iter", "tol", "tau", "polish",
+                             NULL};
     PyObject *oH, *og, *ol, *ou, *res = NULL, *z = NULL, *y = NULL;
     omq_settings s;
     omq_info info;
@@ -381,8 +382,8 @@ static PyObject *core_solve_qp(PyObject *self, PyObject *args, PyObject *kw)
     omq_solver *qp;
     (void)self;
     omq_default_settings(&s);
-    if (!PyArg_ParseTupleAndKeywords(args, kw, "OOOO|iidd", kwlist, &oH, &og, &ol, &ou,
-                                     &s.method, &s.max_iter, &s.tol, &s.tau))
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "OOOO|iiddi", kwlist, &oH, &og, &ol, &ou,
+                                     &s.method, &s.max_iter, &s.tol, &s.tau, &s.polish))
         return NULL;
     n = PySequence_Size(og);
     if (n < 1 || n > OMQ_NMAX) {
@@ -443,7 +444,7 @@ static PyMethodDef core_methods[] = {
     {"version", core_version, METH_NOARGS, "Version string of the C core."},
     {"status_string", core_status_string, METH_O, "Name of an omc_status value."},
     {"solve_qp", (PyCFunction)(void (*)(void))core_solve_qp, METH_VARARGS | METH_KEYWORDS,
-     "solve_qp(H, g, lb, ub, method=0, max_iter=50, tol=1e-10, tau=0.995) -> "
+     "solve_qp(H, g, lb, ub, method=0, max_iter=50, tol=1e-10, tau=0.995, polish=2) -> "
      "(z, y, status, iterations, prim_res, dual_res, gap): the box QP solver of boxqp.h."},
     {NULL, NULL, 0, NULL},
 };

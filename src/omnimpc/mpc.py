@@ -102,6 +102,13 @@ class MPCTuning:
         predictor-corrector, tau = 0.995) or the exact active-set method.
     max_iter, tol, tau : int, float, float
         Solver iteration limit, KKT tolerance, fraction to the boundary (eq. 29).
+    polish : {0, 1, 2}
+        Interior point only: 0 is the paper's method alone (eqs. 24-29);
+        1 adds a crossover to the active set after convergence (exact
+        solution); 2 (default) also tries the active set the iterates point at
+        once mu is small, which ends most solves in 2-3 Newton steps.  Without
+        polish an IPM converges like sqrt(mu) on degenerate steps (a bound
+        active with a zero multiplier): use tol <= 1e-14 for 1e-6 V.
     """
 
     Q: object = 100.0
@@ -117,6 +124,7 @@ class MPCTuning:
     max_iter: int = 50
     tol: float = 1e-10
     tau: float = 0.995
+    polish: int = 2
     Qm: np.ndarray = field(init=False, repr=False, compare=False)
     Rm: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -144,6 +152,8 @@ class MPCTuning:
             raise ParameterError("tol", self.tol, "must be in (0, 1)")
         if not (0.0 < self.tau < 1.0):
             raise ParameterError("tau", self.tau, "must be in (0, 1)")
+        if self.polish not in (0, 1, 2):
+            raise ParameterError("polish", self.polish, "must be 0, 1 or 2")
 
 
 def prediction_matrices(model: DiscreteModel, H_p: int, H_u: int):
@@ -263,6 +273,7 @@ class MPCComp:
             Gr=c(self.Gr),
             Pz=c(Pz),
             Pp=c(Pp),
+            polish=t.polish,
         )
         # the per-step call goes straight to C
         self.step = self._ctrl.step

@@ -62,6 +62,9 @@ typedef struct {
     double tol;          /* KKT tolerance (inf-norm, scaled), default 1e-10 */
     double tau;          /* fraction to the boundary, eq. (29); default 0.995 */
     int warm_start;      /* active set: start from the previous active set; default 1 */
+    int polish;          /* IPM: 0 none (eqs. 24-29 only), 1 crossover to the active set
+                          * after convergence, 2 also try the guessed active set early
+                          * (default 2; makes the result exact and cuts iterations) */
 } omq_settings;
 
 typedef struct {
@@ -75,7 +78,9 @@ typedef struct {
 
 typedef struct omq_solver omq_solver;
 
-/* Defaults as documented above. */
+/* Defaults as documented above.  NULL settings given to omq_setup mean these;
+ * a failed omq_setup keeps the previous setup.  tol drives the IPM only (the
+ * active-set method stops at exact KKT, multipliers >= -1e-12 relative). */
 void omq_default_settings(omq_settings *settings);
 
 /* Bytes needed for a problem of n variables (0 if n out of range). */

@@ -1,0 +1,1023 @@
+/*
+ * boxqp.c - dense, small, box-constrained convex QP (see omnimpc/boxqp.h).
+ *
+ *     minimise 1/2 z'Hz + g'z   s.t.   lb <= z <= ub
+ *
+ *  - OMQ_METHOD_IPM: the paper's primal-dual interior point method,
+ *    eqs. (24)-(29): finite bounds as inequality rows with slacks, log
+ *    barrier, Newton steps on (z, s, y) reduced to (H + D) dz = r, fraction
+ *    to the boundary with separate primal / dual lengths, Mehrotra
+ *    predictor-corrector for mu.  Polish (not in the paper): once mu is
+ *    small the equality-constrained QP on the active set the IPM points at
+ *    is solved exactly and returned if it satisfies the KKT conditions to
+ *    tol; after IPM convergence the polish is a crossover into the
+ *    active-set iterations below.  Both make the result exact.
+ *  - OMQ_METHOD_ACTIVE_SET: primal active-set method (exact).
+ *
+ * Linear algebra: LDL' (no square roots) with reciprocal pivots stored, so
+ * the solves are division-free.  No allocation, no I/O.
+ */
+#include "omnimpc/boxqp.h"
+
+#include <float.h>
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+/* Working-set states (active set method and polish). */
+enum { W_FREE = 0, W_LOWER = 1, W_UPPER = 2, W_FIXED = 3 };
+
+#define OMQ_ALIGN 8u
+/* Active set: a multiplier counts as negative below -AS_DTOL * scale. */
+#define AS_DTOL 1e-12
+/* IPM start point: fraction of the box width (or of 1 + distance) by which
+ * -H^-1 g is pulled inside; start multipliers y = max(+-grad, 0) +
+ * IPM_Y0 (1 + |grad|).  Tuned on the random problems of the tests. */
+#define IPM_THETA 0.1
+#define IPM_Y0 0.1
+/* IPM: try the polish as soon as mu <= OMQ_IPM_POLISH_MU * (1 + max(|g|,|Hz|))
+ * (once per guessed active set); 0 = only after convergence. */
+#ifndef OMQ_IPM_POLISH_MU
+#define OMQ_IPM_POLISH_MU 1e-2
+#endif
+
+struct omq_solver {
+    int n;
+    int ready;      /* omq_setup succeeded at least once */
+    int ws_valid;   /* ws holds the working set of the last active-set solve */
+    omq_settings set;
+    /* depend on H only */
+    double *H;      /* n x n, symmetrised */
+    double *L;      /* LDL' of H: strict lower = L, diagonal = 1/d (gives H^-1) */
+    double *Hinv;   /* n x n */
+    /* work, n x n */
+    double *M;
+    /* work, n */
+    double *zu, *gr, *zc, *yv, *t1, *t2, *q, *dz, *D;
+    /* IPM, n each: slacks, multipliers, inverse slacks, residuals, steps
+     * (l = lower row, u = upper row, a = affine) */
+    double *sl, *su, *yl, *yu, *il, *iu, *rpl, *rpu, *rd;
+    double *dsl, *dsu, *dyl, *dyu, *dsla, *dsua, *dyla, *dyua;
+    int *kd;        /* n: IPM kind of each variable (K_LOW | K_UP, or K_FIXED) */
+    int *vi;        /* n: IPM non-fixed variables */
+    int *ws2;       /* n: last rejected polish set */
+    int *fidx;      /* n: free variables of an equality subproblem */
+    int *ws;        /* n: active-set working set (persists for warm start) */
+    int *wk;        /* n: polish working set */
+};
+
+/* ------------------------------------------------------------------------ */
+/* layout                                                                    */
+
+static size_t align_up(size_t x) { return (x + (OMQ_ALIGN - 1u)) & ~(size_t)(OMQ_ALIGN - 1u); }
+
+static size_t layout(int n, char *base, omq_solver *S)
+{
+    const size_t nn = (size_t)n * (size_t)n, nv = (size_t)n;
+    size_t off = align_up(sizeof(struct omq_solver));
+#define TAKE_D(ptr, cnt)                                                        \
+    do {                                                                        \
+        if (S) S->ptr = (double *)(void *)(base + off);                          \
+        off += (cnt) * sizeof(double);                                          \
+    } while (0)
+#define TAKE_I(ptr, cnt)                                                        \
+    do {                                                                        \
+        if (S) S->ptr = (int *)(void *)(base + off);                             \
+        off += align_up((cnt) * sizeof(int));                                   \
+    } while (0)
+    TAKE_D(H, nn);
+    TAKE_D(L, nn);
+    TAKE_D(Hinv, nn);
+    TAKE_D(M, nn);
+    TAKE_D(zu, nv);
+    TAKE_D(gr, nv);
+    TAKE_D(zc, nv);
+    TAKE_D(yv, nv);
+    TAKE_D(t1, nv);
+    TAKE_D(t2, nv);
+    TAKE_D(q, nv);
+    TAKE_D(dz, nv);
+    TAKE_D(D, nv);
+    TAKE_D(sl, nv);
+    TAKE_D(su, nv);
+    TAKE_D(yl, nv);
+    TAKE_D(yu, nv);
+    TAKE_D(il, nv);
+    TAKE_D(iu, nv);
+    TAKE_D(rpl, nv);
+    TAKE_D(rpu, nv);
+    TAKE_D(rd, nv);
+    TAKE_D(dsl, nv);
+    TAKE_D(dsu, nv);
+    TAKE_D(dyl, nv);
+    TAKE_D(dyu, nv);
+    TAKE_D(dsla, nv);
+    TAKE_D(dsua, nv);
+    TAKE_D(dyla, nv);
+    TAKE_D(dyua, nv);
+    TAKE_I(kd, nv);
+    TAKE_I(vi, nv);
+    TAKE_I(fidx, nv);
+    TAKE_I(ws, nv);
+    TAKE_I(wk, nv);
+    TAKE_I(ws2, nv);
+#undef TAKE_D
+#undef TAKE_I
+    return off;
+}
+
+void omq_default_settings(omq_settings *settings)
+{
+    if (settings == NULL) return;
+    settings->method = OMQ_METHOD_IPM;
+    settings->max_iter = 50;
+    settings->tol = 1e-10;
+    settings->tau = 0.995;
+    settings->warm_start = 1;
+    settings->polish = 2;
+}
+
+size_t omq_calculate_size(int n)
+{
+    if (n < 1 || n > OMQ_NMAX) return 0;
+    return layout(n, NULL, NULL);
+}
+
+int omq_assign(int n, void *memory, size_t size, omq_solver **solver)
+{
+    omq_solver *S;
+    if (n < 1 || n > OMQ_NMAX) return OMQ_ERR_DIMENSION;
+    if (solver == NULL) return OMQ_ERR_NULL;
+    *solver = NULL;
+    if (memory == NULL || size < layout(n, NULL, NULL) || ((size_t)memory & (OMQ_ALIGN - 1u)) != 0)
+        return OMQ_ERR_MEMORY;
+    S = (omq_solver *)memory;
+    memset(S, 0, sizeof(*S));
+    S->n = n;
+    omq_default_settings(&S->set);
+    (void)layout(n, (char *)memory, S);
+    *solver = S;
+    return OMQ_OK;
+}
+
+/* ------------------------------------------------------------------------ */
+/* dense kernels                                                             */
+
+/* In-place LDL' of the lower triangle of the k x k row-major A (ld = k),
+ * right-looking so that the inner loops are contiguous axpys.  On exit the
+ * strict lower triangle holds L, the diagonal 1/d.  Fails (-1) unless every
+ * pivot d is finite and > dmin.  c: work, k. */
+static int ldl_factor(double *A, int k, double dmin, double *c)
+{
+    int i, j, p;
+    for (j = 0; j < k; ++j) {
+        const double d = A[j * k + j];
+        double di;
+        if (!(d > dmin) || d > DBL_MAX) return -1;
+        di = 1.0 / d;
+        A[j * k + j] = di;
+        for (i = j + 1; i < k; ++i) c[i] = A[i * k + j]; /* column j, unscaled */
+        for (i = j + 1; i < k; ++i) {
+            double *Ai = A + i * k;
+            const double l = c[i] * di;
+            Ai[j] = l;
+            for (p = j + 1; p <= i; ++p) Ai[p] -= l * c[p];
+        }
+    }
+    return 0;
+}
+
+/* Solve (L D L') x = b in place with the output of ldl_factor. */
+static void ldl_solve(const double *A, int k, double *x)
+{
+    int i, p;
+    for (i = 1; i < k; ++i) {
+        const double *Ai = A + i * k;
+        double v = x[i];
+        for (p = 0; p < i; ++p) v -= Ai[p] * x[p];
+        x[i] = v;
+    }
+    for (i = 0; i < k; ++i) x[i] *= A[i * k + i];
+    for (i = k - 1; i > 0; --i) {
+        const double *Ai = A + i * k;
+        const double v = x[i];
+        for (p = 0; p < i; ++p) x[p] -= Ai[p] * v;
+    }
+}
+
+/* gr = H z + g; returns max_i |(H z)_i|. */
+static double grad(const omq_solver *S, const double *g, const double *z, double *gr)
+{
+    const int n = S->n;
+    double hz = 0.0;
+    int i, j;
+    for (i = 0; i < n; ++i) {
+        const double *Hi = S->H + i * n;
+        double v = 0.0;
+        for (j = 0; j < n; ++j) v += Hi[j] * z[j];
+        gr[i] = v + g[i];
+        v = fabs(v);
+        if (v > hz) hz = v;
+    }
+    return hz;
+}
+
+static double dmax(double a, double b) { return a > b ? a : b; }
+
+/* lb == ub up to a few ulps: treated as a fixed variable z = lb. */
+static int is_fixed(double l, double u)
+{
+    const double a = dmax(fabs(l), fabs(u));
+    return a <= DBL_MAX && u - l <= 64.0 * DBL_EPSILON * a;
+}
+
+/* ------------------------------------------------------------------------ */
+/* setup                                                                     */
+
+int omq_setup(omq_solver *S, const double *H, const omq_settings *settings)
+{
+    omq_settings st;
+    int n, i, j;
+    double hmax = 0.0, chk = 0.0;
+    if (S == NULL || H == NULL) return OMQ_ERR_NULL;
+    if (settings != NULL)
+        st = *settings;
+    else
+        omq_default_settings(&st);
+    if ((st.method != OMQ_METHOD_IPM && st.method != OMQ_METHOD_ACTIVE_SET) || st.max_iter < 1 ||
+        !(st.tol > 0.0 && st.tol < 1.0) || !(st.tau > 0.0 && st.tau < 1.0) ||
+        st.polish < 0 || st.polish > 2)
+        return OMQ_ERR_SETTINGS;
+    n = S->n;
+    for (i = 0; i < n * n; ++i) {
+        const double a = fabs(H[i]);
+        chk += H[i] * 0.0; /* NaN if any entry is not finite */
+        if (a > hmax) hmax = a;
+    }
+    if (chk != 0.0 || !(hmax > 0.0)) return OMQ_ERR_NOT_PD;
+    for (i = 0; i < n; ++i)
+        for (j = 0; j < i; ++j)
+            if (fabs(H[i * n + j] - H[j * n + i]) > 1e-12 * hmax) return OMQ_ERR_NOT_PD;
+    /* factor a symmetrised copy in the work matrix first: on failure the
+     * previous setup stays valid */
+    for (i = 0; i < n; ++i)
+        for (j = 0; j <= i; ++j) S->M[i * n + j] = 0.5 * (H[i * n + j] + H[j * n + i]);
+    if (ldl_factor(S->M, n, (double)n * DBL_EPSILON * hmax, S->t1)) return OMQ_ERR_NOT_PD;
+
+    S->set = st;
+    S->ws_valid = 0;
+    for (i = 0; i < n; ++i)
+        for (j = 0; j <= i; ++j) {
+            const double v = S->M[i * n + j];
+            S->H[i * n + j] = S->H[j * n + i] = 0.5 * (H[i * n + j] + H[j * n + i]);
+            S->L[i * n + j] = v;
+            if (j < i) S->L[j * n + i] = 0.0;
+        }
+    for (j = 0; j < n; ++j) { /* H^-1, column j */
+        double *x = S->t1;
+        for (i = 0; i < n; ++i) x[i] = (i == j) ? 1.0 : 0.0;
+        ldl_solve(S->L, n, x);
+        for (i = 0; i < n; ++i) S->Hinv[i * n + j] = x[i];
+    }
+    for (i = 0; i < n; ++i)
+        for (j = 0; j < i; ++j) {
+            const double v = 0.5 * (S->Hinv[i * n + j] + S->Hinv[j * n + i]);
+            S->Hinv[i * n + j] = S->Hinv[j * n + i] = v;
+        }
+    S->ready = 1;
+    return OMQ_OK;
+}
+
+/* ------------------------------------------------------------------------ */
+/* shared pieces of a solve                                                  */
+
+/* Equality-constrained subproblem: z_i = zc_i for w[i] != W_FREE; the free
+ * part solves H_FF z_F = -(g_F + H_FW z_W) (LDL' of H_FF, backward stable,
+ * so the stationarity residual is at rounding level whatever cond(H)).
+ * Uses S->zu when nothing is fixed.  Returns -1 if H_FF is numerically not
+ * PD. */
+static int eqp(omq_solver *S, const int *w, const double *g, double *zc)
+{
+    const int n = S->n;
+    int *f = S->fidx;
+    double *M = S->M, *t = S->t1, *x = S->t2;
+    int i, j, a, b, nf = 0;
+    for (i = 0; i < n; ++i) {
+        if (w[i] == W_FREE) {
+            f[nf++] = i;
+            t[i] = 0.0;
+        } else {
+            t[i] = zc[i];
+        }
+    }
+    if (nf == n) {
+        memcpy(zc, S->zu, (size_t)n * sizeof(double));
+        return 0;
+    }
+    if (nf == 0) return 0;
+    for (a = 0; a < nf; ++a) {
+        const double *Hi = S->H + f[a] * n;
+        double v = g[f[a]];
+        for (j = 0; j < n; ++j) v += Hi[j] * t[j];
+        x[a] = -v;
+        for (b = 0; b <= a; ++b) M[a * nf + b] = Hi[f[b]];
+    }
+    if (ldl_factor(M, nf, 0.0, t)) return -1;
+    ldl_solve(M, nf, x);
+    for (a = 0; a < nf; ++a) zc[f[a]] = x[a];
+    return 0;
+}
+
+/* Safe finite point: 0 projected onto the finite (non-NaN) bounds. */
+static double safe_value(const double *lb, const double *ub, int i)
+{
+    double v = 0.0;
+    if (lb != NULL && lb[i] > v && lb[i] < INFINITY) v = lb[i];
+    if (ub != NULL && ub[i] < v && ub[i] > -INFINITY) v = ub[i];
+    return v;
+}
+
+/* Common end of a solve: make z finite and feasible, write y (= S->yv) and
+ * info.  gr_ok: S->gr already holds H z + g for this z. */
+static int finish(omq_solver *S, const double *g, const double *lb, const double *ub, double *z,
+                  double *y, omq_info *info, int status, int iters, int gr_ok)
+{
+    const int n = S->n;
+    const double *yv = S->yv;
+    int i;
+    for (i = 0; i < n; ++i) {
+        double v = z[i];
+        if (!(v - v == 0.0)) { /* NaN or inf */
+            v = safe_value(lb, ub, i);
+            status = OMQ_NUMERICAL;
+            gr_ok = 0;
+        }
+        if (v < lb[i]) {
+            v = lb[i];
+            gr_ok = 0;
+        } else if (v > ub[i]) {
+            v = ub[i];
+            gr_ok = 0;
+        }
+        z[i] = v;
+    }
+    if (y != NULL) {
+        for (i = 0; i < n; ++i) y[i] = (yv[i] - yv[i] == 0.0) ? yv[i] : 0.0;
+    }
+    if (info != NULL) {
+        double dres = 0.0, gap = 0.0, obj = 0.0;
+        if (!gr_ok) (void)grad(S, g, z, S->gr);
+        for (i = 0; i < n; ++i) {
+            const double gi = S->gr[i], yi = yv[i];
+            const double r = fabs(gi - yi);
+            double c = 0.0;
+            if (r > dres) dres = r;
+            if (yi > 0.0 && lb[i] > -INFINITY) c = yi * (z[i] - lb[i]);
+            if (yi < 0.0 && ub[i] < INFINITY) c = -yi * (ub[i] - z[i]);
+            if (c > gap) gap = c;
+            obj += z[i] * (gi + g[i]);
+        }
+        info->status = status;
+        info->iterations = iters;
+        info->prim_res = 0.0; /* z was made feasible above */
+        info->dual_res = dres;
+        info->gap = gap;
+        info->obj = 0.5 * obj;
+    }
+    return status;
+}
+
+static int fail_input(const omq_solver *S, const double *lb, const double *ub, double *z,
+                      double *y, omq_info *info, int status)
+{
+    int i;
+    if (S != NULL && z != NULL) {
+        for (i = 0; i < S->n; ++i) {
+            z[i] = safe_value(lb, ub, i);
+            if (y != NULL) y[i] = 0.0;
+        }
+    }
+    if (info != NULL) {
+        double pres = INFINITY;
+        if (status == OMQ_INFEASIBLE && S != NULL && z != NULL) {
+            pres = 0.0;
+            for (i = 0; i < S->n; ++i) {
+                pres = dmax(pres, lb[i] - z[i]);
+                pres = dmax(pres, z[i] - ub[i]);
+            }
+        }
+        info->status = status;
+        info->iterations = 0;
+        info->prim_res = pres;
+        info->dual_res = INFINITY;
+        info->gap = INFINITY;
+        info->obj = INFINITY;
+    }
+    return status;
+}
+
+/* ------------------------------------------------------------------------ */
+/* active set                                                                */
+
+/* Primal active-set iterations from a feasible z with z_i at its bound for
+ * every i in the working set w (hold: work, n).  *iters = working-set
+ * changes.  Leaves S->gr = H z + g and S->yv = the multipliers. */
+static int as_run(omq_solver *S, const double *g, const double *lb, const double *ub, double *z,
+                  int *w, int *hold, double gn, int *iters)
+{
+    const int n = S->n;
+    double *zc = S->zc, *gr = S->gr;
+    const int limit = S->set.max_iter > 4 * n ? S->set.max_iter : 4 * n;
+    int i, it = 0, status = OMQ_SOLVED, last = -1;
+
+    for (i = 0; i < n; ++i) hold[i] = 0;
+    for (;;) {
+        double alpha = 1.0;
+        int blk = -1, side = W_FREE;
+        for (i = 0; i < n; ++i) zc[i] = z[i];
+        if (eqp(S, w, g, zc)) {
+            status = OMQ_NUMERICAL;
+            break;
+        }
+        /* longest feasible step towards zc */
+        for (i = 0; i < n; ++i) {
+            double c, a;
+            if (w[i] != W_FREE) continue;
+            c = zc[i];
+            if (c < lb[i]) {
+                a = (lb[i] - z[i]) / (c - z[i]);
+                if (a < alpha) {
+                    alpha = a;
+                    blk = i;
+                    side = W_LOWER;
+                }
+            } else if (c > ub[i]) {
+                a = (ub[i] - z[i]) / (c - z[i]);
+                if (a < alpha) {
+                    alpha = a;
+                    blk = i;
+                    side = W_UPPER;
+                }
+            }
+        }
+        if (blk >= 0) { /* blocked: step, add the bound */
+            if (alpha < 0.0) alpha = 0.0;
+            for (i = 0; i < n; ++i) {
+                if (w[i] != W_FREE) continue;
+                {
+                    double v = z[i] + alpha * (zc[i] - z[i]);
+                    if (v < lb[i]) v = lb[i];
+                    if (v > ub[i]) v = ub[i];
+                    z[i] = v;
+                }
+            }
+            z[blk] = (side == W_LOWER) ? lb[blk] : ub[blk];
+            w[blk] = side;
+            /* dropped and at once re-added without a step: its multiplier is
+             * rounding noise (degenerate bound); never drop it again */
+            if (blk == last && alpha <= 0.0) hold[blk] = 1;
+            last = -1;
+        } else { /* full step: check the multipliers of the working set */
+            double lmin = 0.0, hz = 0.0;
+            int drop = -1, j;
+            for (i = 0; i < n; ++i)
+                if (w[i] == W_FREE) z[i] = zc[i];
+            for (i = 0; i < n; ++i) {
+                const double *Hi;
+                double v = 0.0, lam;
+                if ((w[i] != W_LOWER && w[i] != W_UPPER) || hold[i]) continue;
+                Hi = S->H + i * n;
+                for (j = 0; j < n; ++j) v += Hi[j] * z[j];
+                hz = dmax(hz, fabs(v));
+                lam = (w[i] == W_LOWER) ? v + g[i] : -(v + g[i]);
+                if (lam < lmin) {
+                    lmin = lam;
+                    drop = i;
+                }
+            }
+            if (drop < 0 || lmin >= -AS_DTOL * (1.0 + dmax(gn, hz))) break; /* KKT hold */
+            w[drop] = W_FREE;
+            last = drop;
+        }
+        if (++it >= limit) {
+            status = OMQ_MAX_ITER;
+            break;
+        }
+    }
+    (void)grad(S, g, z, gr);
+    for (i = 0; i < n; ++i) S->yv[i] = (w[i] == W_FREE) ? 0.0 : gr[i];
+    *iters = it;
+    return status;
+}
+
+static int as_solve(omq_solver *S, const double *g, const double *lb, const double *ub, double *z,
+                    double *y, omq_info *info, double gn)
+{
+    const int n = S->n;
+    int *w = S->ws;
+    const double *zu = S->zu;
+    int i, it = 0, status;
+
+    /* start: previous working set (adjusted to the new bounds) or the bounds
+     * the unconstrained minimiser violates; z = that, projected: feasible */
+    if (S->set.warm_start && S->ws_valid) {
+        for (i = 0; i < n; ++i) {
+            int wi = w[i];
+            if (is_fixed(lb[i], ub[i]))
+                wi = W_FIXED;
+            else if (wi == W_FIXED || (wi == W_LOWER && lb[i] == -INFINITY) ||
+                     (wi == W_UPPER && ub[i] == INFINITY))
+                wi = W_FREE;
+            w[i] = wi;
+        }
+    } else {
+        for (i = 0; i < n; ++i)
+            w[i] = is_fixed(lb[i], ub[i]) ? W_FIXED
+                   : zu[i] < lb[i]        ? W_LOWER
+                   : zu[i] > ub[i]        ? W_UPPER
+                                          : W_FREE;
+    }
+    S->ws_valid = 1;
+    for (i = 0; i < n; ++i) {
+        const int wi = w[i];
+        double v = zu[i];
+        if (wi == W_LOWER || wi == W_FIXED)
+            v = lb[i];
+        else if (wi == W_UPPER)
+            v = ub[i];
+        else if (v < lb[i])
+            v = lb[i];
+        else if (v > ub[i])
+            v = ub[i];
+        z[i] = v;
+    }
+    status = as_run(S, g, lb, ub, z, w, S->wk, gn, &it);
+    return finish(S, g, lb, ub, z, y, info, status, it, 1);
+}
+
+/* ------------------------------------------------------------------------ */
+/* interior point, eqs. (24)-(29)                                            */
+/*
+ * Inequality rows of eq. (24), A_I z + s = b_I, one pair per variable with
+ * finite bounds:  upper  z_i + su_i = ub_i,  lower  -z_i + sl_i = -lb_i,
+ * multipliers yu, yl >= 0.  KKT (26):  H z + g - yl + yu = 0,
+ * rp = 0,  sl yl = su yu = mu.  Each variable's rows are handled together
+ * (kind bit 1 = finite lower, bit 2 = finite upper); fixed variables are
+ * eliminated.
+ */
+enum { K_LOW = 1, K_UP = 2, K_FIXED = 4 };
+
+/* Active set the IPM points at: s < y (the smaller slack if both bounds
+ * qualify).  Only a guess - a wrong one costs time, not accuracy: the early
+ * polish checks the KKT conditions, the final one is a crossover.  (Tried:
+ * the scale-free s/s0 < y/y0 needs more iterations on the tests.) */
+static void ipm_guess(const omq_solver *S, int *w)
+{
+    const int n = S->n;
+    int i;
+    for (i = 0; i < n; ++i) {
+        const int kd = S->kd[i];
+        int wi = (kd & K_FIXED) ? W_FIXED : W_FREE;
+        if ((kd & K_LOW) && S->sl[i] < S->yl[i]) wi = W_LOWER;
+        if ((kd & K_UP) && S->su[i] < S->yu[i] && (wi == W_FREE || S->su[i] < S->sl[i]))
+            wi = W_UPPER;
+        w[i] = wi;
+    }
+}
+
+/* Polish: solve the equality-constrained QP on the working set w exactly and
+ * keep it only if the KKT conditions hold to tol.  On success z, S->gr and
+ * S->yv are replaced and 1 is returned. */
+static int ipm_polish(omq_solver *S, const int *w, const double *g, const double *lb,
+                      const double *ub, double *z, double gn, double tol)
+{
+    const int n = S->n;
+    double *zc = S->zc, *gr = S->t2;
+    int i;
+    double hz, dtol;
+    for (i = 0; i < n; ++i) zc[i] = (w[i] == W_UPPER) ? ub[i] : (w[i] == W_FREE) ? z[i] : lb[i];
+    if (eqp(S, w, g, zc)) return 0;
+    for (i = 0; i < n; ++i) {
+        if (w[i] != W_FREE) continue;
+        if (zc[i] < lb[i]) {
+            if (lb[i] - zc[i] > tol * (1.0 + fabs(lb[i]))) return 0;
+            zc[i] = lb[i];
+        } else if (zc[i] > ub[i]) {
+            if (zc[i] - ub[i] > tol * (1.0 + fabs(ub[i]))) return 0;
+            zc[i] = ub[i];
+        }
+    }
+    hz = grad(S, g, zc, gr);
+    dtol = tol * (1.0 + dmax(gn, hz));
+    for (i = 0; i < n; ++i) {
+        const double v = gr[i];
+        if ((w[i] == W_FREE && fabs(v) > dtol) || (w[i] == W_LOWER && v < -dtol) ||
+            (w[i] == W_UPPER && v > dtol) || !(v - v == 0.0))
+            return 0;
+    }
+    for (i = 0; i < n; ++i) {
+        z[i] = zc[i];
+        S->yv[i] = (w[i] == W_FREE) ? 0.0 : gr[i];
+        S->gr[i] = gr[i];
+    }
+    return 1;
+}
+
+/* w1 == w2 ? */
+static int same_set(const int *w1, const int *w2, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i)
+        if (w1[i] != w2[i]) return 0;
+    return 1;
+}
+
+static int ipm_solve(omq_solver *S, const double *g, const double *lb, const double *ub, double *z,
+                     double *y, omq_info *info, double gn)
+{
+    const int n = S->n;
+    const double tau = S->set.tau, tol = S->set.tol;
+    const int maxit = S->set.max_iter;
+    int *vi = S->vi, *kd = S->kd, *w = S->wk, *wp = S->ws2;
+    double *sl = S->sl, *su = S->su, *yl = S->yl, *yu = S->yu, *il = S->il, *iu = S->iu;
+    double *rpl = S->rpl, *rpu = S->rpu, *dsl = S->dsl, *dsu = S->dsu, *dyl = S->dyl, *dyu = S->dyu;
+    double *dsla = S->dsla, *dsua = S->dsua, *dyla = S->dyla, *dyua = S->dyua;
+    double *gr = S->gr, *q = S->q, *dz = S->dz, *D = S->D, *rd = S->rd, *x = S->t1, *M = S->M;
+    int i, a, b, m = 0, nv = 0, it = 0, status = OMQ_SOLVED, polished = 0, tried = 0;
+    double cmax = 0.0, minv;
+
+    /* start point: -H^-1 g pulled into the interior of the box */
+    for (i = 0; i < n; ++i) {
+        const double l = lb[i], u = ub[i];
+        double v = S->zu[i];
+        int k = 0;
+        if (is_fixed(l, u)) {
+            z[i] = l;
+            kd[i] = K_FIXED;
+            continue;
+        }
+        if (l > -INFINITY) k |= K_LOW;
+        if (u < INFINITY) k |= K_UP;
+        if (k == (K_LOW | K_UP)) {
+            const double lo = l + IPM_THETA * (u - l), hi = u - IPM_THETA * (u - l);
+            v = v < lo ? lo : v > hi ? hi : v;
+        } else if (k == K_LOW) {
+            const double lo = l + IPM_THETA * (1.0 + fabs(v - l));
+            if (v < lo) v = lo;
+        } else if (k == K_UP) {
+            const double hi = u - IPM_THETA * (1.0 + fabs(u - v));
+            if (v > hi) v = hi;
+        }
+        z[i] = v;
+        if (k & K_LOW) {
+            sl[i] = v - l;
+            cmax = dmax(cmax, fabs(l));
+            ++m;
+        }
+        if (k & K_UP) {
+            su[i] = u - v;
+            cmax = dmax(cmax, fabs(u));
+            ++m;
+        }
+        kd[i] = k;
+        dz[i] = 0.0;
+        vi[nv++] = i;
+    }
+
+    if (m == 0) { /* no finite bounds (besides fixed variables): one solve */
+        for (i = 0; i < n; ++i) w[i] = (kd[i] & K_FIXED) ? W_FIXED : W_FREE;
+        if (nv < n && eqp(S, w, g, z)) status = OMQ_NUMERICAL;
+        if (nv == n) memcpy(z, S->zu, (size_t)n * sizeof(double));
+        (void)grad(S, g, z, gr);
+        for (i = 0; i < n; ++i) S->yv[i] = (w[i] == W_FIXED) ? gr[i] : 0.0;
+        return finish(S, g, lb, ub, z, y, info, status, 0, 1);
+    }
+    minv = 1.0 / (double)m;
+
+    /* start multipliers: roughly dual feasible, bounded away from 0 */
+    (void)grad(S, g, z, gr);
+    for (a = 0; a < nv; ++a) {
+        const double v = gr[vi[a]], e = IPM_Y0 * (1.0 + fabs(v));
+        yl[vi[a]] = (v > 0.0 ? v : 0.0) + e;
+        yu[vi[a]] = (v < 0.0 ? -v : 0.0) + e;
+    }
+
+    for (;;) {
+        double rdn = 0.0, rpn = 0.0, mu = 0.0, hz = 0.0, sd, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+        double mua, sigma, sm, smax, ymax, ap, ad, chk = 0.0;
+        /* KKT residuals (26), D = Y S^-1, predictor right-hand side and
+         * M = H + D (lower triangle) of the reduced Newton system (27) */
+        for (a = 0; a < nv; ++a) {
+            const int ii = vi[a], k = kd[ii];
+            const double *Hi = S->H + ii * n;
+            double *Ma = M + a * nv;
+            double v = 0.0, r, di = 0.0, qi = 0.0;
+            int j;
+            for (j = 0; j < n; ++j) v += Hi[j] * z[j];
+            hz = dmax(hz, fabs(v));
+            r = v + g[ii];
+            if (k & K_LOW) {
+                const double rp = sl[ii] - z[ii] + lb[ii], is = 1.0 / sl[ii];
+                rpl[ii] = rp;
+                il[ii] = is;
+                r -= yl[ii];
+                di += yl[ii] * is;
+                qi -= yl[ii] * (sl[ii] - rp) * is;
+                mu += sl[ii] * yl[ii];
+                rpn = dmax(rpn, fabs(rp));
+            }
+            if (k & K_UP) {
+                const double rp = su[ii] + z[ii] - ub[ii], is = 1.0 / su[ii];
+                rpu[ii] = rp;
+                iu[ii] = is;
+                r += yu[ii];
+                di += yu[ii] * is;
+                qi += yu[ii] * (su[ii] - rp) * is;
+                mu += su[ii] * yu[ii];
+                rpn = dmax(rpn, fabs(rp));
+            }
+            rd[ii] = r;
+            rdn = dmax(rdn, fabs(r));
+            q[ii] = qi - r;
+            D[ii] = di;
+            if (nv == n) {
+                for (b = 0; b < a; ++b) Ma[b] = Hi[b];
+            } else {
+                for (b = 0; b < a; ++b) Ma[b] = Hi[vi[b]];
+            }
+            Ma[a] = Hi[ii] + di;
+        }
+        mu *= minv;
+        sd = 1.0 + dmax(gn, hz);
+        if (rdn <= tol * sd && rpn <= tol * (1.0 + cmax) && mu <= tol * sd) break;
+        if (!(mu - mu == 0.0) || !(rdn - rdn == 0.0)) {
+            status = OMQ_NUMERICAL;
+            break;
+        }
+        if (it >= maxit) {
+            status = OMQ_MAX_ITER;
+            break;
+        }
+        if (ldl_factor(M, nv, 0.0, S->t2)) {
+            status = OMQ_NUMERICAL;
+            break;
+        }
+
+        /* Mehrotra predictor-corrector: the barrier-parameter rule (the paper
+         * leaves it open): mu of the barrier (25) is set to sigma * mu with
+         * sigma = (mu_aff / mu)^3.  Predictor: affine step (target S y = 0). */
+        for (a = 0; a < nv; ++a) x[a] = q[vi[a]];
+        ldl_solve(M, nv, x);
+        smax = 1.0;
+        ymax = 1.0;
+        for (a = 0; a < nv; ++a) {
+            const int ii = vi[a], k = kd[ii];
+            const double d = x[a];
+            if (k & K_LOW) { /* ds = -rp + dz, dy = -y (1 + ds/s) */
+                const double ds = d - rpl[ii], r = ds * il[ii], dy = -yl[ii] * (1.0 + r);
+                dsla[ii] = ds;
+                dyla[ii] = dy;
+                smax = dmax(smax, -r);
+                ymax = dmax(ymax, 1.0 + r);
+                s1 += ds * yl[ii];
+                s2 += sl[ii] * dy;
+                s3 += ds * dy;
+            }
+            if (k & K_UP) { /* ds = -rp - dz */
+                const double ds = -d - rpu[ii], r = ds * iu[ii], dy = -yu[ii] * (1.0 + r);
+                dsua[ii] = ds;
+                dyua[ii] = dy;
+                smax = dmax(smax, -r);
+                ymax = dmax(ymax, 1.0 + r);
+                s1 += ds * yu[ii];
+                s2 += su[ii] * dy;
+                s3 += ds * dy;
+            }
+        }
+        ap = 1.0 / smax;
+        ad = 1.0 / ymax;
+        mua = mu + (ap * s1 + ad * s2 + ap * ad * s3) * minv; /* (s + ap ds)'(y + ad dy) / m */
+        sigma = mua > mu ? 1.0 : mua / mu;
+        sigma = sigma * sigma * sigma;
+        sm = sigma * mu;
+
+        /* corrector: target S y = sigma mu e - dS_aff dy_aff, same factor */
+        for (a = 0; a < nv; ++a) {
+            const int ii = vi[a], k = kd[ii];
+            double qi = q[ii];
+            if (k & K_LOW) qi -= (dsla[ii] * dyla[ii] - sm) * il[ii];
+            if (k & K_UP) qi += (dsua[ii] * dyua[ii] - sm) * iu[ii];
+            q[ii] = qi;
+            x[a] = qi;
+        }
+        ldl_solve(M, nv, x);
+
+        /* fraction to the boundary (29), separate primal / dual lengths (28) */
+        smax = tau;
+        ymax = tau;
+        for (a = 0; a < nv; ++a) {
+            const int ii = vi[a], k = kd[ii];
+            const double d = x[a];
+            dz[ii] = d;
+            chk += d * 0.0;
+            if (k & K_LOW) {
+                const double ds = d - rpl[ii];
+                const double dy = -(sl[ii] * yl[ii] + dsla[ii] * dyla[ii] - sm + yl[ii] * ds) * il[ii];
+                dsl[ii] = ds;
+                dyl[ii] = dy;
+                smax = dmax(smax, -ds * il[ii]);
+                ymax = dmax(ymax, -dy / yl[ii]);
+                chk += dy * 0.0;
+            }
+            if (k & K_UP) {
+                const double ds = -d - rpu[ii];
+                const double dy = -(su[ii] * yu[ii] + dsua[ii] * dyua[ii] - sm + yu[ii] * ds) * iu[ii];
+                dsu[ii] = ds;
+                dyu[ii] = dy;
+                smax = dmax(smax, -ds * iu[ii]);
+                ymax = dmax(ymax, -dy / yu[ii]);
+                chk += dy * 0.0;
+            }
+        }
+        if (chk != 0.0) {
+            status = OMQ_NUMERICAL;
+            break;
+        }
+        ap = tau / smax;
+        ad = tau / ymax;
+        if (ap != ad) {
+            /* In a QP z and y meet in r_d: keep separate lengths only if
+             * r_d + ap H dz + ad A_I' dy (H dz = q - D dz) is no worse than
+             * with the common length min(ap, ad) */
+            const double amin = ap < ad ? ap : ad;
+            double rsep = 0.0;
+            for (a = 0; a < nv; ++a) {
+                const int ii = vi[a], k = kd[ii];
+                double r = rd[ii] + ap * (q[ii] - D[ii] * dz[ii]);
+                if (k & K_LOW) r -= ad * dyl[ii];
+                if (k & K_UP) r += ad * dyu[ii];
+                rsep = dmax(rsep, fabs(r));
+            }
+            if (rsep > dmax((1.0 - amin) * rdn, tol * sd)) ap = ad = amin;
+        }
+        mu = 0.0; /* update (28) */
+        for (a = 0; a < nv; ++a) {
+            const int ii = vi[a], k = kd[ii];
+            z[ii] += ap * dz[ii];
+            if (k & K_LOW) {
+                sl[ii] += ap * dsl[ii];
+                yl[ii] += ad * dyl[ii];
+                mu += sl[ii] * yl[ii];
+            }
+            if (k & K_UP) {
+                su[ii] += ap * dsu[ii];
+                yu[ii] += ad * dyu[ii];
+                mu += su[ii] * yu[ii];
+            }
+        }
+        ++it;
+        /* early polish once mu is small, once per guessed active set */
+        if (S->set.polish >= 2 && mu * minv <= OMQ_IPM_POLISH_MU * sd) {
+            ipm_guess(S, w);
+            if (!tried || !same_set(w, wp, n)) {
+                tried = 1;
+                if (ipm_polish(S, w, g, lb, ub, z, gn, tol)) {
+                    polished = 1;
+                    break;
+                }
+                memcpy(wp, w, (size_t)n * sizeof(int));
+            }
+        }
+    }
+
+    if (!polished && status == OMQ_SOLVED && S->set.polish >= 1) {
+        /* final polish as a crossover: primal active-set iterations (exact)
+         * from the IPM iterate and the active set it points at; usually 0
+         * working-set changes.  Kept only if it ends with the KKT conditions. */
+        int xit;
+        double *zs = S->dz;
+        ipm_guess(S, w);
+        memcpy(zs, z, (size_t)n * sizeof(double));
+        for (i = 0; i < n; ++i) {
+            double v = z[i];
+            if (w[i] == W_LOWER || w[i] == W_FIXED)
+                v = lb[i];
+            else if (w[i] == W_UPPER)
+                v = ub[i];
+            else if (v < lb[i])
+                v = lb[i];
+            else if (v > ub[i])
+                v = ub[i];
+            z[i] = v;
+        }
+        if (as_run(S, g, lb, ub, z, w, wp, gn, &xit) == OMQ_SOLVED)
+            polished = 1;
+        else
+            memcpy(z, zs, (size_t)n * sizeof(double));
+    }
+    if (polished) return finish(S, g, lb, ub, z, y, info, status, it, 1);
+    /* y = y_l - y_u; fixed variables carry the whole gradient */
+    (void)grad(S, g, z, gr);
+    for (i = 0; i < n; ++i) S->yv[i] = (kd[i] & K_FIXED) ? gr[i] : 0.0;
+    for (a = 0; a < nv; ++a) {
+        const int ii = vi[a], k = kd[ii];
+        if (k & K_LOW) S->yv[ii] += yl[ii];
+        if (k & K_UP) S->yv[ii] -= yu[ii];
+    }
+    return finish(S, g, lb, ub, z, y, info, status, it, 1);
+}
+
+/* ------------------------------------------------------------------------ */
+
+int omq_solve(omq_solver *S, const double *g, const double *lb, const double *ub, double *z,
+              double *y, omq_info *info)
+{
+    int n, i, j, bad = 0, infeas = 0;
+    double gn = 0.0, chk = 0.0;
+    double *zu;
+
+    if (S == NULL || z == NULL || !S->ready || g == NULL || lb == NULL || ub == NULL)
+        return fail_input(S, lb, ub, z, y, info, OMQ_INVALID_INPUT);
+    n = S->n;
+    for (i = 0; i < n; ++i) {
+        const double gi = g[i], l = lb[i], u = ub[i];
+        const double a = fabs(gi);
+        chk += gi * 0.0; /* NaN iff some g_i is not finite */
+        if (a > gn) gn = a;
+        if (l != l || u != u || l == INFINITY || u == -INFINITY)
+            bad = 1;
+        else if (l > u)
+            infeas = 1;
+    }
+    if (bad || chk != 0.0) return fail_input(S, lb, ub, z, y, info, OMQ_INVALID_INPUT);
+    if (infeas) return fail_input(S, lb, ub, z, y, info, OMQ_INFEASIBLE);
+
+    /* unconstrained minimiser, one mat-vec with the stored H^-1 */
+    zu = S->zu;
+    if (S->set.method == OMQ_METHOD_ACTIVE_SET) {
+        int inside = 1;
+        chk = 0.0;
+        for (i = 0; i < n; ++i) {
+            const double *Ri = S->Hinv + i * n;
+            double v = 0.0;
+            for (j = 0; j < n; ++j) v -= Ri[j] * g[j];
+            zu[i] = v;
+            z[i] = v;
+            chk += v * 0.0;
+            inside &= (v >= lb[i]) & (v <= ub[i]);
+        }
+        if (inside && chk == 0.0) { /* common case: no bound active */
+            S->ws_valid = 0;
+            if (y != NULL) memset(y, 0, (size_t)n * sizeof(double));
+            if (info != NULL) {
+                double dres = 0.0, obj = 0.0;
+                double *gr = S->gr;
+                (void)grad(S, g, z, gr);
+                for (i = 0; i < n; ++i) {
+                    dres = dmax(dres, fabs(gr[i]));
+                    obj += z[i] * (gr[i] + g[i]);
+                }
+                info->status = OMQ_SOLVED;
+                info->iterations = 0;
+                info->prim_res = 0.0;
+                info->dual_res = dres;
+                info->gap = 0.0;
+                info->obj = 0.5 * obj;
+            }
+            return OMQ_SOLVED;
+        }
+        return as_solve(S, g, lb, ub, z, y, info, gn);
+    }
+    for (i = 0; i < n; ++i) {
+        const double *Ri = S->Hinv + i * n;
+        double v = 0.0;
+        for (j = 0; j < n; ++j) v -= Ri[j] * g[j];
+        zu[i] = v;
+    }
+    return ipm_solve(S, g, lb, ub, z, y, info, gn);
+}
+
+const char *omq_status_string(int status)
+{
+    switch (status) {
+    case OMQ_SOLVED: return "solved";
+    case OMQ_MAX_ITER: return "max_iter";
+    case OMQ_INFEASIBLE: return "infeasible";
+    case OMQ_NUMERICAL: return "numerical";
+    case OMQ_INVALID_INPUT: return "invalid_input";
+    default: return "unknown";
+    }
+}
+
+const char *omq_error_string(int error)
+{
+    switch (error) {
+    case OMQ_OK: return "ok";
+    case OMQ_ERR_DIMENSION: return "dimension";
+    case OMQ_ERR_MEMORY: return "memory";
+    case OMQ_ERR_SETTINGS: return "settings";
+    case OMQ_ERR_NOT_PD: return "not_pd";
+    case OMQ_ERR_NULL: return "null";
+    default: return "unknown";
+    }
+}
