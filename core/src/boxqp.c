@@ -28,6 +28,9 @@
 enum { W_FREE = 0, W_LOWER = 1, W_UPPER = 2, W_FIXED = 3 };
 
 #define OMQ_ALIGN 8u
+/* n <= TABLE_NMAX: H_FF^-1 of every free set F is computed at setup (2^n
+ * small matrices), so an active-set step is a mat-vec, not a factorisation. */
+#define TABLE_NMAX 4
 /* Active set: a multiplier counts as negative below -AS_DTOL * scale. */
 #define AS_DTOL 1e-12
 /* IPM start point: fraction of the box width (or of 1 + distance) by which
@@ -50,6 +53,7 @@ struct omq_solver {
     double *H;      /* n x n, symmetrised */
     double *L;      /* LDL' of H: strict lower = L, diagonal = 1/d (gives H^-1) */
     double *Hinv;   /* n x n */
+    double *Tinv;   /* n <= TABLE_NMAX: 2^n blocks of n x n, H_FF^-1 packed (F = bit mask) */
     /* work, n x n */
     double *M;
     /* work, n */
@@ -88,6 +92,11 @@ static size_t layout(int n, char *base, omq_solver *S)
     TAKE_D(H, nn);
     TAKE_D(L, nn);
     TAKE_D(Hinv, nn);
+    if (n <= TABLE_NMAX) {
+        TAKE_D(Tinv, ((size_t)1 << n) * nn);
+    } else if (S) {
+        S->Tinv = NULL;
+    }
     TAKE_D(M, nn);
     TAKE_D(zu, nv);
     TAKE_D(gr, nv);
@@ -284,6 +293,28 @@ int omq_setup(omq_solver *S, const double *H, const omq_settings *settings)
             const double v = 0.5 * (S->Hinv[i * n + j] + S->Hinv[j * n + i]);
             S->Hinv[i * n + j] = S->Hinv[j * n + i] = v;
         }
+    if (S->Tinv != NULL) {
+        /* H_FF^-1 for every free set: LDL' of H_FF, unit right-hand sides.
+         * Sub-matrices of a PD matrix are PD, so this cannot fail. */
+        const int nmask = 1 << n;
+        int mask, a, b, nf;
+        int f[TABLE_NMAX];
+        for (mask = 1; mask < nmask; ++mask) {
+            double *T = S->Tinv + (size_t)mask * (size_t)n * (size_t)n;
+            nf = 0;
+            for (i = 0; i < n; ++i)
+                if (mask & (1 << i)) f[nf++] = i;
+            for (a = 0; a < nf; ++a)
+                for (b = 0; b <= a; ++b) S->M[a * nf + b] = S->H[f[a] * n + f[b]];
+            if (ldl_factor(S->M, nf, 0.0, S->t1)) return OMQ_ERR_NOT_PD;
+            for (b = 0; b < nf; ++b) {
+                double *x = S->t2;
+                for (a = 0; a < nf; ++a) x[a] = (a == b) ? 1.0 : 0.0;
+                ldl_solve(S->M, nf, x);
+                for (a = 0; a < nf; ++a) T[a * nf + b] = x[a];
+            }
+        }
+    }
     S->ready = 1;
     return OMQ_OK;
 }
@@ -293,7 +324,8 @@ int omq_setup(omq_solver *S, const double *H, const omq_settings *settings)
 
 /* Equality-constrained subproblem: z_i = zc_i for w[i] != W_FREE; the free
  * part solves H_FF z_F = -(g_F + H_FW z_W) (LDL' of H_FF, backward stable,
- * so the stationarity residual is at rounding level whatever cond(H)).
+ * so the stationarity residual is at rounding level whatever cond(H); for
+ * n <= TABLE_NMAX the stored H_FF^-1 of the table).
  * Uses S->zu when nothing is fixed.  Returns -1 if H_FF is numerically not
  * PD. */
 static int eqp(omq_solver *S, const int *w, const double *g, double *zc)
@@ -315,6 +347,24 @@ static int eqp(omq_solver *S, const int *w, const double *g, double *zc)
         return 0;
     }
     if (nf == 0) return 0;
+    if (S->Tinv != NULL) { /* small n: the inverse of H_FF is in the table */
+        int mask = 0;
+        const double *T;
+        for (a = 0; a < nf; ++a) {
+            const double *Hi = S->H + f[a] * n;
+            double v = g[f[a]];
+            for (j = 0; j < n; ++j) v += Hi[j] * t[j];
+            x[a] = -v;
+            mask |= 1 << f[a];
+        }
+        T = S->Tinv + (size_t)mask * (size_t)n * (size_t)n;
+        for (a = 0; a < nf; ++a) {
+            double v = 0.0;
+            for (b = 0; b < nf; ++b) v += T[a * nf + b] * x[b];
+            zc[f[a]] = v;
+        }
+        return 0;
+    }
     for (a = 0; a < nf; ++a) {
         const double *Hi = S->H + f[a] * n;
         double v = g[f[a]];

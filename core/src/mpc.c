@@ -159,6 +159,40 @@ static double sgn(double a) { return (double)((a > 0.0) - (a < 0.0)); }
 
 static double clip(double a, double lim) { return a > lim ? lim : (a < -lim ? -lim : a); }
 
+/* gr = G[:, :ncol] p[:ncol] for the nb x ld row-major G.  Three rows at a time
+ * with two partial sums each: six independent add chains instead of one long
+ * chain per row (the latency of the adds, not their number, is the cost). */
+static void gradient(const double *G, int ld, int nb, int ncol, const double *p, double *gr)
+{
+    int i = 0, j;
+    for (; i + 3 <= nb; i += 3) {
+        const double *r0 = G + i * ld, *r1 = r0 + ld, *r2 = r1 + ld;
+        double a0 = 0.0, b0 = 0.0, a1 = 0.0, b1 = 0.0, a2 = 0.0, b2 = 0.0;
+        for (j = 0; j + 2 <= ncol; j += 2) {
+            a0 += r0[j] * p[j];
+            b0 += r0[j + 1] * p[j + 1];
+            a1 += r1[j] * p[j];
+            b1 += r1[j + 1] * p[j + 1];
+            a2 += r2[j] * p[j];
+            b2 += r2[j + 1] * p[j + 1];
+        }
+        if (j < ncol) {
+            a0 += r0[j] * p[j];
+            a1 += r1[j] * p[j];
+            a2 += r2[j] * p[j];
+        }
+        gr[i] = a0 + b0;
+        gr[i + 1] = a1 + b1;
+        gr[i + 2] = a2 + b2;
+    }
+    for (; i < nb; ++i) {
+        const double *r = G + i * ld;
+        double a = 0.0;
+        for (j = 0; j < ncol; ++j) a += r[j] * p[j];
+        gr[i] = a;
+    }
+}
+
 static int inputs_ok(const double *a, int n)
 {
     int i;
@@ -275,13 +309,9 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
             memset(pu, 0, (size_t)(3 * hu) * sizeof(double));
         }
     }
-    /* reduced gradient (eq. 21 condensed) and bounds (eq. 23) */
-    for (i = 0; i < nb; ++i) {
-        const double *row = m->Gr + i * np;
-        double acc = 0.0;
-        for (j = 0; j < np; ++j) acc += row[j] * p[j];
-        m->gr[i] = acc;
-    }
+    /* reduced gradient (eq. 21 condensed) and bounds (eq. 23); with ubar = 0
+     * its columns are skipped */
+    gradient(m->Gr, np, nb, c->ubar_mode == OMC_UBAR_ZERO ? np - 3 * hu : np, p, m->gr);
     for (i = 0; i < 3; ++i) {
         m->lb[i] = -c->u_max - p[3 + i];
         m->ub[i] = c->u_max - p[3 + i];
