@@ -118,3 +118,18 @@ def test_config_validation():
         PlantConfig(input_delay=2)
     with pytest.raises(ParameterError, match="encoder_cpr"):
         PlantConfig(encoder_cpr=0)
+
+
+def test_armature_dynamics_converge_to_the_quasi_static_model():
+    # L_a/R_a = 66 us << T_s: with the current integrated, the robot must move as
+    # the model without inductance does, at the default step and at a fine one
+    def final(dt, el):
+        p = Plant(config=PlantConfig(dt=dt, electrical=el))
+        for k in range(12):
+            p.step([0.0, 2.0 + 0.3 * k, -3.0 + 0.2 * k])
+        return np.concatenate([p.state, p.pose])
+
+    fine = final(1e-5, True)
+    assert np.max(np.abs(fine - final(1e-5, False))) < 2e-4
+    errs = [np.max(np.abs(final(dt, True) - fine)) for dt in (4e-3, 2e-3, 1e-3)]
+    assert errs[0] > errs[1] > errs[2] and errs[2] < 5e-4

@@ -162,16 +162,23 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from . import bench
+    from . import bench, bench_c_peers
 
     exe = Path(args.c_bench) if args.c_bench else Path("build/core/omnimpc_bench")
     c_bench = None
     if not args.no_c:
+        runners = []
         if exe.exists():
-            c_bench = bench.c_bench_runner(exe.resolve(), rounds=args.rounds)
+            runners.append(bench.c_bench_runner(exe.resolve(), rounds=args.rounds))
         else:
             print(f"omnimpc bench: no C benchmark at {exe} (build it: make bench); "
-                  "C rows left out", file=sys.stderr)
+                  "omnimpc-c rows left out", file=sys.stderr)
+        try:
+            bench_c_peers.build()
+            runners.append(bench_c_peers.runner(args.rounds))
+        except RuntimeError as exc:  # reported, never silently dropped
+            print(f"omnimpc bench: C peers (qpOASES, HPIPM) left out: {exc}", file=sys.stderr)
+        c_bench = bench_c_peers.chain(*runners) if runners else None
     result = bench.run_bench(n_random=args.random, rounds=args.rounds, c_bench=c_bench)
     print(bench.format_table(result))
     if args.json:

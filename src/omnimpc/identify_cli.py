@@ -1,7 +1,148 @@
-"""CLI commands of identification (identify plan, identify fit)."""
+"""CLI commands of identification: ``omnimpc identify plan|simulate|fit``.
+
+* ``plan``: the excitation sequence as CSV (omnimpc.identify.plan);
+* ``simulate``: play a plan on the simulated robot, write a runner-format
+  log (to try the workflow without a robot);
+* ``fit``: identify B, C per axis, M and I_n from a log; write a complete
+  parameter TOML, a report (stdout), plots and JSON on request.
+"""
 
 from __future__ import annotations
+
+import json
+import sys
+import warnings
+
+from .errors import InputError
+from .params import dump_params, load_params
+
+__all__ = ["add_parsers"]
+
+
+def _axes(text: str) -> tuple[str, ...]:
+    from .identify import AXES
+
+    axes = tuple(a.strip() for a in text.split(",") if a.strip())
+    bad = [a for a in axes if a not in AXES]
+    if bad or not axes:
+        raise InputError(f"--axes {text!r}: a comma-separated subset of {','.join(AXES)}")
+    return axes
+
+
+def _cmd_plan(args) -> int:
+    from .identify import design_plan, write_plan
+
+    params = load_params(args.params)
+    plan = design_plan(params, levels=args.levels, spacing=args.spacing, margin=args.margin,
+                       top=args.top, hold=args.hold, rest=args.rest, axes=_axes(args.axes))
+    text = write_plan(plan, args.out)
+    if args.out is None:
+        sys.stdout.write(text)
+    print(plan.summary(), file=sys.stderr)
+    if args.out is not None:
+        print(f"omnimpc: wrote {args.out} ({plan.t.size} rows)", file=sys.stderr)
+    return 0
+
+
+def _cmd_simulate(args) -> int:
+    from .identify import read_plan, simulate_plan
+    from .plant import Plant, PlantConfig
+
+    params = load_params(args.params)
+    plan = read_plan(args.plan)
+    cfg = PlantConfig(electrical=True, encoder_cpr=args.cpr if args.cpr > 0 else None,
+                      noise_std=args.noise, input_delay=args.input_delay, seed=args.seed)
+    simulate_plan(plan, Plant(params, cfg), args.out)
+    print(f"omnimpc: wrote {args.out} ({plan.t.size} rows, {plan.duration:.1f} s simulated)",
+          file=sys.stderr)
+    return 0
+
+
+def _cmd_fit(args) -> int:
+    from .identify import identify, plot_fit, report_dict, report_text
+
+    params = load_params(args.params)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = identify(args.log, params, axes=_axes(args.axes), input_delay=args.input_delay,
+                       sampling=args.sampling, level=args.level, inertia=not args.no_inertia)
+    for w in caught:
+        if not any(str(w.message) == r for r in res.warnings):
+            print(f"omnimpc: warning: {w.message}", file=sys.stderr)
+    report = report_text(res)
+    toml = dump_params(res.params)
+    if args.out is None:
+        sys.stdout.write(toml)
+        sys.stderr.write(report)
+    else:
+        from pathlib import Path
+
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(toml, encoding="utf-8")
+        sys.stdout.write(report)
+        print(f"omnimpc: wrote {out}", file=sys.stderr)
+    if args.plot:
+        files = plot_fit(res, args.plot)
+        print(f"omnimpc: wrote {len(files)} plot(s) to {args.plot}/", file=sys.stderr)
+    if args.json:
+        from pathlib import Path
+
+        Path(args.json).write_text(json.dumps(report_dict(res), indent=1), encoding="utf-8")
+    return 0
 
 
 def add_parsers(sub) -> None:
     """Add ``identify`` to the ``omnimpc`` parser's ``sub``."""
+    p = sub.add_parser("identify", help="identify friction and inertia from experiments "
+                       "(plan, simulate, fit)")
+    isub = p.add_subparsers(dest="identify_command", required=True)
+
+    q = isub.add_parser("plan", help="write the excitation sequence (CSV t_s,u1,u2,u3,segment,"
+                        "axis, one row per control period)")
+    q.add_argument("--params", metavar="FILE.toml", help="best guess of the robot (Table I)")
+    q.add_argument("--out", metavar="plan.csv", help="output file (default: stdout)")
+    q.add_argument("--levels", type=int, default=6, help="levels U per sign and axis (6)")
+    q.add_argument("--spacing", choices=["geometric", "linear"], default="geometric")
+    q.add_argument("--margin", type=float, default=1.3,
+                   help="lowest U as a multiple of the break-away voltage (1.3)")
+    q.add_argument("--top", type=float, default=0.9,
+                   help="highest U as a fraction of the saturation level (0.9)")
+    q.add_argument("--hold", type=float, default=None, metavar="SECONDS",
+                   help="hold every level this long (default: 15 time constants, >= 1.5 s; "
+                   "4x for w)")
+    q.add_argument("--rest", type=float, default=1.0, metavar="SECONDS",
+                   help="rest at the start (1 s)")
+    q.add_argument("--axes", default="v,vn,w", help="axes to excite (v,vn,w)")
+    q.set_defaults(func=_cmd_plan)
+
+    q = isub.add_parser("simulate", help="play a plan on the simulated robot, write a log")
+    q.add_argument("plan", metavar="PLAN.csv")
+    q.add_argument("--out", required=True, metavar="LOG.csv")
+    q.add_argument("--params", metavar="FILE.toml", help="the simulated robot's true parameters")
+    q.add_argument("--cpr", type=int, default=512 * 4 * 19,
+                   help="encoder counts per wheel revolution (38912; 0: exact velocities)")
+    q.add_argument("--noise", type=float, default=0.02,
+                   help="wheel-speed noise std [rad/s] (0.02)")
+    q.add_argument("--input-delay", type=int, default=0, choices=[0, 1])
+    q.add_argument("--seed", type=int, default=0)
+    q.set_defaults(func=_cmd_simulate)
+
+    q = isub.add_parser("fit", help="identify B, C, M, I_n from a log; write parameter TOML")
+    q.add_argument("log", metavar="LOG.csv", help="runner/supervisor log of the plan")
+    q.add_argument("--params", metavar="FILE.toml",
+                   help="known motor and geometry, prior friction and inertia (Table I)")
+    q.add_argument("--out", metavar="robot.toml",
+                   help="identified parameters (default: TOML on stdout, report on stderr)")
+    q.add_argument("--plot", metavar="DIR", help="write the fit plots (PNG) here")
+    q.add_argument("--json", metavar="FILE.json", help="write the report as JSON")
+    q.add_argument("--axes", default="v,vn,w", help="axes to identify (others kept)")
+    q.add_argument("--input-delay", type=int, default=None, metavar="SAMPLES",
+                   help="samples between a logged voltage and its effect (default: chosen "
+                   "among 0, 1, 2 by the transient fit)")
+    q.add_argument("--sampling", choices=["average", "instant"], default="average",
+                   help="velocity samples: encoder counts over the sample (average, default) "
+                   "or speeds at the instant")
+    q.add_argument("--level", type=float, default=0.95, help="confidence level (0.95)")
+    q.add_argument("--no-inertia", action="store_true", help="keep M and I_n as given")
+    q.set_defaults(func=_cmd_fit)

@@ -130,7 +130,7 @@ class Plant:
         self.x = [float(c) for c in x]
         self.current = [0.0, 0.0, 0.0]  # armature currents [A]
         if self.config.electrical:
-            self.current = self._steady_current([0.0, 0.0, 0.0])
+            self.current = self._steady_current([0.0, 0.0, 0.0], self.x)
         self.wheel_angle = [0.0, 0.0, 0.0]  # wheel shaft angles [rad]
         self._angle_at_sample = [0.0, 0.0, 0.0]
         self._u_pending = np.zeros(3)
@@ -141,29 +141,33 @@ class Plant:
         G = self._G
         return [G[0][i] * x[0] + G[1][i] * x[1] + G[2][i] * x[2] for i in range(3)]
 
-    def _steady_current(self, u):
-        p = self.params
-        rim = self._rim_speeds(self.x)
-        return [(u[i] - p.K_v * p.l * rim[i] / p.r) / p.R_a for i in range(3)]
-
-    def _wheel_forces(self, u, h, x):
+    def _wheel_forces(self, u, x, current):
         """Traction forces f [N], eqs. (10)-(12), at body velocity ``x``."""
         p = self.params
         if not self.config.electrical:
             rim = self._rim_speeds(x)
             return [self._k_u * u[i] - self._k_d * rim[i] for i in range(3)]
-        return [p.l * p.K_t * c / p.r for c in self.current]
+        return [p.l * p.K_t * c / p.r for c in current]
 
-    def _update_current(self, u, h):
-        # exact step of L di/dt = u - R i - e with the back-emf e held
+    def _steady_current(self, u, x):
         p = self.params
-        decay = math.exp(-h * p.R_a / p.L_a) if p.L_a > 0 else 0.0
-        i_ss = self._steady_current(u)
-        self.current = [i_ss[i] + (self.current[i] - i_ss[i]) * decay for i in range(3)]
+        rim = self._rim_speeds(x)
+        return [(u[i] - p.K_v * p.l * rim[i] / p.r) / p.R_a for i in range(3)]
 
-    def _accel(self, u, h, x, regime):
+    def _current(self, u, h, x, mean: bool):
+        """Armature current from eq. (11), L di/dt = u - R i - e, solved exactly
+        over h [s] from the present current with the back-emf e of velocity x
+        held: its value after h, or (``mean``) its mean over the step."""
+        p = self.params
+        tau = p.L_a / p.R_a
+        decay = math.exp(-h / tau) if tau > 0 else 0.0
+        w = tau / h * (1.0 - decay) if mean else decay
+        i_ss = self._steady_current(u, x)
+        return [i_ss[i] + (self.current[i] - i_ss[i]) * w for i in range(3)]
+
+    def _accel(self, u, x, regime, current):
         """Body accelerations with the friction direction ``regime`` held (0: stuck)."""
-        f = self._wheel_forces(u, h, x)
+        f = self._wheel_forces(u, x, current)
         G = self._G
         acc = [0.0, 0.0, 0.0]
         forces = [0.0, 0.0, 0.0]
@@ -175,21 +179,24 @@ class Plant:
         return acc, forces
 
     def _substep(self, u, h):
-        if self.config.electrical:
-            self._update_current(u, h)
         x_old = self.x
+        el = self.config.electrical
+        # each stage uses the current's mean over the step (the current settles
+        # in L_a/R_a = 66 us, much faster than the step)
+        cur0 = self._current(u, h, x_old, mean=True) if el else None
         regime = [math.copysign(1.0, v) if v != 0.0 else 0.0 for v in x_old]
-        a1, forces = self._accel(u, h, x_old, regime)
+        a1, forces = self._accel(u, x_old, regime, cur0)
         breakaway = False
         for j in range(3):
             if regime[j] == 0.0 and abs(forces[j]) > self._Cs[j]:
                 regime[j] = math.copysign(1.0, forces[j])  # net drive beats static friction
                 breakaway = True
         if breakaway:
-            a1, _ = self._accel(u, h, x_old, regime)
+            a1, _ = self._accel(u, x_old, regime, cur0)
         # Heun's method with the friction direction held over the step
         x_pred = [x_old[j] + h * a1[j] for j in range(3)]
-        a2, _ = self._accel(u, h, x_pred, regime)
+        cur1 = self._current(u, h, x_pred, mean=True) if el else None
+        a2, _ = self._accel(u, x_pred, regime, cur1)
         x_new = [0.0, 0.0, 0.0]
         for j in range(3):
             nxt = x_old[j] + 0.5 * h * (a1[j] + a2[j])
@@ -201,6 +208,8 @@ class Plant:
         for i in range(3):
             self.wheel_angle[i] += rim[i] / self.params.r * h
         self.x = x_new
+        if el:
+            self.current = self._current(u, h, x_new, mean=False)
 
     # -- interface -------------------------------------------------------
     def step(self, u, T: float | None = None) -> Measurement:

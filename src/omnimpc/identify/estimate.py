@@ -1,0 +1,554 @@
+"""Identification of B_v, B_vn, B_w, C_v, C_vn, C_w, M and I_n from a log.
+
+The method of the paper's ref. [20] (DESIGN §10), in four steps:
+
+1. segments: the log is cut into constant-voltage segments
+   (segments.split_runs) and the steady-state rule of segments.py picks the
+   settled windows;
+2. friction: per axis, F = B vel + C sgn(vel) on the steady states of both
+   signs (friction.fit_friction), F from the datasheet's motor and geometry;
+3. inertia: M from the v and v_n transients, I_n from the w ones, with B, C
+   of step 2 (inertia.fit_inertia, sample-averaged like the encoders);
+4. the time constants tau = -1/A_jj change with the estimates, so steps 1-3
+   are repeated with the identified model until the steady windows no longer
+   change (at most ``max_passes``).
+
+Unless given, the input delay (samples between a logged voltage and its
+effect: a radio link) is chosen among 0, 1, 2 as the one whose transients
+fit best.
+
+Confidence intervals are linearised ones (robust.py: Jacobian and residual
+variance, Student t).  B, C: one residual per steady-state segment.  M, I_n:
+the variance is cluster-robust over the transients (samples of one
+transient are not independent) and widened by the uncertainty of the B, C
+they were computed with (delta method, sensitivities by re-fitting with B or
+C moved by one standard error).
+
+Cs (static friction; plant only, not estimated): Cs_j = C_j x (Cs_j/C_j of
+the given parameters), which keeps Cs >= C; if the given C_j is 0,
+Cs_j = max(Cs_j, C_j).  The break-away levels the log shows (stuck holds
+and steps from rest that moved) are reported and a Cs outside them warned.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import t as student_t
+
+from ..errors import InputError
+from ..model import drive_gains
+from ..params import RobotParams, wheel_matrix
+from .friction import FrictionFit, fit_friction
+from .inertia import InertiaFit, Transient, fit_inertia
+from .plan import AXES
+from .sampling import check_sampling
+from .segments import (
+    data_time_constant,
+    drive_force,
+    load_log,
+    split_runs,
+    steady_state,
+    stop_time,
+    time_constants,
+)
+
+__all__ = ["IdentificationWarning", "Estimate", "Identification", "identify", "apply_estimates"]
+
+_UNITS = {"B_v": "N s/m", "B_vn": "N s/m", "B_w": "N m s/rad", "C_v": "N", "C_vn": "N",
+          "C_w": "N m", "M": "kg", "I_n": "kg m^2"}
+
+
+class IdentificationWarning(UserWarning):
+    """The log allows an estimate, but something is missing or suspicious."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One identified parameter.
+
+    Attributes
+    ----------
+    name, unit : str
+        Paper's name (``B_v``, ..., ``I_n``) and SI unit.
+    value, prior : float
+        Estimate, and the value of the given parameters.
+    std : float
+        Standard error.
+    ci : tuple of float
+        Confidence interval at ``level`` (lower end clipped at 0).
+    level : float
+        Confidence level.
+    n : int
+        Steady-state segments (B, C) or transients (M, I_n) used.
+    estimated : bool
+        False: not enough data, ``value`` is the prior.
+    """
+
+    name: str
+    unit: str
+    value: float
+    prior: float
+    std: float
+    ci: tuple
+    level: float
+    n: int
+    estimated: bool = True
+
+    def covers(self, truth: float) -> bool:
+        """Whether ``truth`` lies in the confidence interval."""
+        return self.ci[0] <= truth <= self.ci[1]
+
+
+@dataclass
+class Identification:
+    """Result of :func:`identify`.
+
+    Attributes
+    ----------
+    params : RobotParams
+        The given parameters with the estimates in (and Cs rescaled).
+    estimates : dict name -> Estimate
+    friction : dict axis name -> FrictionFit
+    inertia : dict "M"/"I_n" -> InertiaFit
+    steady : list of dict
+        Every single-axis segment: time, axis, voltages, steady/moving, mean
+        velocity, drive force, residual, reason.
+    breakaway : dict axis name -> (lower, upper)
+        Static friction bracket the log shows [N or N m] (NaN: not seen).
+    warnings : list of str
+    passes : int
+        Repetitions of steps 1-3.
+    T : float
+        Log sample time [s].
+    input_delay : int
+        Samples between a logged voltage and its effect (given or chosen).
+    delay_scores : dict int -> float
+        When the delay was chosen: rms transient residual for each tried.
+    ci_method : str
+    """
+
+    params: RobotParams
+    estimates: dict[str, Estimate]
+    friction: dict[str, FrictionFit]
+    inertia: dict[str, InertiaFit]
+    steady: list
+    breakaway: dict
+    warnings: list = field(default_factory=list)
+    passes: int = 1
+    T: float = 0.05
+    input_delay: int = 0
+    delay_scores: dict = field(default_factory=dict)
+    ci_method: str = ("linearised (Jacobian, residual variance, Student t); for M and I_n "
+                      "cluster-robust over transients and widened by the B, C uncertainty")
+
+    @property
+    def transient_rms(self) -> float:
+        """Rms residual of all transient samples of the inertia fits [m/s, rad/s]."""
+        r = [f.fit.residuals for f in self.inertia.values()]
+        return float(np.sqrt(np.mean(np.concatenate(r) ** 2))) if r else math.nan
+
+
+def apply_estimates(params: RobotParams, values: dict) -> RobotParams:
+    """``params`` with ``values`` (name -> float) in; Cs rescaled (module docstring)."""
+    changes = dict(values)
+    for ax in AXES:
+        c_new = changes.get(f"C_{ax}")
+        if c_new is None:
+            continue
+        c_old, cs_old = getattr(params, f"C_{ax}"), getattr(params, f"Cs_{ax}")
+        changes[f"Cs_{ax}"] = c_new * cs_old / c_old if c_old > 0 else max(cs_old, c_new)
+        changes[f"Cs_{ax}"] = max(changes[f"Cs_{ax}"], c_new)
+    return params.replace(**changes)
+
+
+def _damping(params: RobotParams) -> np.ndarray:
+    G = wheel_matrix(params.b, params.delta)
+    return drive_gains(params)[1] * np.diag(G @ G.T)
+
+
+def _classify(runs, tau, params, T, n_tau, min_window, sampling):
+    """Steady-state statistics of every run (None for mixed triples)."""
+    damping = _damping(params)
+    out = []
+    for i, r in enumerate(runs):
+        prev = runs[i - 1] if i > 0 and not r.after_break else None
+        sp = out[i - 1] if prev is not None else None
+        settle = 0.0
+        if r.axis is not None:
+            ax = r.axis
+        elif r.zero:
+            ax = prev.axis if prev is not None and prev.axis is not None else int(np.argmax(tau))
+            if prev is not None:  # a run-down: wait until the model says it stopped
+                last = prev.y[np.isfinite(prev.y[:, ax]), ax]
+                x0 = float(sp.mean[ax]) if sp is not None and sp.steady else (
+                    float(last[-1]) if last.size else 0.0)
+                settle = stop_time(x0, float(tau[ax]), params.B_body[ax], params.C_body[ax],
+                                   float(damping[ax]))
+                settle = min(settle, r.y.shape[0] * T)  # no Coulomb friction: never steady
+        else:
+            out.append(None)
+            continue
+        s = steady_state(r, ax, tau[ax], T, n_tau, min_window, settle)
+        if s.moving and sp is not None and sp.steady:
+            x0 = 0.0 if sp.at_rest()[ax] else float(sp.mean[ax])
+            if x0 == 0.0 or np.sign(x0) == np.sign(s.mean[ax]):  # no reversal
+                s.correct_tail(ax, x0, float(tau[ax]), T, sampling)
+        out.append(s)
+    return out
+
+
+def _transients(runs, st, axes, params, tau, T, n_fit_tau):
+    """Transients usable for the inertia fit (see inertia.py), per axis.
+
+    Each keeps its first ``n_fit_tau`` time constants ``tau`` [s] of samples.
+    """
+    k_u, _ = drive_gains(params)
+    G = wheel_matrix(params.b, params.delta)
+    found = {j: [] for j in axes}
+    for i in range(1, len(runs)):
+        r, prev, s, sp = runs[i], runs[i - 1], st[i], st[i - 1]
+        if r.after_break or s is None or sp is None or not sp.steady or not s.steady:
+            continue
+        j = r.axis if r.axis is not None else prev.axis
+        if j is None or j not in found:
+            continue
+        at_rest = sp.at_rest()
+        if not np.delete(at_rest, j).all():
+            continue  # another axis was moving: not a single-axis transient
+        x0 = 0.0 if at_rest[j] else float(sp.mean[j])
+        drive = float(k_u * (G @ r.u)[j])
+        if x0 == 0.0:
+            if r.zero or not s.moving or np.sign(s.mean[j]) != np.sign(drive):
+                continue  # a step from rest must break away in the drive's direction
+            x_ss = float(s.mean[j])
+        elif s.moving and np.sign(s.mean[j]) == np.sign(x0):
+            x_ss = float(s.mean[j])
+        elif not s.moving:
+            x_ss = None  # runs down to rest: the asymptote is the model's
+        else:
+            continue  # a reversal: not modelled
+        n = min(r.y.shape[0], max(4, math.ceil(n_fit_tau * tau[j] / T)))
+        found[j].append(Transient(axis=j, x0=x0, drive=drive, y=r.y[:n, j].copy(),
+                                  t0=r.t0, x_ss=x_ss))
+    return found
+
+
+def _friction_data(runs, st, axis, params):
+    pts, stuck, counts = [], [], {"segments": 0, "unsettled": 0, "stuck": 0, "reasons": []}
+    for r, s in zip(runs, st, strict=True):
+        if r.axis != axis or s is None:
+            continue
+        counts["segments"] += 1
+        if not s.steady:
+            counts["unsettled"] += 1
+            counts["reasons"].append(f"t = {r.t0:.2f} s: {s.reason}")
+            continue
+        F = drive_force(params, r.u, s.mean)[axis]
+        if s.moving:
+            pts.append((float(s.mean[axis]), float(F), r))
+        else:
+            counts["stuck"] += 1
+            stuck.append((float(drive_force(params, r.u, np.zeros(3))[axis]), r))
+    return pts, stuck, counts
+
+
+def _too_few_message(name, counts, n, need):
+    msg = (f"axis {name}: {n} steady-state segment(s) with motion, need >= {need}. "
+           f"The log has {counts['segments']} segment(s) of constant voltage exciting {name} "
+           "alone")
+    if counts["segments"] == 0:
+        return msg + " (its triple is U x axis_pattern: (0,U,-U) v, (-2U,U,U) vn, (U,U,U) w); " \
+                     "run the plan of 'omnimpc identify plan'"
+    parts = []
+    if counts["unsettled"]:
+        parts.append(f"{counts['unsettled']} did not settle (hold longer; "
+                     f"e.g. {counts['reasons'][0]})")
+    if counts["stuck"]:
+        parts.append(f"{counts['stuck']} stayed at rest (below break-away: raise the lowest U)")
+    return msg + (": " + "; ".join(parts) if parts else "")
+
+
+def _fit_mass(trs, fits, damping, T, m0, sampling):
+    friction = {j: (f.B, f.C) for j, f in fits.items()}
+    base = fit_inertia(trs, friction, damping, T, m0, sampling)
+    var = float(base.fit.cov[0, 0])
+    # delta method: how m moves with each axis' (B, C), times their covariance
+    for j in {tr.axis for tr in trs}:
+        cov = fits[j].fit.cov
+        g = np.zeros(2)
+        for p in range(2):
+            h = math.sqrt(max(cov[p, p], 0.0))
+            if h == 0.0:
+                continue
+            moved = dict(friction)
+            bc = list(friction[j])
+            bc[p] += h
+            moved[j] = tuple(bc)
+            g[p] = (fit_inertia(trs, moved, damping, T, base.value, sampling).value
+                    - base.value) / h
+        var += float(g @ cov @ g)
+    return base, math.sqrt(max(var, 0.0))
+
+
+def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None = None,
+             sampling: str = "average", n_tau: float = 5.0, min_window: int = 8,
+             min_segments: int = 4, min_transients: int = 3, n_fit_tau: float = 8.0,
+             level: float = 0.95, inertia: bool = True, max_passes: int = 4) -> Identification:
+    """Identify friction and inertia from a log of the identification plan.
+
+    Parameters
+    ----------
+    source : path or dict
+        A runner/supervisor CSV log (omnimpc.log.COLUMNS), or its columns.
+    params : RobotParams
+        Known motor and geometry (k_u, k_d, G: the datasheet's) and the prior
+        friction and inertia (start values, settling times, Cs ratio).
+    axes : sequence of str
+        Axes to identify; the others keep the given values.
+    input_delay : int or None
+        Samples between a logged voltage and its application (1 for a
+        one-sample radio link if the log records the commands).  None
+        (default): tried 0, 1 and 2, the one whose transients fit best (lowest
+        rms residual of the inertia fits) is taken -- a wrong delay biases M
+        and I_n by 10-20 % and shows as a misfit of the first samples.
+    sampling : {"average", "instant"}
+        How the robot samples velocity (sampling.py): "average" for encoder
+        counts over the sample (the paper's robot, the simulated plant with
+        ``encoder_cpr``), "instant" for speeds at the sample instant.  A
+        wrong choice biases M and I_n by about T_s/(2 tau), 20 %.
+    n_tau, min_window : float, int
+        Steady-state rule (segments.py): skip n_tau time constants, then
+        need min_window samples.
+    min_segments : int
+        Steady-state segments with motion needed per axis.
+    min_transients : int
+        Transients needed for M (v and v_n together) and for I_n.
+    n_fit_tau : float
+        Transient samples fitted: the first n_fit_tau time constants.
+    level : float
+        Confidence level of the intervals.
+    inertia : bool
+        Estimate M and I_n (else keep the given ones).
+    max_passes : int
+        Most repetitions of the segment-friction-inertia steps.
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    InputError
+        Unusable log, or too few steady states on a requested axis (the
+        message says what is missing).
+
+    Warns
+    -----
+    IdentificationWarning
+        Gaps or NaN in the log, a single sign of excitation, estimates at a
+        bound or poorly determined, outlying segments, inertia not estimated.
+    """
+    if not 0.5 <= level < 1.0:
+        raise InputError(f"level = {level!r}: must be in [0.5, 1)")
+    check_sampling(sampling)
+    axes = tuple(axes)
+    for a in axes:
+        if a not in AXES:
+            raise InputError(f"axis {a!r}: must be one of {', '.join(AXES)}")
+    idx = [AXES.index(a) for a in axes]
+    data = load_log(source, params.T_s)
+    opts = dict(idx=idx, axes=axes, sampling=sampling, n_tau=n_tau, min_window=min_window,
+                min_segments=min_segments, min_transients=min_transients,
+                n_fit_tau=n_fit_tau, level=level, inertia=inertia, max_passes=max_passes)
+    delays = (0, 1, 2) if input_delay is None else (input_delay,)
+    results, errors = [], []
+    for d in delays:
+        try:
+            results.append(_identify_with_delay(data, params, d, **opts))
+        except InputError as exc:
+            errors.append(exc)
+    if not results:
+        raise errors[0]
+    res = results[0]
+    if len(results) > 1:
+        scored = [r for r in results if r.inertia]
+        if scored:
+            res = min(scored, key=lambda r: r.transient_rms)
+            res.delay_scores = {r.input_delay: r.transient_rms for r in scored}
+        else:
+            res.warnings.append("input delay not chosen: no transient fitted; 0 assumed")
+    for n in res.warnings:
+        warnings.warn(n, IdentificationWarning, stacklevel=2)
+    return res
+
+
+def _identify_with_delay(data, params, input_delay, *, idx, axes, sampling, n_tau, min_window,
+                         min_segments, min_transients, n_fit_tau, level, inertia,
+                         max_passes) -> Identification:
+    """Steps 1-4 of the module docstring for one assumed input delay."""
+    notes = list(data.notes)
+    runs = split_runs(data, params, input_delay)
+    T = data.T
+    single = [r for r in runs if r.axis is not None]
+    if not single:
+        raise InputError("no segment of constant voltage exciting a single axis in the log: "
+                         "identification needs the plan's triples (omnimpc identify plan), "
+                         "not a closed-loop run")
+    mixed = sum(1 for r in runs if r.axis is None and not r.zero)
+    if mixed:
+        notes.append(f"{mixed} constant-voltage segment(s) drive more than one axis; ignored")
+    damping = _damping(params)
+    # settling times: from the data's steps from rest first (the given inertia
+    # may be far off), then from the identified model
+    tau = time_constants(params)
+    for j in range(3):
+        tau_data = data_time_constant(runs, j, T, float(tau[j]), sampling)
+        if tau_data is not None:
+            tau[j] = tau_data
+    current, prev_key, passes = params, None, 0
+    while True:
+        passes += 1
+        st = _classify(runs, tau, current, T, n_tau, min_window, sampling)
+        key = tuple(None if s is None else (s.steady, s.moving, s.skip) for s in st)
+        fits, pass_notes, points, stuck_all = {}, [], {}, {}
+        for j in idx:
+            name = AXES[j]
+            pts, stuck, counts = _friction_data(runs, st, j, params)
+            if len(pts) < min_segments:
+                raise InputError(_too_few_message(name, counts, len(pts), min_segments))
+            vel = np.array([p[0] for p in pts])
+            force = np.array([p[1] for p in pts])
+            if np.all(vel > 0) or np.all(vel < 0):
+                side = "> 0" if vel[0] > 0 else "< 0"
+                pass_notes.append(f"axis {name}: excitation of one sign only ({name} {side}): "
+                                  f"C_{name} assumes friction symmetric in direction; run the "
+                                  "plan's levels of the other sign to check")
+                if np.unique(np.round(vel, 12)).size < 2:
+                    raise InputError(f"axis {name}: one sign and a single speed: B_{name} and "
+                                     f"C_{name} cannot be separated")
+            prior_B = getattr(current, f"B_{name}")
+            prior_C = getattr(current, f"C_{name}")
+            fits[j] = fit_friction(vel, force, prior_B, prior_C)
+            points[j] = pts
+            stuck_all[j] = stuck
+        values = {}
+        for j, f in fits.items():
+            values[f"B_{AXES[j]}"] = f.B
+            values[f"C_{AXES[j]}"] = f.C
+        inertia_fits, inertia_std = {}, {}
+        if inertia:
+            trs = _transients(runs, st, idx, params, tau, T, n_fit_tau)
+            groups = (("M", [j for j in (0, 1) if j in idx]), ("I_n", [2] if 2 in idx else []))
+            for name, js in groups:
+                if not js:
+                    continue
+                tr = [t for j in js for t in trs[j]]
+                if len(tr) < min_transients:
+                    pass_notes.append(
+                        f"{name} not estimated: {len(tr)} usable transient(s) on "
+                        f"{'/'.join(AXES[j] for j in js)} (need >= {min_transients}: a step "
+                        "from rest or a run-down to rest right after a steady segment); "
+                        f"kept {getattr(params, name)!r} from the given parameters")
+                    continue
+                fit, std = _fit_mass(tr, fits, damping, T, getattr(current, name), sampling)
+                inertia_fits[name], inertia_std[name] = fit, std
+                values[name] = fit.value
+        current = apply_estimates(params, values)
+        tau_model = time_constants(current)
+        for j in idx:  # the model's tau where its inertia was identified
+            if (j < 2 and "M" in values) or (j == 2 and "I_n" in values):
+                tau[j] = tau_model[j]
+        if key == prev_key or passes >= max_passes:
+            break
+        prev_key = key
+    notes += pass_notes
+    res = _result(params, current, fits, points, stuck_all, inertia_fits, inertia_std, runs,
+                  st, notes, passes, T, level, axes, inertia)
+    res.input_delay = input_delay
+    return res
+
+
+def _result(params, current, fits, points, stuck_all, inertia_fits, inertia_std, runs, st,
+            notes, passes, T, level, axes, inertia):
+    estimates, steady_rows, breakaway = {}, [], {}
+    for j, f in fits.items():
+        name = AXES[j]
+        half = f.fit.half_width(level)
+        std = np.sqrt(np.diag(f.fit.cov))
+        for p, (pname, val) in enumerate(((f"B_{name}", f.B), (f"C_{name}", f.C))):
+            estimates[pname] = Estimate(pname, _UNITS[pname], val, getattr(params, pname),
+                                        float(std[p]), (max(val - half[p], 0.0), val + half[p]),
+                                        level, int(f.vel.size))
+            rel = half[p] / val if val > 0 else math.inf
+            if val <= 1e-12:
+                notes.append(f"{pname} is at its bound 0: friction along {name} not seen, "
+                             "or a voltage offset; check the plot")
+            elif rel > 0.2:
+                notes.append(f"{pname} is poorly determined: +-{100 * rel:.0f} % at "
+                             f"{100 * level:.0f} % confidence (more levels, longer holds)")
+        for (vel, F, r), res, w in zip(points[j], f.fit.residuals, f.fit.weights, strict=True):
+            steady_rows.append({"t0_s": r.t0, "axis": name, "u": r.u.tolist(), "steady": True,
+                                "moving": True, "vel": vel, "force": F, "residual": float(res),
+                                "weight": float(w)})
+            if w < 0.3:
+                notes.append(f"axis {name}: the segment at t = {r.t0:.2f} s is an outlier "
+                             f"(residual {res:.3g}); down-weighted by the robust fit")
+        stuck = stuck_all[j]
+        lower = max((abs(F) for F, _ in stuck), default=math.nan)
+        upper = _breakaway_upper(runs, st, j, params)
+        breakaway[name] = (lower, upper)
+        cs = getattr(current, f"Cs_{name}")
+        if (math.isfinite(lower) and cs < lower) or (math.isfinite(upper) and cs > upper):
+            notes.append(f"Cs_{name} = {cs:.4g} (C_{name} scaled by the given Cs/C) is outside "
+                         f"the break-away bracket the log shows ({lower:.4g}, {upper:.4g})")
+        for F, r in stuck:
+            steady_rows.append({"t0_s": r.t0, "axis": name, "u": r.u.tolist(), "steady": True,
+                                "moving": False, "vel": 0.0, "force": F, "residual": math.nan,
+                                "weight": math.nan})
+    for r, s in zip(runs, st, strict=True):
+        if r.axis is not None and s is not None and not s.steady and AXES[r.axis] in axes:
+            steady_rows.append({"t0_s": r.t0, "axis": AXES[r.axis], "u": r.u.tolist(),
+                                "steady": False, "moving": False, "vel": math.nan,
+                                "force": math.nan, "residual": math.nan, "weight": math.nan,
+                                "reason": s.reason})
+    steady_rows.sort(key=lambda d: d["t0_s"])
+    if inertia:
+        for name in ("M", "I_n"):
+            if name not in inertia_fits:
+                continue
+            fit, std = inertia_fits[name], inertia_std[name]
+            qq = float(student_t.ppf(0.5 + level / 2.0, max(fit.fit.dof, 1)))
+            val = fit.value
+            estimates[name] = Estimate(name, _UNITS[name], val, getattr(params, name), std,
+                                       (max(val - qq * std, 0.0), val + qq * std), level,
+                                       len(fit.transients))
+            if qq * std > 0.2 * val:
+                notes.append(f"{name} is poorly determined: +-{100 * qq * std / val:.0f} % at "
+                             f"{100 * level:.0f} % confidence (more transients)")
+    # report each warning once, in order
+    seen, unique = set(), []
+    for n in notes:
+        if n not in seen:
+            seen.add(n)
+            unique.append(n)
+    return Identification(params=current, estimates=estimates, friction={AXES[j]: f for j, f in
+                          fits.items()}, inertia=inertia_fits, steady=steady_rows,
+                          breakaway=breakaway, warnings=unique, passes=passes, T=T)
+
+
+def _breakaway_upper(runs, st, j, params) -> float:
+    """Smallest |drive force| at rest that made axis j move (a step from rest) [N or N m]."""
+    best = math.nan
+    for i in range(1, len(runs)):
+        r, s, sp = runs[i], st[i], st[i - 1]
+        if (r.axis != j or r.after_break or s is None or sp is None or not sp.steady
+                or sp.moving or not s.steady or not s.moving):
+            continue
+        F = abs(float(drive_force(params, r.u, np.zeros(3))[j]))
+        best = F if not math.isfinite(best) else min(best, F)
+    return best
+

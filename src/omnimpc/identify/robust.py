@@ -1,0 +1,137 @@
+"""Robust bounded least squares with linearised confidence intervals.
+
+Two stages with scipy.optimize.least_squares: an ordinary fit gives the
+residuals' robust scale sigma = 1.4826 MAD; the robust fit starts from it
+with the Cauchy loss rho(z) = ln(1 + z), z = (r/f)^2, f = 3 sigma.  Residuals
+of a few sigma are treated almost as in ordinary least squares (weight 0.9
+at 1 sigma); the loss is redescending, so a bad segment (a wheel slipping, a
+bump, a dropped packet) far out has almost no influence -- soft_l1 or Huber
+would still let it pull by about f per point.  Confidence
+intervals are linearised (Jacobian) ones, with Huber's covariance of an
+M-estimator, cov = [sum psi_i^2/(n - p)] / mean(psi_i')^2 (J'J)^-1 (psi the
+loss' influence function; ordinary least squares when no residual is
+down-weighted), or a cluster-robust sandwich when residuals come in groups;
+half width t_{(1+level)/2, dof} sqrt(diag cov).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.stats import t as student_t
+
+__all__ = ["FitResult", "robust_fit"]
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """A robust fit.
+
+    Attributes
+    ----------
+    x : ndarray (p,)
+        Estimate.
+    cov : ndarray (p, p)
+        Linearised covariance.
+    residuals : ndarray (n,)
+        Residuals at the estimate (data - model).
+    weights : ndarray (n,)
+        Robust weights psi(r)/r in [0, 1] (1: treated as in ordinary least squares).
+    sigma : float
+        Residual scale [units of the residuals].
+    dof : int
+        n - p.
+    """
+
+    x: np.ndarray
+    cov: np.ndarray
+    residuals: np.ndarray
+    weights: np.ndarray
+    sigma: float
+    dof: int
+
+    def half_width(self, level: float = 0.95) -> np.ndarray:
+        """Half width of the two-sided ``level`` confidence interval of each parameter."""
+        q = float(student_t.ppf(0.5 + level / 2.0, max(self.dof, 1)))
+        return q * np.sqrt(np.maximum(np.diag(self.cov), 0.0))
+
+
+def _jacobian(fun, x: np.ndarray) -> np.ndarray:
+    cols = []
+    for i in range(x.size):
+        h = 1e-6 * max(abs(x[i]), 1e-8)
+        xp, xm = x.copy(), x.copy()
+        xp[i] += h
+        xm[i] = max(x[i] - h, 0.0) if x[i] >= 0 else x[i] - h
+        cols.append((fun(xp) - fun(xm)) / (xp[i] - xm[i]))
+    return np.column_stack(cols)
+
+
+def robust_fit(residual, x0, lower, upper, jac=None, loss: str = "cauchy",
+               clusters: np.ndarray | None = None) -> FitResult:
+    """Minimise sum rho(residual(x)^2) with lower <= x <= upper (see module docstring).
+
+    Parameters
+    ----------
+    residual : callable x -> ndarray (n,)
+        Data minus model.
+    x0, lower, upper : array_like (p,)
+        Start and bounds.
+    jac : callable x -> ndarray (n, p) or None
+        Jacobian of ``residual``; central differences if None.
+    loss : {"cauchy", "soft_l1", "huber", "linear"}
+    clusters : ndarray (n,) of int or None
+        Group of each residual (e.g. the transient a sample belongs to).
+        Given, the covariance is the cluster-robust sandwich
+        H^-1 (sum_c g_c g_c') H^-1 c/(c - 1), H = sum_i psi_i' J_i' J_i,
+        g_c = sum over the group of J_i psi_i, with c - 1 degrees of freedom: samples of one
+        transient share its errors (the start velocity, the segment's
+        friction), which the plain formula would count as independent.
+    """
+    x0 = np.asarray(x0, dtype=float)
+    bounds = (np.asarray(lower, dtype=float), np.asarray(upper, dtype=float))
+    x0 = np.clip(x0, bounds[0], bounds[1])
+    kw = {"jac": jac} if jac is not None else {}
+    first = least_squares(residual, x0, bounds=bounds, loss="linear", x_scale="jac", **kw)
+    r1 = residual(first.x)
+    sigma0 = 1.4826 * float(np.median(np.abs(r1 - np.median(r1))))
+    sigma0 = max(sigma0, 1e-3 * float(np.sqrt(np.mean(r1**2))), 1e-300)
+    f_scale = 3.0 * sigma0
+    if loss == "linear":
+        sol = first
+    else:
+        sol = least_squares(residual, first.x, bounds=bounds, loss=loss, f_scale=f_scale,
+                            x_scale="jac", **kw)
+    x = sol.x
+    r = residual(x)
+    z = (r / f_scale) ** 2
+    # psi = rho'(r) (the loss' influence) and its slope, per residual
+    if loss == "cauchy":
+        w, dpsi = 1.0 / (1.0 + z), (1.0 - z) / (1.0 + z) ** 2
+    elif loss == "soft_l1":
+        w, dpsi = 1.0 / np.sqrt(1.0 + z), (1.0 + z) ** -1.5
+    elif loss == "huber":
+        w = np.where(z <= 1.0, 1.0, 1.0 / np.sqrt(np.maximum(z, 1e-300)))
+        dpsi = np.where(z <= 1.0, 1.0, 0.0)
+    else:
+        w, dpsi = np.ones_like(r), np.ones_like(r)
+    psi = w * r
+    J = jac(x) if jac is not None else _jacobian(residual, x)
+    n, p = J.shape
+    dof = n - p
+    if clusters is None:
+        # Huber's covariance of an M-estimator: (sum psi^2/(n-p)) / mean(psi')^2 (J'J)^-1
+        s2 = float(psi @ psi) / max(dof, 1) / max(float(dpsi.mean()), 1e-12) ** 2
+        cov = s2 * np.linalg.pinv(J.T @ J)
+    else:
+        groups = np.unique(clusters)
+        c = groups.size
+        H = J.T @ (dpsi[:, None] * J)
+        g = np.array([J[clusters == k].T @ psi[clusters == k] for k in groups])
+        Hinv = np.linalg.pinv(H)
+        cov = Hinv @ (g.T @ g) @ Hinv * (c / max(c - 1, 1))
+        s2 = float(psi @ psi) / max(dof, 1)
+        dof = c - 1
+    return FitResult(x=x, cov=cov, residuals=r, weights=w, sigma=float(np.sqrt(s2)), dof=dof)

@@ -1,0 +1,380 @@
+"""From a run log to constant-voltage segments and their steady states.
+
+The log is the runner's (omnimpc.log.COLUMNS): row k has time t_k, the
+velocities measured at t_k -- encoder counts over [t_k - T_s, t_k] divided
+by T_s, i.e. the *average* velocity over the sample that just ended -- and
+the voltages commanded for [t_k, t_k + T_s).  So the voltage of row k is
+seen in the velocity of row k + 1 (row k + 1 + d with a d-sample input delay).
+
+A *segment* is a maximal run of samples with the same applied voltage and no
+gap in time; sample i = 1..n of a segment starting at t_0 is the average
+velocity over [t_0 + (i - 1) T_s, t_0 + i T_s].
+
+Steady-state rule (documented in the README and the report): in a segment
+exciting axis j, skip the first ``n_tau`` = 5 time constants tau_j = -1/A_jj
+(first estimated from the log's steps from rest, then the identified
+model's) and at least 2 samples -- for a run-down (u = 0 after motion)
+skip until 2 samples after the model's stop time if that is later
+(:func:`stop_time`, about 7 tau for w); the rest is the window.  The segment is *steady* if
+the window has >= ``min_window`` finite samples and its linear trend changes
+the velocity by less than 3 of its standard errors or 1 % of the mean
+(statistically flat).  A steady segment is *moving* if |mean| > 4 standard
+errors, else *stuck* (below break-away).  When the velocity at the voltage
+change is known (the segment before was steady), the little that is left of
+the first-order transient in the window is removed from the mean
+(:meth:`Steady.correct_tail`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from ..errors import InputError
+from ..log import read_log
+from ..model import continuous_model, drive_gains
+from ..params import RobotParams, wheel_matrix
+from .sampling import sample_decay
+
+__all__ = [
+    "LogData", "Run", "Steady", "load_log", "split_runs", "steady_state", "drive_force",
+    "time_constants", "data_time_constant", "stop_time",
+]
+
+_REQUIRED = ("t_s", "v", "vn", "w", "u1", "u2", "u3")
+
+
+@dataclass(frozen=True)
+class LogData:
+    """The columns identification needs, checked.
+
+    Attributes
+    ----------
+    t : ndarray (N,)
+        Row times [s], strictly increasing.
+    x : ndarray (N, 3)
+        Measured [v, v_n, w] [m/s, m/s, rad/s]; NaN where missing.
+    u : ndarray (N, 3)
+        Commanded voltages [V]; NaN where missing.
+    T : float
+        Sample time, the median time step [s].
+    gap_after : ndarray (N,) of bool
+        True where the step to the next row is not one sample.
+    notes : list of str
+        What was wrong with the log (gaps, NaN rows), for warnings.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    T: float
+    gap_after: np.ndarray
+    notes: list = field(default_factory=list)
+
+
+@dataclass
+class Run:
+    """One constant-voltage segment.
+
+    Attributes
+    ----------
+    index : int
+        Position in the log (0, 1, ...).
+    t0 : float
+        Time the voltage was applied [s].
+    u : ndarray (3,)
+        Applied voltages [V].
+    y : ndarray (n, 3)
+        Sample-averaged measured velocities, sample i over [t0+(i-1)T, t0+iT].
+    axis : int or None
+        Excited axis (0 v, 1 v_n, 2 w); None for u = 0 or a mixed triple.
+    zero : bool
+        u = 0 (rest or run-down).
+    after_break : bool
+        A gap or a missing voltage precedes it: the state at t0 is unknown.
+    """
+
+    index: int
+    t0: float
+    u: np.ndarray
+    y: np.ndarray
+    axis: int | None
+    zero: bool
+    after_break: bool
+
+
+@dataclass
+class Steady:
+    """Steady-state statistics of a run's window (see the module docstring).
+
+    Attributes
+    ----------
+    steady : bool
+        The window is long enough and flat.
+    moving : bool
+        Steady and away from zero on the run's axis.
+    mean : ndarray (3,)
+        Window mean of [v, v_n, w].
+    se : ndarray (3,)
+        Standard error of the mean.
+    n : int
+        Finite samples in the window.
+    skip : int
+        Samples skipped after the voltage change.
+    reason : str
+        Why not steady ("" if steady).
+    """
+
+    steady: bool
+    moving: bool
+    mean: np.ndarray
+    se: np.ndarray
+    n: int
+    skip: int
+    reason: str = ""
+    samples: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    tail: float = 0.0
+
+    def at_rest(self) -> np.ndarray:
+        """Per axis: whether the window mean is zero within 4 standard errors."""
+        return np.abs(self.mean) <= np.maximum(4.0 * self.se, 1e-12)
+
+    def correct_tail(self, axis: int, x0: float, tau: float, T: float,
+                     sampling: str = "average") -> None:
+        """Remove what is left of the transient from the window mean on ``axis``.
+
+        The B fit is sensitive to it: the back-emf damping k_d (GG')_jj is
+        about 5 B_v, so a velocity 0.1 % low makes B_v 0.5 % high.  With
+        x(t) = x_ss + (x0 - x_ss) e^{-t/tau} the window mean of the samples
+        is x_ss + (x0 - x_ss) m, m the window mean of what the samples read
+        of e^{-t/tau} (sampling.sample_decay); solved for x_ss.
+        """
+        m = float(np.mean(sample_decay(self.samples, tau, T, sampling)))
+        x_ss = (self.mean[axis] - x0 * m) / (1.0 - m)
+        self.tail = float(x_ss - self.mean[axis])
+        self.mean = self.mean.copy()
+        self.mean[axis] = x_ss
+
+
+def load_log(source, T_s: float | None = None) -> LogData:
+    """Read and check a log (path, or a column dict as :func:`read_log` returns).
+
+    Rows with a NaN time are dropped; NaN velocities or voltages are kept as
+    missing samples; steps in t_s other than one sample are gaps.  All of it
+    is noted in ``notes``.
+
+    Raises
+    ------
+    InputError
+        Unreadable file, missing columns, fewer than 10 usable rows, time not
+        increasing.
+    """
+    if isinstance(source, (str, Path)):
+        try:
+            cols = read_log(source)
+        except OSError as exc:
+            raise InputError(f"{source}: cannot read log: {exc.strerror}") from exc
+        except (ValueError, StopIteration) as exc:
+            raise InputError(f"{source}: not a CSV log of omnimpc: {exc}") from exc
+        name = str(source)
+    else:
+        cols, name = source, "log"
+    missing = [c for c in _REQUIRED if c not in cols]
+    if missing:
+        raise InputError(f"{name}: missing column(s) {', '.join(missing)} "
+                         f"(identification needs {', '.join(_REQUIRED)})")
+    t = np.asarray(cols["t_s"], dtype=float)
+    x = np.column_stack([np.asarray(cols[c], dtype=float) for c in ("v", "vn", "w")])
+    u = np.column_stack([np.asarray(cols[c], dtype=float) for c in ("u1", "u2", "u3")])
+    notes = []
+    ok_t = np.isfinite(t)
+    if not ok_t.all():
+        notes.append(f"{int((~ok_t).sum())} row(s) without a time stamp dropped")
+        t, x, u = t[ok_t], x[ok_t], u[ok_t]
+    if t.size < 10:
+        raise InputError(f"{name}: only {t.size} usable rows; identification needs a log of "
+                         "the plan (omnimpc identify plan)")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        k = int(np.argmax(dt <= 0))
+        raise InputError(f"{name}: t_s does not increase at row {k + 1} (t = {t[k + 1]:.4g} s)")
+    T = float(np.median(dt))
+    if T_s is not None and abs(T - T_s) > 0.01 * T_s:
+        notes.append(f"log sample time {T:.4g} s differs from T_s = {T_s:.4g} s of the "
+                     "parameters; the log's is used")
+    gap_after = np.zeros(t.size, dtype=bool)
+    gap_after[:-1] = np.abs(dt - T) > 0.25 * T
+    if gap_after.any():
+        k = int(np.argmax(np.where(gap_after[:-1], dt, 0.0)))
+        notes.append(f"{int(gap_after.sum())} gap(s) in t_s (longest {dt[k]:.3g} s after "
+                     f"t = {t[k]:.4g} s): segments are split there and the samples across "
+                     "a gap are not used")
+    for what, arr in (("velocity", x), ("voltage", u)):
+        bad = ~np.isfinite(arr).all(axis=1)
+        if bad.any():
+            notes.append(f"{int(bad.sum())} row(s) with NaN {what} (first at t = "
+                         f"{t[np.argmax(bad)]:.4g} s): those samples are not used"
+                         + (" and segments are split there" if what == "voltage" else ""))
+    if not np.isfinite(x).any():
+        raise InputError(f"{name}: no finite velocity in the log")
+    return LogData(t=t, x=x, u=u, T=T, gap_after=gap_after, notes=notes)
+
+
+def _axis_of(params: RobotParams, u: np.ndarray) -> int | None:
+    """Axis a voltage triple drives alone (body force G u along one axis), else None."""
+    G = wheel_matrix(params.b, params.delta)
+    d = np.abs(G @ u) / np.linalg.norm(G, axis=1)  # comparable across force and torque
+    j = int(np.argmax(d))
+    others = np.delete(d, j)
+    return j if np.all(others <= 1e-3 * d[j]) else None
+
+
+def split_runs(data: LogData, params: RobotParams, input_delay: int = 0) -> list[Run]:
+    """Split the log into constant-voltage segments (see the module docstring).
+
+    ``input_delay`` [samples] shifts the commanded voltages to when they act
+    (1 if the log records commands sent over a one-sample radio link).
+    """
+    if not (isinstance(input_delay, int) and 0 <= input_delay < 10):
+        raise InputError(f"input_delay = {input_delay!r}: must be an integer in 0..9")
+    n = data.t.size
+    u = np.full_like(data.u, np.nan)
+    u[input_delay:] = data.u[: n - input_delay]
+    # sample k: voltage u[k] over [t_k, t_k+1], measured in row k+1
+    usable = np.isfinite(u[:-1]).all(axis=1) & ~data.gap_after[:-1]
+    y = data.x[1:]
+    delay_gap = np.zeros(n - 1, dtype=bool)  # with a delay, a gap also breaks the shifted rows
+    for d in range(1, input_delay + 1):
+        delay_gap[d:] |= data.gap_after[: n - 1 - d]
+    usable &= ~delay_gap
+    runs: list[Run] = []
+    k, broken = 0, True
+    while k < n - 1:
+        if not usable[k]:
+            k, broken = k + 1, True
+            continue
+        e = k + 1
+        while e < n - 1 and usable[e] and np.array_equal(u[e], u[k]):
+            e += 1
+        uk = u[k].copy()
+        zero = bool(np.all(np.abs(uk) < 1e-9))
+        runs.append(Run(index=len(runs), t0=float(data.t[k]), u=uk, y=y[k:e].copy(),
+                        axis=None if zero else _axis_of(params, uk), zero=zero,
+                        after_break=broken))
+        k, broken = e, False
+    return runs
+
+
+def time_constants(params: RobotParams) -> np.ndarray:
+    """tau_j = -1/A_jj of eq. (13) [s] for the three axes."""
+    return -1.0 / np.diag(continuous_model(params).A)
+
+
+def stop_time(x0: float, tau: float, B: float, C: float, damping: float) -> float:
+    """Time [s] a run-down (u = 0) from ``x0`` takes to reach rest.
+
+    x_inf = -sgn(x0) C/(B + damping), t_stop = tau ln(1 + |x0|/|x_inf|);
+    infinite without Coulomb friction.
+    """
+    if C <= 0.0:
+        return math.inf
+    return tau * math.log1p(abs(x0) * (B + damping) / C)
+
+
+def steady_state(run: Run, axis: int, tau: float, T: float, n_tau: float = 5.0,
+                 min_window: int = 8, settle_s: float = 0.0) -> Steady:
+    """Apply the steady-state rule of the module docstring to ``run`` on ``axis``.
+
+    ``settle_s`` [s] is a longer settling time if known (a run-down's stop time).
+    """
+    skip = max(2, math.ceil(n_tau * tau / T - 1e-9), math.ceil(settle_s / T - 1e-9) + 2)
+    win = run.y[skip:]
+    ok = np.isfinite(win).all(axis=1)
+    win = win[ok]
+    n = int(win.shape[0])
+    nan3 = np.full(3, np.nan)
+    if n < min_window:
+        return Steady(False, False, nan3, nan3, n, skip,
+                      f"{n} samples after {skip * T:.2f} s of settling (need {min_window})")
+    mean = win.mean(axis=0)
+    se = win.std(axis=0, ddof=1) / math.sqrt(n)
+    y = win[:, axis]
+    s = np.flatnonzero(ok).astype(float) * T
+    s -= s.mean()
+    slope = float(s @ (y - mean[axis]) / (s @ s))
+    resid = y - mean[axis] - slope * s
+    se_slope = math.sqrt(max(float(resid @ resid), 0.0) / max(n - 2, 1) / float(s @ s))
+    span = float(s.max() - s.min())
+    change = abs(slope) * span
+    if change > max(3.0 * se_slope * span, 0.01 * abs(mean[axis])):
+        return Steady(False, False, mean, se, n, skip,
+                      f"still drifting ({change:.3g} over the window; hold longer)")
+    moving = abs(mean[axis]) > max(4.0 * se[axis], 1e-12)
+    return Steady(True, moving, mean, se, n, skip, samples=skip + np.flatnonzero(ok))
+
+
+def drive_force(params: RobotParams, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Body drive forces [F_v, F_vn, Gamma] [N, N, N m] from voltages and velocities.
+
+    F = G f, f = k_u u - k_d G' x (eqs. 7-12 with L_a = 0; drive_gains).  The
+    motor and geometry constants are the datasheet's, not estimated.
+    Accepts x of shape (3,) or (N, 3).
+    """
+    G = wheel_matrix(params.b, params.delta)
+    k_u, k_d = drive_gains(params)
+    x = np.asarray(x, dtype=float)
+    return k_u * (G @ u) - k_d * (x @ (G @ G.T).T)
+
+
+def data_time_constant(runs: list[Run], axis: int, T: float, tau0: float,
+                       sampling: str = "average") -> float | None:
+    """Time constant of axis ``axis`` from the data alone: its steps from rest.
+
+    The settling rule needs tau before any parameter is identified, and the
+    given parameters may be far off (a heavier robot settles slower).  Each
+    step from rest (a u = 0 segment, then a voltage exciting ``axis``) is
+    fitted by the samples of x_ss (1 - exp(-t/tau)), tau shared by all
+    and x_ss per step (linear given tau: variable projection, a 1-D search
+    over tau in [tau0/5, 10 tau0]).  Returns None with fewer than 2 steps.
+    """
+    steps = []
+    for i in range(1, len(runs)):
+        r, prev = runs[i], runs[i - 1]
+        if r.axis != axis or r.after_break or not prev.zero or prev.y.shape[0] < 2:
+            continue
+        if not _at_rest(prev.y):
+            continue  # not at rest before the step
+        y = r.y[:, axis]
+        if y.size < 8 or _at_rest(y[:, None]):
+            continue  # too short, or did not break away
+        steps.append(y)
+    if len(steps) < 2:
+        return None
+
+    def sse(tau):
+        total = 0.0
+        for y in steps:
+            i = np.arange(y.size)
+            g = 1.0 - sample_decay(i, tau, T, sampling)
+            ok = np.isfinite(y)
+            x_ss = float(g[ok] @ y[ok] / (g[ok] @ g[ok]))
+            total += float(np.sum((y[ok] - x_ss * g[ok]) ** 2))
+        return total
+
+    sol = minimize_scalar(sse, bounds=(tau0 / 5.0, 10.0 * tau0), method="bounded",
+                          options={"xatol": 1e-4 * tau0})
+    return float(sol.x)
+
+
+def _at_rest(y: np.ndarray) -> bool:
+    """Whether the last quarter of samples y (n, k) is zero within 4 standard errors."""
+    tail = y[-max(2, y.shape[0] // 4):]
+    tail = tail[np.isfinite(tail).all(axis=1)]
+    if tail.shape[0] < 2:
+        return False
+    se = tail.std(axis=0, ddof=1) / math.sqrt(tail.shape[0])
+    return bool(np.all(np.abs(tail.mean(axis=0)) <= np.maximum(4.0 * se, 1e-12)))

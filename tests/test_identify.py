@@ -1,0 +1,395 @@
+"""Identification (DESIGN §10, the paper's ref. [20]): plan, simulated experiment, fit.
+
+The experiments run on the simulated plant with stick-slip (Cs = 1.25-1.3 C),
+38 912-count encoders (velocity = counts over the 50 ms sample) and Gaussian
+wheel-speed noise of 0.02 rad/s (about 6 counts per sample rms), for robots
+whose friction and inertia differ from Table I; the plan and the fit are
+given Table I as the prior, as an engineer would start.
+"""
+
+import json
+import math
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+from omnimpc import TABLE_I, InputError, load_params
+from omnimpc.cli import main
+from omnimpc.controllers import make_controller
+from omnimpc.experiments import setup
+from omnimpc.experiments.fig6 import square_metrics
+from omnimpc.guidance import GoalGuidance
+from omnimpc.identify import (
+    IdentificationWarning,
+    PlanPlayer,
+    apply_estimates,
+    axis_pattern,
+    breakaway_voltage,
+    design_plan,
+    identify,
+    read_plan,
+    simulate_plan,
+    write_plan,
+)
+from omnimpc.identify.friction import fit_friction
+from omnimpc.identify.sampling import response
+from omnimpc.identify.segments import drive_force
+from omnimpc.log import COLUMNS, read_log
+from omnimpc.loop import run_closed_loop
+from omnimpc.model import continuous_model, drive_gains
+from omnimpc.plant import Plant, PlantConfig
+
+ROBOTS = {
+    "heavy": TABLE_I.replace(M=2.4, I_n=0.04),
+    "low_friction": TABLE_I.replace(B_v=1.0, B_vn=0.75, B_w=0.012, C_v=0.6, C_vn=0.4,
+                                    C_w=0.00175, Cs_v=0.75, Cs_vn=0.5, Cs_w=0.0022),
+    "high_friction": TABLE_I.replace(B_v=3.2, B_vn=2.4, B_w=0.038, C_v=2.1, C_vn=1.4,
+                                     C_w=0.006, Cs_v=2.7, Cs_vn=1.8, Cs_w=0.0078),
+}
+FRICTION = ("B_v", "B_vn", "B_w", "C_v", "C_vn", "C_w")
+NOISE = 0.02  # wheel-speed noise [rad/s]
+CPR = 512 * 4 * 19
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return design_plan(TABLE_I)
+
+
+_CACHE = {}
+
+
+def _experiment(plan, name, electrical):
+    """Identification of robot ``name`` from the plan played on the plant (cached)."""
+    key = (name, electrical)
+    if key not in _CACHE:
+        cfg = PlantConfig(encoder_cpr=CPR, noise_std=NOISE, electrical=electrical, seed=7)
+        log = simulate_plan(plan, Plant(ROBOTS[name], cfg))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", IdentificationWarning)
+            _CACHE[key] = (log, identify(log, TABLE_I, level=0.99))
+    return _CACHE[key]
+
+
+# -- plan -----------------------------------------------------------------
+
+def test_patterns_are_the_papers_triples():
+    np.testing.assert_allclose(axis_pattern(TABLE_I, "v"), [0, 1, -1], atol=1e-12)
+    np.testing.assert_allclose(axis_pattern(TABLE_I, "vn"), [-2, 1, 1], atol=1e-12)
+    np.testing.assert_allclose(axis_pattern(TABLE_I, "w"), [1, 1, 1], atol=1e-12)
+
+
+def test_breakaway_voltage_matches_the_plant():
+    # independent: 2 cos(delta) k_u U = Cs_v at rest (eqs. 7, 10-12)
+    k_u, _ = drive_gains(TABLE_I)
+    U = breakaway_voltage(TABLE_I, "v")
+    assert U == pytest.approx(TABLE_I.Cs_v / (2 * math.cos(TABLE_I.delta) * k_u))
+    for axis, j in (("v", 0), ("vn", 1), ("w", 2)):
+        U = breakaway_voltage(TABLE_I, axis)
+        for factor, moves in ((0.98, False), (1.02, True)):
+            p = Plant(TABLE_I)
+            for _ in range(10):
+                p.step(factor * U * axis_pattern(TABLE_I, axis))
+            assert (p.state[j] != 0.0) == moves
+            assert np.all(np.delete(p.state, j) == 0.0)  # one motion at a time
+
+
+def test_plan_levels_holds_and_csv(plan, tmp_path):
+    tau = -1.0 / np.diag(continuous_model(TABLE_I).A)
+    for j, axis in enumerate(("v", "vn", "w")):
+        holds = [s for s in plan.segments if s.axis == axis and s.kind == "hold"]
+        U = np.array([s.U for s in holds])
+        assert (U > 0).sum() == (U < 0).sum() == 6
+        assert np.abs(U).min() == pytest.approx(1.3 * breakaway_voltage(TABLE_I, axis))
+        assert np.abs(np.array([s.u for s in holds])).max() == pytest.approx(0.9 * 6.0)
+        assert all(s.duration_s >= 10 * tau[j] for s in holds)
+    # every hold is followed by a run-down at u = 0
+    for a, b in zip(plan.segments, plan.segments[1:], strict=False):
+        if a.kind == "hold":
+            assert b.kind == "rundown" and b.u == (0.0, 0.0, 0.0)
+    f = tmp_path / "plan.csv"
+    write_plan(plan, f)
+    assert f.read_text().splitlines()[0] == "t_s,u1,u2,u3,segment,axis"
+    back = read_plan(f)
+    np.testing.assert_allclose(back.u, plan.u, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(back.t, plan.t, atol=1e-6)
+    assert back.axis == plan.axis and back.T_s == pytest.approx(0.05)
+
+
+def test_simulated_log_has_the_runners_format(tmp_path):
+    small = design_plan(TABLE_I, levels=2, hold=0.5, axes=("v",))
+    f = tmp_path / "log.csv"
+    simulate_plan(small, Plant(TABLE_I, PlantConfig(encoder_cpr=CPR)), f)
+    log = read_log(f)
+    assert tuple(log) == COLUMNS
+    np.testing.assert_allclose(log["t_s"], small.t, atol=1e-9)
+    np.testing.assert_allclose(np.column_stack([log["u1"], log["u2"], log["u3"]]), small.u)
+    np.testing.assert_allclose(log["uc1"], log["u1"])
+    assert np.all(log["uf1"] == 0.0) and np.all(np.isnan(log["vbar"]))
+    # row k's velocity is the one measured after the voltages of row k - 1
+    p = Plant(TABLE_I, PlantConfig(encoder_cpr=CPR))
+    for k in range(12):
+        m = p.step(small.u[k])
+    assert log["v"][12] == pytest.approx(m.x[0], abs=1e-9)
+
+
+class _NoGuidance:
+    done = False
+
+    def references(self, t, pose, H_p):
+        return np.zeros((H_p, 3))
+
+
+def test_plan_player_through_the_runner_logs_the_same():
+    # the runner's own log of the plan is what simulate_plan writes (same alignment)
+    small = design_plan(TABLE_I, levels=2, hold=0.5, axes=("vn", "w"))
+    cfg = PlantConfig(encoder_cpr=CPR, noise_std=NOISE, seed=4)
+    ours = simulate_plan(small, Plant(TABLE_I, cfg))
+    player = PlanPlayer(small)
+    run = run_closed_loop(player, _NoGuidance(), Plant(TABLE_I, cfg), small.duration)
+    assert player.done
+    for key in ("t_s", "x_m", "v", "vn", "w", "u1", "u2", "u3", "uc1"):
+        np.testing.assert_allclose(run[key], ours[key], atol=1e-12, err_msg=key)
+
+
+# -- building blocks against independent references -----------------------
+
+def test_sample_averages_match_quadrature():
+    T, tau = 0.05, 0.13
+    for x0, x_inf in ((0.0, 0.8), (1.2, -0.1), (0.5, 0.9)):
+        got = response(x0, x_inf, tau, 12, T)
+        t = np.linspace(0.0, 12 * T, 12 * 4000 + 1)
+        x = x_inf + (x0 - x_inf) * np.exp(-t / tau)
+        if x0 * x_inf < 0:
+            x[np.argmax(np.sign(x) != np.sign(x0)):] = 0.0  # sticks at zero
+        mid = 0.5 * (x[1:] + x[:-1])
+        ref = mid.reshape(12, 4000).mean(axis=1)
+        np.testing.assert_allclose(got, ref, atol=2e-4 * max(abs(x0), abs(x_inf)))
+
+
+def test_drive_force_is_eqs_7_to_12():
+    k_u, k_d = drive_gains(TABLE_I)
+    c = math.cos(TABLE_I.delta)
+    F = drive_force(TABLE_I, np.array([0.0, 2.0, -2.0]), np.array([0.5, 0.0, 0.0]))
+    # F_v = 2 cos(delta) k_u U - k_d (2 cos^2 delta) v; G G' = diag(3/2, 3/2, 3 b^2)
+    np.testing.assert_allclose(F, [2 * c * k_u * 2.0 - k_d * 1.5 * 0.5, 0.0, 0.0], atol=1e-12)
+
+
+def test_friction_fit_is_least_squares_and_robust():
+    rng = np.random.default_rng(3)
+    v = np.array([0.1, 0.3, 0.6, 1.0, 1.5, -0.1, -0.3, -0.6, -1.0, -1.5])
+    F = 2.0 * v + 1.2 * np.sign(v) + rng.normal(0, 0.01, v.size)
+    fit = fit_friction(v, F)
+    A = np.column_stack([v, np.sign(v)])
+    ref, res, *_ = np.linalg.lstsq(A, F, rcond=None)
+    # no residual is an outlier: the robust fit is ordinary least squares, and so its covariance
+    np.testing.assert_allclose([fit.B, fit.C], ref, rtol=2e-3)
+    s2 = res[0] / (v.size - 2)
+    np.testing.assert_allclose(np.diag(fit.fit.cov), np.diag(s2 * np.linalg.inv(A.T @ A)),
+                               rtol=0.2)
+    F[3] += 0.5  # one bad segment
+    fit = fit_friction(v, F)
+    assert fit.B == pytest.approx(2.0, rel=0.01) and fit.C == pytest.approx(1.2, rel=0.01)
+    assert fit.fit.weights[3] < 0.3 and np.all(np.delete(fit.fit.weights, 3) > 0.9)
+
+
+def test_static_friction_rule_keeps_cs_above_c():
+    p = apply_estimates(TABLE_I, {"C_v": 2.0, "C_w": 0.001})
+    assert p.Cs_v == pytest.approx(2.0 * 1.5 / 1.2) and p.Cs_w == pytest.approx(0.00125)
+    assert p.Cs_vn == TABLE_I.Cs_vn
+    zero = TABLE_I.replace(C_vn=0.0)
+    assert apply_estimates(zero, {"C_vn": 1.3}).Cs_vn == pytest.approx(1.3)
+
+
+# -- the experiments -------------------------------------------------------
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_estimates_within_tolerance(plan, name):
+    """Electrical plant: B, C within 5 %, M and I_n within 10 %; B, C intervals cover."""
+    truth = ROBOTS[name]
+    _, res = _experiment(plan, name, electrical=True)
+    for key in FRICTION:
+        e = res.estimates[key]
+        assert abs(e.value / getattr(truth, key) - 1) < 0.05, (key, e.value)
+        assert e.covers(getattr(truth, key)), (key, e.value, e.ci)
+        assert e.ci[1] - e.value < 0.10 * e.value  # informative, not just wide
+    for key in ("M", "I_n"):
+        assert abs(res.estimates[key].value / getattr(truth, key) - 1) < 0.10
+    # the TOML is complete and loads
+    assert res.params.B_w == res.estimates["B_w"].value
+    assert res.params.Cs_v >= res.params.C_v
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_intervals_cover_the_truth(plan, name):
+    """All eight 99 % intervals cover the truth, on the plant whose truth is exact.
+
+    The electrical plant integrates the back-emf at first order in its step
+    (current from the velocity at the start of each 1 ms step), which makes its
+    effective inertia 0.2-0.4 % lower than M, I_n -- ten times the interval
+    width of M, I_n here; without the armature model the plant is second order.
+    Over 10 seeds per robot the 95 % intervals covered the truth in 90-100 %
+    of the cases (z-scores with standard deviation 0.6-1.4).
+    """
+    truth = ROBOTS[name]
+    _, res = _experiment(plan, name, electrical=False)
+    for key in (*FRICTION, "M", "I_n"):
+        e = res.estimates[key]
+        assert e.covers(getattr(truth, key)), (key, e.value, e.ci, getattr(truth, key))
+        assert e.level == 0.99
+    for key in ("M", "I_n"):
+        assert abs(res.estimates[key].value / getattr(truth, key) - 1) < 0.01
+
+
+def _square(params, truth):
+    res = run_closed_loop(make_controller("MPC-COMP", params), GoalGuidance(),
+                          setup.robot(truth), 40.0)
+    return square_metrics(res)
+
+
+def _close(a, b):
+    """The stated margin: same arrivals within one sample, peak position error
+    within 2 mm, orientation error within 0.2 deg."""
+    return (a["completed"] and b["completed"]
+            and np.allclose(a["time_to_goal_s"], b["time_to_goal_s"], atol=0.05 + 1e-9)
+            and abs(a["peak_position_error_m"] - b["peak_position_error_m"]) <= 0.002
+            and abs(a["max_orientation_error_deg"] - b["max_orientation_error_deg"]) <= 0.2)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_identified_parameters_track_the_square_as_the_true_ones(plan, name):
+    truth = ROBOTS[name]
+    _, res = _experiment(plan, name, electrical=True)
+    true_m, ident_m = _square(truth, truth), _square(res.params, truth)
+    assert _close(ident_m, true_m), (ident_m, true_m)
+    if name != "heavy":
+        # the margin is tight enough to see a wrong model: Table I on this floor
+        # (high friction: legs 0.8 s slower, peak error 3.8 cm instead of 1.8 cm)
+        assert not _close(_square(TABLE_I, truth), true_m)
+
+
+# -- bad logs --------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def heavy_log(plan):
+    return _experiment(plan, "heavy", electrical=False)[0]
+
+
+def _warned(log, match, **kw):
+    """identify(log) and check one of its warnings matches ``match``."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = identify(log, TABLE_I, **kw)
+    messages = [str(w.message) for w in caught if w.category is IdentificationWarning]
+    assert any(re.search(match, m) for m in messages), messages
+    assert messages == res.warnings
+    return res
+
+
+def test_gaps_and_nans_warn_and_stay_accurate(heavy_log):
+    log = {k: v.copy() for k, v in heavy_log.items()}
+    log["v"][900:905] = np.nan
+    res = _warned(log, r"5 row\(s\) with NaN velocity")
+    keep = np.ones(log["t_s"].size, dtype=bool)
+    keep[2000:2010] = False  # a radio drop-out of 0.5 s
+    gapped = {k: v[keep] for k, v in log.items()}
+    res = _warned(gapped, r"1 gap\(s\) in t_s \(longest 0.55 s")
+    truth = ROBOTS["heavy"]
+    for key in (*FRICTION, "M", "I_n"):
+        assert abs(res.estimates[key].value / getattr(truth, key) - 1) < 0.05
+
+
+def test_single_sign_warns(plan):
+    holds = [s.index for s in plan.segments if s.kind == "hold" and s.U < 0]
+    keep = ~np.isin(plan.segment, holds)
+    one_sided = type(plan)(t=plan.t[: keep.sum()], u=plan.u[keep], segment=plan.segment[keep],
+                           axis=tuple(a for a, k in zip(plan.axis, keep, strict=True) if k),
+                           T_s=plan.T_s)
+    log = simulate_plan(one_sided, Plant(ROBOTS["heavy"], PlantConfig(encoder_cpr=CPR)))
+    res = _warned(log, r"axis v: excitation of one sign only \(v > 0\)")
+    assert abs(res.estimates["C_v"].value / ROBOTS["heavy"].C_v - 1) < 0.05
+
+
+def test_input_delay_is_detected():
+    # a one-sample radio link: the log has the commands, the wheels get them a sample later
+    small = design_plan(TABLE_I, levels=3)
+    truth = ROBOTS["heavy"]
+    cfg = PlantConfig(encoder_cpr=CPR, noise_std=NOISE, input_delay=1, seed=2)
+    log = simulate_plan(small, Plant(truth, cfg))
+    res = identify(log, TABLE_I)
+    assert res.input_delay == 1 and set(res.delay_scores) == {0, 1, 2}
+    assert min(res.delay_scores, key=res.delay_scores.get) == 1
+    for key in ("M", "I_n"):
+        assert abs(res.estimates[key].value / getattr(truth, key) - 1) < 0.01
+    # assuming no delay would make the robot look 10-20 % heavier
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IdentificationWarning)  # it misfits, and says so
+        wrong = identify(log, TABLE_I, input_delay=0)
+    assert wrong.estimates["M"].value > 1.1 * truth.M
+
+
+def test_too_few_steady_segments_is_an_error():
+    short = design_plan(TABLE_I, hold=0.4, levels=3)
+    log = simulate_plan(short, Plant(ROBOTS["heavy"], PlantConfig(encoder_cpr=CPR)))
+    with pytest.raises(InputError, match=r"axis v: 0 steady-state segment\(s\).*did not settle"):
+        identify(log, TABLE_I)
+
+
+def test_robot_that_never_breaks_away_is_an_error():
+    # a floor with far more friction than the plan assumed: the low levels stay stuck
+    sticky = ROBOTS["heavy"].replace(C_w=0.12, Cs_w=0.15)
+    plan = design_plan(TABLE_I, levels=3, axes=("w",))
+    log = simulate_plan(plan, Plant(sticky, PlantConfig(encoder_cpr=CPR)))
+    with pytest.raises(InputError, match=r"axis w: 2 steady-state.*stayed at rest.*raise the"):
+        identify(log, TABLE_I, axes=("w",))
+
+
+def test_missing_axis_and_closed_loop_logs_are_errors(heavy_log):
+    v_only = simulate_plan(design_plan(TABLE_I, levels=3, axes=("v",)), Plant(ROBOTS["heavy"]))
+    with pytest.raises(InputError, match=r"axis vn: 0 steady-state .* run the plan"):
+        identify(v_only, TABLE_I)
+    res = identify(v_only, TABLE_I, axes=("v",), sampling="instant")
+    assert set(res.estimates) == {"B_v", "C_v", "M"} and res.params.B_w == TABLE_I.B_w
+    loop = run_closed_loop(make_controller("MPC-COMP", TABLE_I), GoalGuidance(),
+                           setup.robot(TABLE_I), 40.0)
+    with pytest.raises(InputError, match="not a closed-loop run"):
+        identify(loop.log, TABLE_I)
+    with pytest.raises(InputError, match=r"missing column\(s\) u1"):
+        identify({k: v for k, v in heavy_log.items() if k != "u1"}, TABLE_I)
+    nan = {k: (np.full_like(v, np.nan) if k in ("v", "vn", "w") else v)
+           for k, v in heavy_log.items()}
+    with pytest.raises(InputError, match="no finite velocity"):
+        identify(nan, TABLE_I)
+
+
+# -- command line ----------------------------------------------------------
+
+def test_cli_plan_simulate_fit(tmp_path, capsys):
+    truth = tmp_path / "truth.toml"
+    from omnimpc import dump_params
+
+    truth.write_text(dump_params(ROBOTS["high_friction"]))
+    plan_csv, log_csv, out = tmp_path / "plan.csv", tmp_path / "log.csv", tmp_path / "robot.toml"
+    assert main(["identify", "plan", "--levels", "4", "--out", str(plan_csv)]) == 0
+    assert "identification plan" in capsys.readouterr().err
+    assert main(["identify", "simulate", str(plan_csv), "--params", str(truth),
+                 "--out", str(log_csv)]) == 0
+    assert main(["identify", "fit", str(log_csv), "--out", str(out), "--plot",
+                 str(tmp_path / "plots"), "--json", str(tmp_path / "fit.json")]) == 0
+    report = capsys.readouterr().out
+    assert "B_v" in report and "CI low" in report and "rms" in report
+    got = load_params(out)
+    for key in FRICTION:
+        assert abs(getattr(got, key) / getattr(ROBOTS["high_friction"], key) - 1) < 0.05
+    assert main(["model", "--json", "--params", str(out)]) == 0  # other commands accept it
+    data = json.loads((tmp_path / "fit.json").read_text())
+    assert set(data["estimates"]) == {*FRICTION, "M", "I_n"}
+    for axis in ("v", "vn", "w"):
+        assert (tmp_path / "plots" / f"identify_friction_{axis}.png").stat().st_size > 0
+    assert (tmp_path / "plots" / "identify_transients_M.png").stat().st_size > 0
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t_s,v\n0,0\n")
+    assert main(["identify", "fit", str(bad)]) == 2
+    assert "missing column" in capsys.readouterr().err
