@@ -7,7 +7,6 @@ robot parameters it was built from, and returns an object with ``name``,
 
 from __future__ import annotations
 
-from .baselines import MPCLMI, PID, LMITuning
 from .discretize import discretize
 from .errors import ParameterError
 from .model import continuous_model
@@ -26,10 +25,22 @@ CONTROLLERS = {
     # the same MPC without friction compensation (u_f = 0)
     "MPC-NOCOMP": lambda d, p: MPCComp(d, u_max=p.u_max, compensation=False),
     # Araujo et al. (2011), the paper's comparison: incremental model, LMI cost bound
-    "MPC-LMI": lambda d, p: MPCLMI(d, LMITuning(u_max=p.u_max)),
+    "MPC-LMI": lambda d, p: _lmi(d, p),
     # PI per body axis with anti-windup (gains from the model)
-    "PID": lambda d, p: PID(continuous_model(p), d, u_max=p.u_max),
+    "PID": lambda d, p: _pid(d, p),
 }
+
+
+def _lmi(d, p):
+    from .baselines.lmi import MPCLMI, LMITuning  # cvxpy: imported only when used
+
+    return MPCLMI(d, LMITuning(u_max=p.u_max))
+
+
+def _pid(d, p):
+    from .baselines.pid import PID
+
+    return PID(continuous_model(p), d, u_max=p.u_max)
 
 
 def make_controller(name: str, params: RobotParams):

@@ -1,7 +1,293 @@
-"""CLI commands of the robot link (robot-sim, run, link-test)."""
+"""CLI commands of the robot link: ``robot-sim``, ``run``, ``link-test``.
+
+Exit status: 0 success; 1 finished without completing (a goal not reached
+in time, replies lost in link-test); 2 bad arguments or parameters; 3 the
+link failed (no answer, lost, device error); 130 / 143 stopped by SIGINT /
+SIGTERM (after a clean stop).
+"""
 
 from __future__ import annotations
 
+import json
+import signal
+import sys
+from pathlib import Path
 
+__all__ = ["add_parsers"]
+
+TRAJECTORIES = ("square", "circle", "figure8", "waypoints")
+EXIT_OK, EXIT_INCOMPLETE, EXIT_LINK = 0, 1, 3
+
+
+class _StopFlag:
+    """Set by SIGINT/SIGTERM; loops poll it and stop cleanly (motors off first)."""
+
+    def __init__(self) -> None:
+        self.signum = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._set)
+
+    def _set(self, signum, frame) -> None:
+        self.signum = signum
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + int(self.signum) if self.signum is not None else EXIT_OK
+
+
+def _error(msg: str) -> None:
+    print(f"omnimpc: error: {msg}", file=sys.stderr)
+
+
+def _write_json(path, obj) -> None:
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(obj, indent=2, default=str) + "\n", encoding="utf-8")
+
+
+# ---- robot-sim ---------------------------------------------------------
+def _cmd_robot_sim(args) -> int:
+    from ..params import load_params
+    from .emulator import RobotEmulator
+    from .faults import FaultConfig
+    from .transport import LinkError, open_transport
+
+    params = load_params(args.params)
+    faults = FaultConfig(drop=args.drop, corrupt=args.corrupt, delay=args.delay,
+                         delay_jitter=args.delay_jitter, drop_rx=args.drop_rx, seed=args.seed)
+    try:
+        transport = open_transport(args.port, args.baud)
+    except LinkError as exc:
+        _error(str(exc))
+        return EXIT_LINK
+    stop = _StopFlag()
+    emu = RobotEmulator(transport, params, watchdog=args.watchdog, apply=args.apply,
+                        faults=faults, log_path=args.log, fault_log_path=args.fault_log)
+    if args.port == "pty":
+        print(transport.port, flush=True)  # the one line on stdout: where to connect
+    print(f"omnimpc robot-sim: on {transport.port}, period {emu.period_ms} ms, watchdog "
+          f"{emu.watchdog * 1e3:.0f} ms, commands applied at {args.apply}"
+          + (f", faults {faults}" if faults.active else ""), file=sys.stderr, flush=True)
+    try:
+        summary = emu.run(duration=args.duration, should_stop=stop)
+    except LinkError as exc:
+        _error(str(exc))
+        return EXIT_LINK
+    finally:
+        transport.close()
+    print(f"omnimpc robot-sim: stopped; {json.dumps(summary)}", file=sys.stderr, flush=True)
+    _write_json(args.summary, summary)
+    return stop.exit_code
+
+
+# ---- run ---------------------------------------------------------------
+def _guidance(args, params):
+    from ..guidance import (
+        TABLE_II,
+        CirclePath,
+        FigureEightPath,
+        GoalGuidance,
+        PathGuidance,
+        WaypointPath,
+    )
+
+    if args.trajectory == "square":
+        return GoalGuidance(TABLE_II), 40.0
+    if args.trajectory == "waypoints":
+        if not args.waypoints:
+            from ..errors import InputError
+
+            raise InputError("--trajectory waypoints needs --waypoints FILE.csv (t,x,y,theta)")
+        path = WaypointPath.from_csv(args.waypoints)
+    else:
+        path = CirclePath() if args.trajectory == "circle" else FigureEightPath()
+    return PathGuidance(path, params.T_s), path.duration
+
+
+class _LiveLine:
+    """Per-period statistics on stderr: one updating line on a terminal, else one line a second."""
+
+    def __init__(self, quiet: bool) -> None:
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self.shown = False
+
+    def __call__(self, st: dict) -> None:
+        if self.quiet or not (self.tty or st["k"] % 20 == 0):
+            return
+        goal = f" goal {st['goal']}/{st['goals']}" if st.get("goals") else ""
+        period = st["period"] * 1e3 if st["period"] == st["period"] else 0.0
+        line = (f"t {st['t']:6.2f} s  period {period:5.1f} ms  jitter {st['jitter'] * 1e3:+5.2f} ms"
+                f"  compute {st['compute'] * 1e3:5.2f} ms  miss {st['deadline_misses']}"
+                f"  timeout {st['timeouts']}  lost {st['lost']}  crc {st['crc']}"
+                f"  framing {st['framing']}  robot-stale {st['robot_stale']}{goal}")
+        if self.tty:
+            sys.stderr.write("\r" + line + "  ")
+            self.shown = True
+        else:
+            sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+
+    def end(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+
+
+def _cmd_run(args) -> int:
+    from ..controllers import make_controller
+    from ..params import load_params
+    from .session import LinkSession
+    from .supervisor import HandshakeError, Supervisor
+    from .transport import LinkError, SerialTransport
+
+    params = load_params(args.params)
+    controller = make_controller(args.controller, params)
+    guidance, default_duration = _guidance(args, params)
+    try:
+        transport = SerialTransport(args.port, args.baud)
+    except LinkError as exc:
+        _error(str(exc))
+        return EXIT_LINK
+    stop = _StopFlag()
+    live = _LiveLine(args.quiet)
+    sup = Supervisor(LinkSession(transport), controller, guidance, params,
+                     duration=args.duration or default_duration, settle_time=args.settle,
+                     pose_source=args.pose, link_loss=args.link_loss, window=args.window,
+                     log_path=args.log, on_period=live, should_stop=stop,
+                     connect_timeout=args.connect_timeout)
+    try:
+        result = sup.run()
+    except HandshakeError as exc:
+        _error(str(exc))
+        return EXIT_LINK
+    finally:
+        live.end()
+        transport.close()
+    summary = dict(result.summary, arrivals=result.arrivals, controller=args.controller,
+                   trajectory=args.trajectory)
+    print(f"omnimpc run: {result.reason}; {json.dumps(summary, default=str)}", file=sys.stderr)
+    _write_json(args.summary, summary)
+    if result.reason == "interrupted":
+        return stop.exit_code
+    if result.reason in ("link-lost", "link-error"):
+        return EXIT_LINK
+    return EXIT_OK if result.completed else EXIT_INCOMPLETE
+
+
+# ---- link-test -----------------------------------------------------------
+def _cmd_link_test(args) -> int:
+    from .linktest import link_test
+    from .session import HandshakeError, LinkSession
+    from .transport import LinkError, SerialTransport
+
+    try:
+        transport = SerialTransport(args.port, args.baud)
+    except LinkError as exc:
+        _error(str(exc))
+        return EXIT_LINK
+    try:
+        rep = link_test(LinkSession(transport), count=args.count, interval=args.interval,
+                        timeout=args.timeout)
+    except (HandshakeError, LinkError) as exc:
+        _error(str(exc))
+        return EXIT_LINK
+    finally:
+        transport.close()
+    if args.json:
+        print(json.dumps(rep))
+    else:
+        r, rtt = rep["robot"], rep["rtt_s"]
+        print(f"robot on {rep['port']}: protocol {r['version']}, period {r['period_ms']} ms, "
+              f"watchdog {r['watchdog_ms']} ms, {r['counts_per_rev']} counts/rev")
+        print(f"round trip over {rep['answered']}/{rep['pings']} pings: "
+              + (f"min {rtt['min'] * 1e3:.3f}  median {rtt['median'] * 1e3:.3f}  "
+                 f"p95 {rtt['p95'] * 1e3:.3f}  max {rtt['max'] * 1e3:.3f} ms" if rtt else "none")
+              + f"; {rep['lost']} lost")
+        pc, rb = rep["pc_decoder"], rep["robot_decoder"]
+        print(f"PC side:    {pc['frames']} frames, {pc['crc_errors']} CRC errors, "
+              f"{pc['framing_errors']} framing errors, {pc['seq_lost']} lost by seq")
+        print(f"robot side: {rb['frames']} frames, {rb['crc_errors']} CRC errors, "
+              f"{rb['framing_errors']} framing errors, {rb['seq_lost']} lost by seq")
+    errors = rep["lost"] + sum(rep["pc_decoder"][k] for k in ("crc_errors", "framing_errors",
+                                                             "seq_lost"))
+    return EXIT_OK if errors == 0 else EXIT_INCOMPLETE
+
+
+# ---- parsers -------------------------------------------------------------
 def add_parsers(sub) -> None:
     """Add the link's subcommands to the ``omnimpc`` parser's ``sub``."""
+    from .transport import DEFAULT_BAUD
+
+    p = sub.add_parser("robot-sim", help="robot emulator: the simulated plant behind the link "
+                                         "protocol, on its own time base")
+    p.add_argument("--port", required=True, metavar="PTY-or-DEVICE",
+                   help="serial device, or 'pty' to create a pseudo-terminal (its path is "
+                        "printed on stdout)")
+    p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    p.add_argument("--params", metavar="FILE.toml", help="plant parameters (default Table I)")
+    p.add_argument("--watchdog", type=float, default=None, metavar="SECONDS",
+                   help="zero the motors when no valid command came for this long "
+                        "(default 3 periods)")
+    p.add_argument("--apply", choices=["tick", "arrival"], default="tick",
+                   help="a command drives the period it arrives in from its start (tick, the "
+                        "zero-delay model) or from its arrival")
+    p.add_argument("--drop", type=float, default=0.0, metavar="P",
+                   help="drop each sent frame with probability P")
+    p.add_argument("--corrupt", type=float, default=0.0, metavar="P",
+                   help="flip one random bit of each sent frame with probability P")
+    p.add_argument("--delay", type=float, default=0.0, metavar="SECONDS",
+                   help="hold every sent frame back this long")
+    p.add_argument("--delay-jitter", type=float, default=0.0, metavar="SECONDS",
+                   help="plus a uniform random extra delay up to this")
+    p.add_argument("--drop-rx", type=float, default=0.0, metavar="P",
+                   help="ignore each received command with probability P")
+    p.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
+    p.add_argument("--log", metavar="FILE.csv", help="per-period log (applied voltages, watchdog, "
+                                                     "true pose, counters)")
+    p.add_argument("--fault-log", metavar="FILE.csv", help="one row per injected fault")
+    p.add_argument("--summary", metavar="FILE.json", help="counters at exit")
+    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                   help="stop after this much robot time (default: run until SIGINT/SIGTERM)")
+    p.set_defaults(func=_cmd_robot_sim)
+
+    p = sub.add_parser("run", help="supervisor: the cascade driving a robot over the serial "
+                                   "link at T_s")
+    p.add_argument("--port", required=True, metavar="DEVICE")
+    p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    # not choices=CONTROLLERS: importing the controllers here would slow every command;
+    # make_controller() rejects an unknown name with the list of known ones
+    p.add_argument("--controller", default="MPC-COMP", metavar="NAME",
+                   help="a controller of omnimpc.controllers (default MPC-COMP)")
+    p.add_argument("--trajectory", choices=TRAJECTORIES, default="square")
+    p.add_argument("--waypoints", metavar="FILE.csv", help="t,x,y,theta rows (--trajectory "
+                                                           "waypoints)")
+    p.add_argument("--params", metavar="FILE.toml", help="controller's robot model (default "
+                                                         "Table I)")
+    p.add_argument("--log", metavar="FILE.csv", help="per-period log, flushed row by row")
+    p.add_argument("--summary", metavar="FILE.json", help="counters and timing at the end")
+    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                   help="longest run (default: 40 s for the square, the path's length else)")
+    p.add_argument("--settle", type=float, default=1.0, metavar="SECONDS",
+                   help="keep controlling this long after the last goal (default 1)")
+    p.add_argument("--pose", choices=["odometry", "robot"], default="odometry",
+                   help="pose for the guidance: encoder odometry or the robot's POSE frames")
+    p.add_argument("--link-loss", type=int, default=5, metavar="PERIODS",
+                   help="stop after this many periods in a row without a status (default 5)")
+    p.add_argument("--window", type=float, default=0.5, metavar="FRACTION",
+                   help="wait this fraction of a period past the deadline for the status")
+    p.add_argument("--connect-timeout", type=float, default=3.0, metavar="SECONDS")
+    p.add_argument("--quiet", action="store_true", help="no live statistics line")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("link-test", help="bring-up: round-trip latency and error counts")
+    p.add_argument("--port", required=True, metavar="DEVICE")
+    p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    p.add_argument("--count", type=int, default=50, help="pings (default 50)")
+    p.add_argument("--interval", type=float, default=0.02, metavar="SECONDS")
+    p.add_argument("--timeout", type=float, default=0.5, metavar="SECONDS",
+                   help="wait per reply (default 0.5)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.set_defaults(func=_cmd_link_test)

@@ -1,0 +1,471 @@
+/* link.c - robot-link framing, CRC and decoder (see omnimpc/link.h, docs/protocol.md). */
+#include "omnimpc/link.h"
+
+#include <math.h>
+#include <string.h>
+
+/* ---- CRC ------------------------------------------------------------ */
+
+uint16_t oml_crc16_accumulate(uint16_t crc, uint8_t byte)
+{
+    /* MAVLink's crc_accumulate(): CRC-16/MCRF4XX one byte at a time, no table */
+    uint8_t t = (uint8_t)(byte ^ (uint8_t)(crc & 0xFFu));
+    t = (uint8_t)(t ^ (uint8_t)(t << 4));
+    return (uint16_t)((crc >> 8) ^ ((uint16_t)t << 8) ^ ((uint16_t)t << 3) ^ (uint16_t)(t >> 4));
+}
+
+uint16_t oml_crc16(const uint8_t *data, size_t n)
+{
+    uint16_t crc = OML_CRC_INIT;
+    size_t i;
+    if (!data) return crc;
+    for (i = 0; i < n; ++i) crc = oml_crc16_accumulate(crc, data[i]);
+    return crc;
+}
+
+/* ---- type table ----------------------------------------------------- */
+
+typedef struct {
+    uint8_t type;
+    uint8_t extra;       /* == low ^ high byte of oml_crc16(schema); checked by test_link */
+    const char *name;
+    const char *schema;
+} type_info;
+
+/* The schema strings are part of the protocol (docs/protocol.md): changing a
+ * payload layout changes its string, hence its CRC_EXTRA, so old and new
+ * firmware reject each other's frames instead of misreading them. */
+static const type_info TYPES[] = {
+    {OML_MSG_COMMAND, 0xE8, "COMMAND",
+     "omnimpc-link/1 COMMAND int16 u_mV[3] uint16 status_seq uint8 flags zero[16]"},
+    {OML_MSG_PING, 0x91, "PING", "omnimpc-link/1 PING uint32 token zero[21]"},
+    {OML_MSG_STATUS, 0x6B, "STATUS",
+     "omnimpc-link/1 STATUS uint32 t_ms int32 counts[3] int16 u_mV[3] uint16 cmd_seq "
+     "uint8 flags"},
+    {OML_MSG_PONG, 0xE4, "PONG",
+     "omnimpc-link/1 PONG uint32 token uint32 t_ms uint8 version uint16 period_ms "
+     "uint16 watchdog_ms uint32 counts_per_rev uint16 rx_frames uint16 rx_crc_errors "
+     "uint16 rx_framing_errors uint16 rx_lost"},
+    {OML_MSG_POSE, 0x14, "POSE",
+     "omnimpc-link/1 POSE float32 pose[3] float32 twist[3] uint8 tick"},
+};
+
+#define N_TYPES (sizeof(TYPES) / sizeof(TYPES[0]))
+
+static const type_info *find_type(int type)
+{
+    size_t i;
+    for (i = 0; i < N_TYPES; ++i)
+        if ((int)TYPES[i].type == type) return &TYPES[i];
+    return NULL;
+}
+
+int oml_type_known(int type) { return find_type(type) != NULL; }
+
+uint8_t oml_crc_extra(int type)
+{
+    const type_info *t = find_type(type);
+    return t ? t->extra : 0u;
+}
+
+const char *oml_schema(int type)
+{
+    const type_info *t = find_type(type);
+    return t ? t->schema : NULL;
+}
+
+const char *oml_type_string(int type)
+{
+    const type_info *t = find_type(type);
+    return t ? t->name : "UNKNOWN";
+}
+
+const char *oml_error_string(int error)
+{
+    switch (error) {
+    case OML_OK: return "ok";
+    case OML_ERR_NULL: return "null pointer";
+    case OML_ERR_TYPE: return "wrong or unknown message type";
+    case OML_ERR_RANGE: return "value out of range (NaN, inf or too large)";
+    case OML_ERR_RESERVED: return "reserved bit or byte not zero";
+    case OML_ERR_FRAMING: return "bad start marker or type";
+    case OML_ERR_CRC: return "CRC mismatch";
+    default: return "unknown error";
+    }
+}
+
+/* ---- little-endian fields ------------------------------------------- */
+
+static void put_u16(uint8_t *p, uint16_t v)
+{
+    p[0] = (uint8_t)(v & 0xFFu);
+    p[1] = (uint8_t)(v >> 8);
+}
+
+static void put_u32(uint8_t *p, uint32_t v)
+{
+    p[0] = (uint8_t)(v & 0xFFu);
+    p[1] = (uint8_t)((v >> 8) & 0xFFu);
+    p[2] = (uint8_t)((v >> 16) & 0xFFu);
+    p[3] = (uint8_t)(v >> 24);
+}
+
+static uint16_t get_u16(const uint8_t *p) { return (uint16_t)(p[0] | (uint16_t)(p[1] << 8)); }
+
+static uint32_t get_u32(const uint8_t *p)
+{
+    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
+}
+
+/* two's complement without relying on implementation-defined conversions */
+static int16_t get_i16(const uint8_t *p)
+{
+    uint16_t u = get_u16(p);
+    return (int16_t)((int32_t)u - ((u & 0x8000u) ? 65536 : 0));
+}
+
+static int32_t get_i32(const uint8_t *p)
+{
+    uint32_t u = get_u32(p);
+    if (u & 0x80000000u) return (int32_t)(u - 0x80000000u) - (int32_t)0x7FFFFFFF - 1;
+    return (int32_t)u;
+}
+
+static void put_f32(uint8_t *p, float f)
+{
+    uint32_t u;
+    memcpy(&u, &f, sizeof u); /* IEEE-754 binary32 assumed (documented) */
+    put_u32(p, u);
+}
+
+static float get_f32(const uint8_t *p)
+{
+    uint32_t u = get_u32(p);
+    float f;
+    memcpy(&f, &u, sizeof f);
+    return f;
+}
+
+static int zero_from(const uint8_t *payload, size_t from)
+{
+    size_t i;
+    for (i = from; i < OML_PAYLOAD_SIZE; ++i)
+        if (payload[i] != 0u) return 0;
+    return 1;
+}
+
+/* ---- frames --------------------------------------------------------- */
+
+static uint16_t frame_crc(const uint8_t *bytes, uint8_t extra)
+{
+    /* bytes 2..29 (type, seq, payload), then the CRC_EXTRA of the type */
+    uint16_t crc = OML_CRC_INIT;
+    size_t i;
+    for (i = 2; i < OML_CRC_OFFSET; ++i) crc = oml_crc16_accumulate(crc, bytes[i]);
+    return oml_crc16_accumulate(crc, extra);
+}
+
+int oml_frame_encode(const oml_frame *f, uint8_t out[OML_FRAME_SIZE])
+{
+    const type_info *t;
+    if (!f || !out) return OML_ERR_NULL;
+    t = find_type(f->type);
+    if (!t) return OML_ERR_TYPE;
+    out[0] = (uint8_t)OML_STX0;
+    out[1] = (uint8_t)OML_STX1;
+    out[2] = f->type;
+    put_u16(out + 3, f->seq);
+    memcpy(out + OML_HEADER_SIZE, f->payload, OML_PAYLOAD_SIZE);
+    put_u16(out + OML_CRC_OFFSET, frame_crc(out, t->extra));
+    return OML_OK;
+}
+
+int oml_frame_decode(const uint8_t in[OML_FRAME_SIZE], oml_frame *f)
+{
+    const type_info *t;
+    if (!in || !f) return OML_ERR_NULL;
+    if (in[0] != OML_STX0 || in[1] != OML_STX1) return OML_ERR_FRAMING;
+    t = find_type(in[2]);
+    if (!t) return OML_ERR_FRAMING;
+    if (frame_crc(in, t->extra) != get_u16(in + OML_CRC_OFFSET)) return OML_ERR_CRC;
+    f->type = in[2];
+    f->seq = get_u16(in + 3);
+    memcpy(f->payload, in + OML_HEADER_SIZE, OML_PAYLOAD_SIZE);
+    return OML_OK;
+}
+
+int oml_frame_validate(const oml_frame *f)
+{
+    const uint8_t *p;
+    int i;
+    if (!f) return OML_ERR_NULL;
+    p = f->payload;
+    switch (f->type) {
+    case OML_MSG_COMMAND:
+        if ((p[8] & OML_CMD_RESERVED) || !zero_from(p, 9)) return OML_ERR_RESERVED;
+        return OML_OK;
+    case OML_MSG_PING:
+        return zero_from(p, 4) ? OML_OK : OML_ERR_RESERVED;
+    case OML_MSG_STATUS:
+        return (p[24] & OML_ST_RESERVED) ? OML_ERR_RESERVED : OML_OK;
+    case OML_MSG_PONG:
+        return OML_OK;
+    case OML_MSG_POSE:
+        for (i = 0; i < 6; ++i) {
+            float v = get_f32(p + 4 * i);
+            if (!isfinite(v)) return OML_ERR_RANGE;
+        }
+        return OML_OK;
+    default:
+        return OML_ERR_TYPE;
+    }
+}
+
+/* ---- messages ------------------------------------------------------- */
+
+static int begin(oml_frame *f, int type)
+{
+    if (!f) return OML_ERR_NULL;
+    f->type = (uint8_t)type;
+    memset(f->payload, 0, OML_PAYLOAD_SIZE);
+    return OML_OK;
+}
+
+static int check_unpack(const oml_frame *f, const void *m, int type)
+{
+    if (!f || !m) return OML_ERR_NULL;
+    if (f->type != (uint8_t)type) return OML_ERR_TYPE;
+    return oml_frame_validate(f);
+}
+
+int oml_pack_command(const oml_command *m, oml_frame *f)
+{
+    int i;
+    if (!m || begin(f, OML_MSG_COMMAND)) return OML_ERR_NULL;
+    for (i = 0; i < 3; ++i) put_u16(f->payload + 2 * i, (uint16_t)m->u_mV[i]);
+    put_u16(f->payload + 6, m->status_seq);
+    f->payload[8] = m->flags;
+    return oml_frame_validate(f);
+}
+
+int oml_unpack_command(const oml_frame *f, oml_command *m)
+{
+    int i, err = check_unpack(f, m, OML_MSG_COMMAND);
+    if (err) return err;
+    for (i = 0; i < 3; ++i) m->u_mV[i] = get_i16(f->payload + 2 * i);
+    m->status_seq = get_u16(f->payload + 6);
+    m->flags = f->payload[8];
+    return OML_OK;
+}
+
+int oml_pack_ping(const oml_ping *m, oml_frame *f)
+{
+    if (!m || begin(f, OML_MSG_PING)) return OML_ERR_NULL;
+    put_u32(f->payload, m->token);
+    return OML_OK;
+}
+
+int oml_unpack_ping(const oml_frame *f, oml_ping *m)
+{
+    int err = check_unpack(f, m, OML_MSG_PING);
+    if (err) return err;
+    m->token = get_u32(f->payload);
+    return OML_OK;
+}
+
+int oml_pack_status(const oml_status *m, oml_frame *f)
+{
+    int i;
+    if (!m || begin(f, OML_MSG_STATUS)) return OML_ERR_NULL;
+    put_u32(f->payload, m->t_ms);
+    for (i = 0; i < 3; ++i) put_u32(f->payload + 4 + 4 * i, (uint32_t)m->counts[i]);
+    for (i = 0; i < 3; ++i) put_u16(f->payload + 16 + 2 * i, (uint16_t)m->u_mV[i]);
+    put_u16(f->payload + 22, m->cmd_seq);
+    f->payload[24] = m->flags;
+    return oml_frame_validate(f);
+}
+
+int oml_unpack_status(const oml_frame *f, oml_status *m)
+{
+    int i, err = check_unpack(f, m, OML_MSG_STATUS);
+    if (err) return err;
+    m->t_ms = get_u32(f->payload);
+    for (i = 0; i < 3; ++i) m->counts[i] = get_i32(f->payload + 4 + 4 * i);
+    for (i = 0; i < 3; ++i) m->u_mV[i] = get_i16(f->payload + 16 + 2 * i);
+    m->cmd_seq = get_u16(f->payload + 22);
+    m->flags = f->payload[24];
+    return OML_OK;
+}
+
+int oml_pack_pong(const oml_pong *m, oml_frame *f)
+{
+    uint8_t *p;
+    if (!m || begin(f, OML_MSG_PONG)) return OML_ERR_NULL;
+    p = f->payload;
+    put_u32(p, m->token);
+    put_u32(p + 4, m->t_ms);
+    p[8] = m->version;
+    put_u16(p + 9, m->period_ms);
+    put_u16(p + 11, m->watchdog_ms);
+    put_u32(p + 13, m->counts_per_rev);
+    put_u16(p + 17, m->rx_frames);
+    put_u16(p + 19, m->rx_crc_errors);
+    put_u16(p + 21, m->rx_framing_errors);
+    put_u16(p + 23, m->rx_lost);
+    return OML_OK;
+}
+
+int oml_unpack_pong(const oml_frame *f, oml_pong *m)
+{
+    const uint8_t *p;
+    int err = check_unpack(f, m, OML_MSG_PONG);
+    if (err) return err;
+    p = f->payload;
+    m->token = get_u32(p);
+    m->t_ms = get_u32(p + 4);
+    m->version = p[8];
+    m->period_ms = get_u16(p + 9);
+    m->watchdog_ms = get_u16(p + 11);
+    m->counts_per_rev = get_u32(p + 13);
+    m->rx_frames = get_u16(p + 17);
+    m->rx_crc_errors = get_u16(p + 19);
+    m->rx_framing_errors = get_u16(p + 21);
+    m->rx_lost = get_u16(p + 23);
+    return OML_OK;
+}
+
+int oml_pack_pose(const oml_pose *m, oml_frame *f)
+{
+    int i;
+    if (!m || begin(f, OML_MSG_POSE)) return OML_ERR_NULL;
+    for (i = 0; i < 3; ++i) put_f32(f->payload + 4 * i, m->pose[i]);
+    for (i = 0; i < 3; ++i) put_f32(f->payload + 12 + 4 * i, m->twist[i]);
+    f->payload[24] = m->tick;
+    return oml_frame_validate(f);
+}
+
+int oml_unpack_pose(const oml_frame *f, oml_pose *m)
+{
+    int i, err = check_unpack(f, m, OML_MSG_POSE);
+    if (err) return err;
+    for (i = 0; i < 3; ++i) m->pose[i] = get_f32(f->payload + 4 * i);
+    for (i = 0; i < 3; ++i) m->twist[i] = get_f32(f->payload + 12 + 4 * i);
+    m->tick = f->payload[24];
+    return OML_OK;
+}
+
+int oml_volts_to_mV(double volts, int16_t *mV)
+{
+    double x, r;
+    if (!mV) return OML_ERR_NULL;
+    *mV = 0;
+    if (!isfinite(volts)) return OML_ERR_RANGE;
+    x = volts * 1000.0;
+    r = x >= 0.0 ? floor(x + 0.5) : -floor(-x + 0.5);
+    if (r > 32767.0 || r < -32767.0) return OML_ERR_RANGE;
+    *mV = (int16_t)r;
+    return OML_OK;
+}
+
+/* ---- decoder -------------------------------------------------------- */
+
+void oml_decoder_init(oml_decoder *d)
+{
+    if (!d) return;
+    memset(d, 0, sizeof *d);
+}
+
+void oml_decoder_clear_counters(oml_decoder *d)
+{
+    if (!d) return;
+    memset(&d->count, 0, sizeof d->count);
+}
+
+/* Could p[0..n) be the beginning of a frame? */
+static int prefix_ok(const uint8_t *p, size_t n)
+{
+    if (n >= 1 && p[0] != OML_STX0) return 0;
+    if (n >= 2 && p[1] != OML_STX1) return 0;
+    if (n >= 3 && !oml_type_known(p[2])) return 0;
+    return 1;
+}
+
+/* Frame-sized chunks in a run of n unframeable bytes: ceil(n / 32). */
+static uint32_t chunks(uint32_t n) { return n / OML_FRAME_SIZE + (n % OML_FRAME_SIZE != 0); }
+
+/* Drop bytes from the front until what is left could start a frame.  Bytes
+ * that belonged to a failed candidate are already accounted for by its CRC
+ * error; the others are framing errors, one per frame-sized chunk of a run,
+ * so that each of several frames in a row whose headers were hit counts. */
+static void resync(oml_decoder *d)
+{
+    uint8_t i = 1, fresh;
+    while (i < d->n && !prefix_ok(d->buf + i, (size_t)(d->n - i))) ++i;
+    d->count.bytes_discarded += i;
+    fresh = (uint8_t)(i > d->covered ? i - d->covered : 0);
+    if (fresh) {
+        uint32_t before;
+        if (!d->in_run) {
+            d->in_run = 1;
+            d->run_len = 0;
+        }
+        before = d->run_len;
+        d->run_len += fresh;
+        d->count.framing_errors += chunks(d->run_len) - chunks(before);
+    }
+    d->covered = (uint8_t)(d->covered > i ? d->covered - i : 0);
+    memmove(d->buf, d->buf + i, (size_t)(d->n - i));
+    d->n = (uint8_t)(d->n - i);
+}
+
+static void track_seq(oml_decoder *d, uint16_t seq)
+{
+    if (d->have_seq && seq != d->next_seq) {
+        uint16_t gap = (uint16_t)(seq - d->next_seq);
+        if (gap < 0x8000u) {
+            d->count.seq_lost += gap;
+            ++d->count.seq_gaps;
+        } else {
+            ++d->count.seq_backwards;
+        }
+    }
+    d->have_seq = 1;
+    d->next_seq = (uint16_t)(seq + 1u);
+}
+
+int oml_decoder_push(oml_decoder *d, uint8_t byte, oml_frame *out)
+{
+    oml_frame f;
+    int err;
+    if (!d) return 0;
+    d->buf[d->n++] = byte;
+    if (!prefix_ok(d->buf, d->n)) {
+        resync(d);
+        return 0;
+    }
+    if (d->n < OML_FRAME_SIZE) return 0;
+    err = oml_frame_decode(d->buf, &f);
+    if (err != OML_OK) { /* only the CRC can fail here: the prefix was checked */
+        ++d->count.crc_errors;
+        d->in_run = 0;
+        d->covered = OML_FRAME_SIZE;
+        resync(d);
+        return 0;
+    }
+    if (oml_frame_validate(&f) != OML_OK) {
+        /* a good CRC on a bad payload: a sender bug, or a chance match in garbage; either
+         * way its seq is not trusted and its bytes are rescanned like a failed candidate */
+        ++d->count.invalid;
+        d->in_run = 0;
+        d->covered = OML_FRAME_SIZE;
+        resync(d);
+        return 0;
+    }
+    d->n = 0;
+    d->covered = 0;
+    d->in_run = 0;
+    track_seq(d, f.seq);
+    ++d->count.frames;
+    if (out) *out = f;
+    return 1;
+}

@@ -1,0 +1,476 @@
+/*
+ * test_link.c - tests for the robot-link framing (omnimpc/link.h).
+ *
+ * References independent of link.c: the CRC-16/MCRF4XX check value of
+ * "123456789" (0x6F91, the CRC catalogue), a bitwise CRC written here from
+ * the polynomial, and frames laid out byte by byte from docs/protocol.md.
+ */
+#include "omnimpc/link.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+static int n_checks = 0, n_failed = 0;
+
+#define CHECK(cond)                                                           \
+    do {                                                                      \
+        ++n_checks;                                                           \
+        if (!(cond)) {                                                        \
+            ++n_failed;                                                       \
+            printf("%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond);   \
+        }                                                                     \
+    } while (0)
+
+/* ---------------------------------------------------------------- rng */
+static unsigned long long rng_s = 0x9E3779B97F4A7C15ull;
+
+static unsigned rnd(void) /* xorshift64*, 32 random bits */
+{
+    rng_s ^= rng_s >> 12;
+    rng_s ^= rng_s << 25;
+    rng_s ^= rng_s >> 27;
+    return (unsigned)((rng_s * 2685821657736338717ull) >> 32);
+}
+
+static unsigned below(unsigned n) { return rnd() % n; }
+
+/* ---------------------------------------------------------------- helpers */
+static const int TYPES[] = {OML_MSG_COMMAND, OML_MSG_PING, OML_MSG_STATUS, OML_MSG_PONG,
+                            OML_MSG_POSE};
+#define N_TYPES 5
+
+/* bitwise CRC-16/MCRF4XX from its definition: reflected 0x1021 = 0x8408, init 0xFFFF */
+static unsigned bitwise_crc(const unsigned char *p, size_t n, unsigned crc)
+{
+    size_t i;
+    int k;
+    for (i = 0; i < n; ++i) {
+        crc ^= p[i];
+        for (k = 0; k < 8; ++k) crc = (crc & 1u) ? (crc >> 1) ^ 0x8408u : crc >> 1;
+    }
+    return crc & 0xFFFFu;
+}
+
+/* Is this 32-byte frame valid by the document (independent of link.c's CRC)? */
+static int frame_ok_by_spec(const unsigned char *b)
+{
+    unsigned crc;
+    unsigned char extra;
+    if (b[0] != 0xFD || b[1] != 0x4F || !oml_type_known(b[2])) return 0;
+    extra = oml_crc_extra(b[2]);
+    crc = bitwise_crc(b + 2, 28, 0xFFFFu);
+    crc = bitwise_crc(&extra, 1, crc);
+    return crc == (unsigned)(b[30] | (b[31] << 8));
+}
+
+/* A valid frame of each type, payload from seq (deterministic). */
+static void sample_frame(int type, uint16_t seq, uint8_t out[OML_FRAME_SIZE])
+{
+    oml_frame f;
+    int err = OML_ERR_TYPE;
+    f.seq = seq;
+    if (type == OML_MSG_COMMAND) {
+        oml_command m = {{1234, -5999, (int16_t)(seq % 6000)}, (uint16_t)(seq - 1), OML_CMD_ENABLE};
+        err = oml_pack_command(&m, &f);
+    } else if (type == OML_MSG_PING) {
+        oml_ping m = {0xDEADBEEFu ^ seq};
+        err = oml_pack_ping(&m, &f);
+    } else if (type == OML_MSG_STATUS) {
+        oml_status m = {50u * seq, {-7, 123456789, -(int32_t)seq}, {6000, -6000, 0}, seq, 0x15};
+        err = oml_pack_status(&m, &f);
+    } else if (type == OML_MSG_PONG) {
+        oml_pong m = {seq, 99u, 1, 50, 150, 38912u, 1, 2, 3, seq};
+        err = oml_pack_pong(&m, &f);
+    } else if (type == OML_MSG_POSE) {
+        oml_pose m = {{1.0f, -0.5f, 6.2831855f}, {0.2f, 0.0f, -1.5f}, (uint8_t)seq};
+        err = oml_pack_pose(&m, &f);
+    }
+    CHECK(err == OML_OK);
+    CHECK(oml_frame_encode(&f, out) == OML_OK);
+}
+
+/* Feed n bytes; count frames delivered; copy the last one. */
+static int feed(oml_decoder *d, const uint8_t *p, size_t n, oml_frame *last)
+{
+    int got = 0;
+    size_t i;
+    oml_frame f;
+    for (i = 0; i < n; ++i)
+        if (oml_decoder_push(d, p[i], &f)) {
+            ++got;
+            if (last) *last = f;
+        }
+    return got;
+}
+
+static int popcount8(unsigned v)
+{
+    int c = 0;
+    for (; v; v >>= 1) c += (int)(v & 1u);
+    return c;
+}
+
+/* ---------------------------------------------------------------- tests */
+static void test_crc(void)
+{
+    const char *s = "123456789";
+    uint16_t c = OML_CRC_INIT;
+    size_t i;
+    CHECK(oml_crc16((const uint8_t *)s, 9) == 0x6F91u);
+    for (i = 0; i < 9; ++i) c = oml_crc16_accumulate(c, (uint8_t)s[i]);
+    CHECK(c == 0x6F91u);
+    CHECK(bitwise_crc((const unsigned char *)s, 9, 0xFFFFu) == 0x6F91u);
+    CHECK(oml_crc16(NULL, 3) == OML_CRC_INIT);
+}
+
+static void test_types(void)
+{
+    int i, j;
+    for (i = 0; i < N_TYPES; ++i) {
+        const char *schema = oml_schema(TYPES[i]);
+        uint16_t c;
+        CHECK(oml_type_known(TYPES[i]));
+        CHECK(schema != NULL);
+        if (!schema) continue;
+        c = oml_crc16((const uint8_t *)schema, strlen(schema));
+        CHECK(oml_crc_extra(TYPES[i]) == (uint8_t)((c & 0xFFu) ^ (c >> 8)));
+        CHECK(strcmp(oml_type_string(TYPES[i]), "UNKNOWN") != 0);
+        for (j = 0; j < i; ++j) CHECK(popcount8((unsigned)(TYPES[i] ^ TYPES[j])) >= 4);
+    }
+    CHECK(!oml_type_known(0x00) && !oml_type_known(0xFF) && !oml_type_known(OML_STX0));
+    CHECK(oml_schema(0x11) == NULL && oml_crc_extra(0x11) == 0);
+    CHECK(strcmp(oml_type_string(0x11), "UNKNOWN") == 0);
+    for (i = 0; i <= OML_ERR_CRC + 1; ++i) CHECK(oml_error_string(i) != NULL);
+}
+
+/* Byte layout of a STATUS written out by hand from docs/protocol.md. */
+static void test_layout_by_hand(void)
+{
+    uint8_t b[OML_FRAME_SIZE], want[OML_FRAME_SIZE];
+    oml_status m = {0x01020304u, {-2, 0x11223344, 0}, {-1000, 6000, 1}, 0xBEEF, 0x05};
+    oml_frame f;
+    unsigned crc;
+    unsigned char extra = oml_crc_extra(OML_MSG_STATUS);
+    static const uint8_t payload[25] = {0x04, 0x03, 0x02, 0x01, 0xFE, 0xFF, 0xFF, 0xFF,
+                                        0x44, 0x33, 0x22, 0x11, 0x00, 0x00, 0x00, 0x00,
+                                        0x18, 0xFC, 0x70, 0x17, 0x01, 0x00, 0xEF, 0xBE, 0x05};
+    f.seq = 0x0A0B;
+    CHECK(oml_pack_status(&m, &f) == OML_OK);
+    CHECK(oml_frame_encode(&f, b) == OML_OK);
+    want[0] = 0xFD;
+    want[1] = 0x4F;
+    want[2] = 0xC3;
+    want[3] = 0x0B;
+    want[4] = 0x0A;
+    memcpy(want + 5, payload, 25);
+    crc = bitwise_crc(want + 2, 28, 0xFFFFu);
+    crc = bitwise_crc(&extra, 1, crc);
+    want[30] = (uint8_t)(crc & 0xFFu);
+    want[31] = (uint8_t)(crc >> 8);
+    CHECK(memcmp(b, want, OML_FRAME_SIZE) == 0);
+    CHECK(frame_ok_by_spec(b));
+}
+
+static void test_round_trip(void)
+{
+    oml_frame f, g;
+    uint8_t b[OML_FRAME_SIZE];
+    oml_command c = {{-32767, 32767, 0}, 65535, OML_CMD_ENABLE}, c2;
+    oml_ping p = {0xFFFFFFFFu}, p2;
+    oml_status s = {4294967295u, {-2147483647 - 1, 2147483647, -1}, {-1, 0, 1}, 7, 0x1F}, s2;
+    oml_pong q = {1u, 2u, 1, 50, 150, 38912u, 65535, 0, 1, 2}, q2;
+    oml_pose o = {{-1e30f, 1e-30f, 0.0f}, {3.5f, -0.0f, 1e9f}, 255}, o2;
+
+    CHECK(oml_pack_command(&c, &f) == OML_OK);
+    f.seq = 1;
+    CHECK(oml_frame_encode(&f, b) == OML_OK && oml_frame_decode(b, &g) == OML_OK);
+    CHECK(oml_unpack_command(&g, &c2) == OML_OK && g.seq == 1);
+    CHECK(memcmp(c.u_mV, c2.u_mV, sizeof c.u_mV) == 0 && c2.status_seq == 65535 &&
+          c2.flags == OML_CMD_ENABLE);
+    CHECK(oml_unpack_ping(&g, &p2) == OML_ERR_TYPE);
+
+    CHECK(oml_pack_ping(&p, &f) == OML_OK);
+    CHECK(oml_frame_encode(&f, b) == OML_OK && oml_frame_decode(b, &g) == OML_OK);
+    CHECK(oml_unpack_ping(&g, &p2) == OML_OK && p2.token == p.token);
+
+    CHECK(oml_pack_status(&s, &f) == OML_OK);
+    CHECK(oml_frame_encode(&f, b) == OML_OK && oml_frame_decode(b, &g) == OML_OK);
+    CHECK(oml_unpack_status(&g, &s2) == OML_OK);
+    CHECK(s2.t_ms == s.t_ms && s2.cmd_seq == 7 && s2.flags == 0x1F);
+    CHECK(memcmp(s.counts, s2.counts, sizeof s.counts) == 0);
+    CHECK(memcmp(s.u_mV, s2.u_mV, sizeof s.u_mV) == 0);
+
+    CHECK(oml_pack_pong(&q, &f) == OML_OK);
+    CHECK(oml_frame_encode(&f, b) == OML_OK && oml_frame_decode(b, &g) == OML_OK);
+    CHECK(oml_unpack_pong(&g, &q2) == OML_OK);
+    CHECK(q2.token == 1 && q2.t_ms == 2 && q2.version == 1 && q2.period_ms == 50 &&
+          q2.watchdog_ms == 150 && q2.counts_per_rev == 38912u && q2.rx_frames == 65535 &&
+          q2.rx_crc_errors == 0 && q2.rx_framing_errors == 1 && q2.rx_lost == 2);
+
+    CHECK(oml_pack_pose(&o, &f) == OML_OK);
+    CHECK(oml_frame_encode(&f, b) == OML_OK && oml_frame_decode(b, &g) == OML_OK);
+    CHECK(oml_unpack_pose(&g, &o2) == OML_OK);
+    CHECK(memcmp(o.pose, o2.pose, sizeof o.pose) == 0 && o2.tick == 255);
+    CHECK(memcmp(o.twist, o2.twist, sizeof o.twist) == 0);
+}
+
+static void test_validation(void)
+{
+    oml_frame f;
+    oml_command c = {{0, 0, 0}, 0, 0x02};
+    oml_status s = {0, {0, 0, 0}, {0, 0, 0}, 0, 0x80};
+    oml_pose o = {{0.0f, 0.0f, 0.0f}, {0.0f, 0.0f, 0.0f}, 0};
+    CHECK(oml_pack_command(&c, &f) == OML_ERR_RESERVED);
+    CHECK(oml_pack_status(&s, &f) == OML_ERR_RESERVED);
+    o.pose[1] = (float)NAN;
+    CHECK(oml_pack_pose(&o, &f) == OML_ERR_RANGE);
+    o.pose[1] = 0.0f;
+    o.twist[2] = (float)INFINITY;
+    CHECK(oml_pack_pose(&o, &f) == OML_ERR_RANGE);
+    CHECK(oml_pack_command(NULL, &f) == OML_ERR_NULL && oml_pack_command(&c, NULL) == OML_ERR_NULL);
+    f.type = 0x11;
+    CHECK(oml_frame_validate(&f) == OML_ERR_TYPE);
+    {
+        uint8_t b[OML_FRAME_SIZE];
+        CHECK(oml_frame_encode(&f, b) == OML_ERR_TYPE);
+    }
+}
+
+static void test_volts(void)
+{
+    int16_t mv = 99;
+    CHECK(oml_volts_to_mV(1.0, &mv) == OML_OK && mv == 1000);
+    CHECK(oml_volts_to_mV(-6.0, &mv) == OML_OK && mv == -6000);
+    CHECK(oml_volts_to_mV(0.0004, &mv) == OML_OK && mv == 0);
+    CHECK(oml_volts_to_mV(-0.0006, &mv) == OML_OK && mv == -1);
+    CHECK(oml_volts_to_mV(0.0015, &mv) == OML_OK && mv == 2);   /* half away from zero */
+    CHECK(oml_volts_to_mV(-0.0025, &mv) == OML_OK && mv == -3);
+    CHECK(oml_volts_to_mV(32.767, &mv) == OML_OK && mv == 32767);
+    CHECK(oml_volts_to_mV(-32.767, &mv) == OML_OK && mv == -32767);
+    CHECK(oml_volts_to_mV(32.768, &mv) == OML_ERR_RANGE && mv == 0);
+    mv = 5;
+    CHECK(oml_volts_to_mV((double)NAN, &mv) == OML_ERR_RANGE && mv == 0);
+    CHECK(oml_volts_to_mV((double)INFINITY, &mv) == OML_ERR_RANGE);
+    CHECK(oml_volts_to_mV(-(double)INFINITY, &mv) == OML_ERR_RANGE);
+    CHECK(oml_volts_to_mV(1.0, NULL) == OML_ERR_NULL);
+}
+
+/* Every single flipped bit of every type is rejected, counted once, and the
+ * next frame still decodes. */
+static void test_bit_flips(void)
+{
+    int t, bit;
+    for (t = 0; t < N_TYPES; ++t) {
+        uint8_t good[OML_FRAME_SIZE], next[OML_FRAME_SIZE], bad[OML_FRAME_SIZE];
+        sample_frame(TYPES[t], 100, good);
+        sample_frame(TYPES[t], 101, next);
+        for (bit = 0; bit < 8 * OML_FRAME_SIZE; ++bit) {
+            oml_decoder d;
+            oml_frame last = {0, 0, {0}};
+            int got;
+            memcpy(bad, good, sizeof bad);
+            bad[bit / 8] = (uint8_t)(bad[bit / 8] ^ (1u << (bit % 8)));
+            oml_decoder_init(&d);
+            CHECK(feed(&d, bad, sizeof bad, NULL) == 0);
+            got = feed(&d, next, sizeof next, &last);
+            CHECK(got == 1 && last.seq == 101);
+            CHECK(d.count.crc_errors + d.count.framing_errors == 1);
+            if (bit >= 24) CHECK(d.count.crc_errors == 1); /* header intact: the CRC must see it */
+            CHECK(d.count.frames == 1 && d.count.seq_lost == 0);
+        }
+    }
+}
+
+/* Frames in a row with damaged headers count one framing error each. */
+static void test_framing_runs(void)
+{
+    uint8_t a[OML_FRAME_SIZE], b[OML_FRAME_SIZE], c[OML_FRAME_SIZE];
+    oml_decoder d;
+    int k;
+    for (k = 0; k < 3; ++k) {
+        sample_frame(OML_MSG_STATUS, 1, a);
+        sample_frame(OML_MSG_POSE, 2, b);
+        sample_frame(OML_MSG_STATUS, 3, c);
+        a[k] = (uint8_t)(a[k] ^ 0x04u); /* STX0, STX1 or type */
+        b[2 - k] = (uint8_t)(b[2 - k] ^ 0x80u);
+        oml_decoder_init(&d);
+        CHECK(feed(&d, a, sizeof a, NULL) == 0 && feed(&d, b, sizeof b, NULL) == 0);
+        CHECK(feed(&d, c, sizeof c, NULL) == 1);
+        CHECK(d.count.framing_errors == 2 && d.count.crc_errors == 0);
+        CHECK(d.count.bytes_discarded == 64);
+    }
+    {
+        static uint8_t junk[100];
+        memset(junk, 0x55, sizeof junk);
+        oml_decoder_init(&d);
+        CHECK(feed(&d, junk, sizeof junk, NULL) == 0);
+        CHECK(d.count.framing_errors == 4); /* ceil(100 / 32) */
+    }
+}
+
+/* A frame cut short is never delivered; the frame after it is. */
+static void test_truncation(void)
+{
+    int t;
+    size_t k;
+    for (t = 0; t < N_TYPES; ++t) {
+        uint8_t a[OML_FRAME_SIZE], b[OML_FRAME_SIZE];
+        sample_frame(TYPES[t], 7, a);
+        sample_frame(TYPES[(t + 1) % N_TYPES], 8, b);
+        for (k = 0; k < OML_FRAME_SIZE; ++k) {
+            oml_decoder d;
+            oml_frame last = {0, 0, {0}};
+            oml_decoder_init(&d);
+            CHECK(feed(&d, a, k, NULL) == 0);
+            CHECK(feed(&d, b, sizeof b, &last) == 1);
+            CHECK(last.seq == 8 && last.type == (uint8_t)TYPES[(t + 1) % N_TYPES]);
+        }
+    }
+}
+
+static void test_resync_after_garbage(void)
+{
+    static uint8_t stream[20000];
+    size_t n = 0;
+    int i, want = 0, got;
+    oml_decoder d;
+    rng_s = 12345;
+    while (n + 200 < sizeof stream) {
+        int g = (int)below(60), j;
+        for (j = 0; j < g; ++j) { /* garbage rich in marker bytes and partial headers */
+            unsigned r = below(4);
+            stream[n++] = r == 0 ? (uint8_t)OML_STX0 : r == 1 ? (uint8_t)OML_STX1 : (uint8_t)rnd();
+        }
+        sample_frame(TYPES[below(N_TYPES)], (uint16_t)want, stream + n);
+        n += OML_FRAME_SIZE;
+        ++want;
+    }
+    oml_decoder_init(&d);
+    got = 0;
+    for (i = 0; i < (int)n; ++i) {
+        oml_frame f;
+        if (oml_decoder_push(&d, stream[i], &f)) {
+            CHECK(f.seq == (uint16_t)got);
+            ++got;
+        }
+    }
+    CHECK(got == want);
+    CHECK(d.count.seq_lost == 0 && d.count.framing_errors > 0);
+}
+
+static void test_sequence(void)
+{
+    static const uint16_t seqs[] = {65534, 65535, 0, 1, 4, 5, 5, 2, 3, 10};
+    oml_decoder d;
+    size_t i;
+    oml_decoder_init(&d);
+    for (i = 0; i < sizeof seqs / sizeof seqs[0]; ++i) {
+        uint8_t b[OML_FRAME_SIZE];
+        sample_frame(OML_MSG_STATUS, seqs[i], b);
+        CHECK(feed(&d, b, sizeof b, NULL) == 1);
+    }
+    /* 1 -> 4 loses 2; 5 repeated and 5 -> 2 go back; 3 -> 10 loses 6 */
+    CHECK(d.count.seq_lost == 8 && d.count.seq_gaps == 2 && d.count.seq_backwards == 2);
+    CHECK(d.count.frames == 10 && d.count.crc_errors == 0 && d.count.framing_errors == 0);
+    oml_decoder_clear_counters(&d);
+    CHECK(d.count.frames == 0 && d.count.seq_lost == 0);
+    {
+        uint8_t b[OML_FRAME_SIZE];
+        sample_frame(OML_MSG_STATUS, 11, b); /* the expected seq survives clearing */
+        CHECK(feed(&d, b, sizeof b, NULL) == 1 && d.count.seq_lost == 0);
+    }
+}
+
+/* Good CRC, bad payload: counted as invalid, not delivered. */
+static void test_invalid_payload(void)
+{
+    uint8_t b[OML_FRAME_SIZE];
+    unsigned crc;
+    unsigned char extra = oml_crc_extra(OML_MSG_PING);
+    oml_decoder d;
+    sample_frame(OML_MSG_PING, 3, b);
+    b[5 + 10] = 1; /* a reserved byte */
+    crc = bitwise_crc(b + 2, 28, 0xFFFFu);
+    crc = bitwise_crc(&extra, 1, crc);
+    b[30] = (uint8_t)(crc & 0xFFu);
+    b[31] = (uint8_t)(crc >> 8);
+    oml_decoder_init(&d);
+    CHECK(feed(&d, b, sizeof b, NULL) == 0);
+    CHECK(d.count.invalid == 1 && d.count.crc_errors == 0 && d.count.frames == 0);
+}
+
+/* Random bytes: whatever is delivered is a valid frame by the document. */
+static void test_random_stream(void)
+{
+    oml_decoder d;
+    int i, delivered = 0;
+    uint8_t wire[OML_FRAME_SIZE];
+    rng_s = 777;
+    oml_decoder_init(&d);
+    for (i = 0; i < 2000000; ++i) {
+        oml_frame f;
+        /* a marker-heavy stream makes many candidates reach the CRC check */
+        unsigned r = below(8);
+        uint8_t byte = r == 0 ? (uint8_t)OML_STX0 : r == 1 ? (uint8_t)OML_STX1
+                     : r == 2 ? (uint8_t)TYPES[below(N_TYPES)] : (uint8_t)rnd();
+        if (oml_decoder_push(&d, byte, &f)) {
+            ++delivered;
+            CHECK(oml_frame_encode(&f, wire) == OML_OK && frame_ok_by_spec(wire));
+        }
+    }
+    CHECK(d.count.crc_errors > 1000); /* the CRC really was exercised */
+    printf("random stream: 2e6 bytes, %u candidates failed CRC, %d delivered (all valid)\n",
+           (unsigned)d.count.crc_errors, delivered);
+}
+
+/* Mutated frames (1..3 flipped bits: inside CRC-16's Hamming distance 4 and
+ * the type code's distance 4) are never accepted; the following frame is. */
+static void test_mini_fuzz(void)
+{
+    oml_decoder d;
+    int i, accepted_bad = 0, missed_next = 0;
+    rng_s = 4242;
+    oml_decoder_init(&d);
+    for (i = 0; i < 20000; ++i) {
+        uint8_t a[OML_FRAME_SIZE], b[OML_FRAME_SIZE];
+        oml_frame last = {0, 0, {0}};
+        int flips = 1 + (int)below(3), k, got;
+        sample_frame(TYPES[below(N_TYPES)], (uint16_t)(2 * i), a);
+        sample_frame(TYPES[below(N_TYPES)], (uint16_t)(2 * i + 1), b);
+        unsigned bits[3];
+        for (k = 0; k < flips; ++k) { /* distinct bits, so flips never cancel */
+            int j, again;
+            do {
+                bits[k] = below(8 * OML_FRAME_SIZE);
+                for (again = 0, j = 0; j < k; ++j) again |= bits[j] == bits[k];
+            } while (again);
+            a[bits[k] / 8] = (uint8_t)(a[bits[k] / 8] ^ (1u << (bits[k] % 8)));
+        }
+        if (feed(&d, a, sizeof a, NULL) != 0) ++accepted_bad;
+        got = feed(&d, b, sizeof b, &last);
+        if (got != 1 || last.seq != (uint16_t)(2 * i + 1)) ++missed_next;
+    }
+    CHECK(accepted_bad == 0);
+    CHECK(missed_next == 0);
+}
+
+int main(void)
+{
+    test_crc();
+    test_types();
+    test_layout_by_hand();
+    test_round_trip();
+    test_validation();
+    test_volts();
+    test_bit_flips();
+    test_framing_runs();
+    test_truncation();
+    test_resync_after_garbage();
+    test_sequence();
+    test_invalid_payload();
+    test_random_stream();
+    test_mini_fuzz();
+    printf("test_link: %d checks, %d failed\n", n_checks, n_failed);
+    return n_failed != 0;
+}

@@ -1,0 +1,104 @@
+"""The PC's end of the link: numbered frames out, decoded and time-stamped frames in.
+
+Used by the supervisor and by ``link-test``.  Every received message comes
+with the ``clock()`` time [s] of the read that completed it.
+"""
+
+from __future__ import annotations
+
+import time
+
+from . import codec
+from .transport import LinkError
+
+__all__ = ["LinkSession", "HandshakeError"]
+
+
+class HandshakeError(LinkError):
+    """The robot did not answer, or answered with an incompatible description."""
+
+
+class LinkSession:
+    """Send COMMAND/PING frames and receive the robot's frames over ``transport``."""
+
+    def __init__(self, transport, clock=time.monotonic) -> None:
+        self.transport = transport
+        self.clock = clock
+        self.decoder = codec.Decoder()
+        self.seq = codec.SeqCounter()
+        self.tx_frames = 0
+
+    # -- sending -------------------------------------------------------
+    def send(self, frame: bytes) -> None:
+        self.transport.write(frame)
+        self.tx_frames += 1
+
+    def send_command(self, u, status_seq: int, enable: bool = True) -> int:
+        """COMMAND with voltages ``u`` [V] (checked finite); returns its seq."""
+        seq = self.seq.next()
+        self.send(codec.encode_command(seq, u, status_seq, enable))
+        return seq
+
+    def send_stop(self, status_seq: int = 0) -> int:
+        """COMMAND with the motors off; returns its seq."""
+        seq = self.seq.next()
+        self.send(codec.encode_stop(seq, status_seq))
+        return seq
+
+    def send_ping(self, token: int) -> int:
+        seq = self.seq.next()
+        self.send(codec.encode_ping(seq, token))
+        return seq
+
+    # -- receiving -----------------------------------------------------
+    def receive(self, timeout: float) -> list[tuple[float, object]]:
+        """Messages completed by the bytes that arrive within ``timeout`` [s]."""
+        data = self.transport.read(timeout)
+        if not data:
+            return []
+        now = self.clock()
+        return [(now, m) for m in self.decoder.feed(data)]
+
+    def receive_until(self, deadline: float, done) -> list[tuple[float, object]]:
+        """Receive until ``done(message)`` is true for one of them or ``deadline`` [s] passes."""
+        got: list[tuple[float, object]] = []
+        while True:
+            batch = self.receive(max(0.0, deadline - self.clock()))
+            got += batch
+            if any(done(m) for _, m in batch) or self.clock() >= deadline:
+                return got
+
+    def counters(self) -> dict:
+        """The decoder's counters plus ``tx_frames``."""
+        out = self.decoder.counters()
+        out["tx_frames"] = self.tx_frames
+        return out
+
+    def clear_counters(self) -> None:
+        self.decoder.clear_counters()
+
+    # -- bring-up ------------------------------------------------------
+    def handshake(self, timeout: float = 3.0, interval: float = 0.1):
+        """PING until a PONG answers (every ``interval`` [s], for up to ``timeout`` [s]).
+
+        Returns ``(pong, other)``: the PONG and the other messages received
+        meanwhile.  Raises :class:`HandshakeError` if nothing answers or the
+        robot speaks another protocol version.
+        """
+        end = self.clock() + timeout
+        other: list[tuple[float, object]] = []
+        token = 0x0C0FFEE0
+        while self.clock() < end:
+            token = (token + 1) & 0xFFFFFFFF
+            self.send_ping(token)
+            for t, m in self.receive_until(min(end, self.clock() + interval),
+                                           lambda m: isinstance(m, codec.Pong)):
+                if isinstance(m, codec.Pong) and m.token == token:
+                    if m.version != codec.PROTOCOL_VERSION:
+                        raise HandshakeError(
+                            f"robot speaks protocol version {m.version}, "
+                            f"this program {codec.PROTOCOL_VERSION}")
+                    return m, other
+                other.append((t, m))
+        raise HandshakeError(f"no PONG from {getattr(self.transport, 'port', '?')} within "
+                             f"{timeout:g} s (is the robot on and the port right?)")

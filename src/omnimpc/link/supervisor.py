@@ -1,0 +1,367 @@
+"""Supervisor: the cascade (guidance -> controller) driving a robot over the link at T_s.
+
+The loop mirrors :func:`omnimpc.loop.run_closed_loop` step for step (same
+references, same controller call, same stopping rule, same log columns),
+with the plant replaced by the link:
+
+1. Start: discard stale input, PING until PONG (protocol version, period,
+   encoder resolution), take the next STATUS as the odometry origin.
+2. Period k has the absolute deadline D_k = t_0 + k T_s on
+   ``time.monotonic``: sleep until D_k, then wait until D_k + ``window`` T_s
+   for the STATUS that ends robot period k (statuses are expected just
+   after D_k; t_0 follows their arrival with a bounded slew, so drift
+   between the robot's clock and the PC's is absorbed).  Woken late, it
+   still waits a little (the robot may have been delayed by the same
+   hiccup), never past 0.9 T_s into the period.  Every STATUS received
+   updates the encoder odometry (lost ones cost no motion).
+3. References from the pose (odometry, or the robot's POSE with
+   ``pose_source="robot"``), one controller step, the voltages checked
+   finite (else zero, counted), clipped to +-u_max and sent (1 mV
+   quantisation of the frame; the log shows what was sent).  If the
+   STATUS did not come (a timeout), the last measurement is held and the
+   pose dead-reckoned; after ``link_loss`` such periods in a row the run
+   stops.
+4. Stop - trajectory done (+ settle time), duration, ``should_stop()`` (Ctrl-C,
+   SIGTERM), link loss or a link error: motor-off commands are sent three
+   times, one period apart (the robot's watchdog is the backstop).
+
+Per-period statistics, logged (extra columns :data:`SUPERVISOR_COLUMNS`) and
+passed to ``on_period``: period [s] between wake-ups, jitter [s] (wake-up
+minus deadline), compute [s] (status available -> command written),
+deadline misses (command written after D_k + T_s, or robot periods
+skipped), timeouts, and the link counters.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..log import CsvLog
+from ..params import RobotParams
+from . import codec
+from .codec import StatusFlag
+from .odometry import EncoderOdometry, wrap32
+from .session import HandshakeError, LinkSession
+from .transport import LinkError
+
+__all__ = ["Supervisor", "SupervisorResult", "SUPERVISOR_COLUMNS", "HandshakeError"]
+
+# Columns after omnimpc.log.COLUMNS.  x_m, y_m, theta_rad there are the pose the guidance
+# used (odometry by default); v_true.. and x_true_m.. are the robot's POSE frames (the
+# emulator's ground truth; NaN when none came), in the run's frame.  robot_t_s and
+# status_seq identify the STATUS used; fresh is 0 in a timeout period.  period_s, jitter_s,
+# compute_s [s] are this period's; the rest are counts since the start of the run.
+SUPERVISOR_COLUMNS = (
+    "x_true_m", "y_true_m", "theta_true_rad", "robot_t_s", "status_seq", "fresh",
+    "period_s", "jitter_s", "compute_s", "deadline_misses", "timeouts",
+    "rx_frames", "lost_frames", "crc_errors", "framing_errors", "robot_stale", "robot_watchdog",
+)
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
+def _spread(values) -> dict:
+    """Median, 99th percentile and maximum of a list of times [s]."""
+    a = np.asarray(values, dtype=float)
+    if a.size == 0:
+        return {"median": math.nan, "p99": math.nan, "max": math.nan}
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)),
+            "max": float(np.max(a))}
+
+
+@dataclass
+class SupervisorResult:
+    """A finished run: why it stopped, the log as arrays, and the summary counters."""
+
+    reason: str                 # done | duration | interrupted | link-lost | link-error
+    completed: bool             # the trajectory was finished
+    log: dict
+    arrivals: list = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.log[key]
+
+
+class Supervisor:
+    """Run ``controller`` with ``guidance`` against the robot behind ``session``.
+
+    Parameters
+    ----------
+    session : LinkSession
+    controller : object with ``H_p`` and ``step(x, xbar)`` (see omnimpc.loop)
+    guidance : GoalGuidance or PathGuidance
+    params : RobotParams
+        The controller's robot model: geometry for odometry, T_s [s].
+    duration : float
+        Longest run [s].
+    stop_when_done, settle_time
+        As in run_closed_loop: stop ``settle_time`` [s] after the guidance is done.
+    pose_source : "odometry" or "robot"
+        Pose given to the guidance: integrated encoder odometry, or the
+        robot's POSE frames (falling back to odometry when one is missing).
+    link_loss : int
+        Consecutive periods without a STATUS that end the run.
+    window : float
+        How long after its deadline a period waits for its STATUS, in T_s.
+    log_path : path or None
+        CSV log (flushed row by row).
+    on_period : callable(dict) or None
+        Called after each period with its statistics (the CLI's live line).
+    should_stop : callable() -> bool, or None
+        Polled once per period; true stops the run cleanly.
+    """
+
+    LEAD = 0.002        # wake this long before a status is expected [s]
+    SLEW_GAIN = 0.1     # fraction of the arrival-phase error corrected per period
+    MAX_SLEW = 0.0005   # largest schedule shift per period [s] (1 % of 50 ms)
+    MIN_WAIT = 0.2      # after a late wake-up, wait at least this long for the status [T_s]
+    LAST_CALL = 0.9     # ... but never past this point of the period [T_s]
+
+    def __init__(self, session: LinkSession, controller, guidance, params: RobotParams, *,
+                 duration: float, stop_when_done: bool = True, settle_time: float = 1.0,
+                 pose_source: str = "odometry", link_loss: int = 5, window: float = 0.5,
+                 log_path=None, on_period=None, should_stop=None,
+                 connect_timeout: float = 3.0, start_pose=(0.0, 0.0, 0.0),
+                 sleep=time.sleep) -> None:
+        if not (math.isfinite(duration) and duration > 0):
+            raise ParameterError("duration", duration, "must be > 0 s")
+        if pose_source not in ("odometry", "robot"):
+            raise ParameterError("pose_source", pose_source, "must be 'odometry' or 'robot'")
+        if not (isinstance(link_loss, int) and link_loss >= 1):
+            raise ParameterError("link_loss", link_loss, "must be an integer >= 1 (periods)")
+        if not (0.0 < window < 1.0):
+            raise ParameterError("window", window, "must be in (0, 1) periods")
+        self.session, self.controller, self.guidance = session, controller, guidance
+        self.params, self.T = params, params.T_s
+        self.duration, self.stop_when_done, self.settle_time = duration, stop_when_done, settle_time
+        self.pose_source, self.link_loss, self.window = pose_source, link_loss, window
+        self.log_path, self.on_period, self.should_stop = log_path, on_period, should_stop
+        self.connect_timeout, self.start_pose, self.sleep = connect_timeout, start_pose, sleep
+        self.robot = None  # the PONG: the robot's description
+        self._origin = None  # the robot's own pose at the origin status
+
+    # -- start ---------------------------------------------------------
+    def _connect(self):
+        s = self.session
+        s.transport.discard_input()
+        pong, early = s.handshake(self.connect_timeout)
+        period_ms = round(self.T * 1000.0)
+        if pong.period_ms != period_ms:
+            raise ParameterError("T_s", self.T, f"the robot's period is {pong.period_ms} ms")
+        if pong.counts_per_rev < 1:
+            raise HandshakeError("the robot reports no encoder resolution (counts_per_rev 0)")
+        self.robot = pong
+        deadline = s.clock() + max(1.0, 10 * self.T)
+        msgs = early + s.receive_until(deadline, lambda m: isinstance(m, codec.Status))
+        statuses = [(t, m) for t, m in msgs if isinstance(m, codec.Status)]
+        if not statuses:
+            raise HandshakeError("the robot answers PING but sends no STATUS")
+        base = statuses[-1][1]
+        tick = (base.t_ms // pong.period_ms) & 0xFF
+        # the robot's pose at the origin status: POSE frames are reported in the run's frame
+        self._origin = next((np.array(m.pose) for _, m in msgs
+                             if isinstance(m, codec.Pose) and m.tick == tick), None)
+        return statuses[-1]
+
+    def _in_run_frame(self, pose) -> np.ndarray:
+        """A pose reported by the robot [m, m, rad], relative to its pose at the origin status
+        and placed at ``start_pose``: the run's frame, the one odometry works in."""
+        if self._origin is None:  # the origin's POSE was lost: the robot is still at rest
+            self._origin = np.array(pose)
+        x0, y0, th0 = self._origin
+        dx, dy = pose[0] - x0, pose[1] - y0
+        c, s = math.cos(th0), math.sin(th0)
+        rel = (c * dx + s * dy, -s * dx + c * dy, pose[2] - th0)
+        xs, ys, ths = (float(v) for v in self.start_pose)
+        cs, ss = math.cos(ths), math.sin(ths)
+        return np.array([xs + cs * rel[0] - ss * rel[1], ys + ss * rel[0] + cs * rel[1],
+                         ths + rel[2]])
+
+    # -- run -----------------------------------------------------------
+    def run(self) -> SupervisorResult:
+        """Connect, run the cascade, stop the motors; see the module docstring."""
+        arrival, base = self._connect()
+        try:
+            with CsvLog(self.log_path, extra=SUPERVISOR_COLUMNS) as log:
+                reason = self._loop(arrival, base, log)
+                data = log.array()
+        finally:
+            self._stop_motors()
+        g = self.guidance
+        completed = bool(g.done) if hasattr(g, "goals") else reason == "duration"
+        self.summary["reason"], self.summary["completed"] = reason, completed
+        return SupervisorResult(reason=reason, completed=completed, log=data,
+                                arrivals=list(getattr(g, "arrivals", [])),
+                                summary=self.summary)
+
+    def _periods_of(self, status) -> int:
+        return round(wrap32(status.t_ms - self._base_ms) / self.robot.period_ms)
+
+    def _absorb(self, msgs) -> None:
+        """Fold received messages into odometry, poses and robot-side counters."""
+        for t, m in msgs:
+            if isinstance(m, codec.Status):
+                if self.odo.update(m.t_ms, m.counts):
+                    self._status, self._arrival = m, t
+                    if self.odo.periods >= 2:  # periods we commanded
+                        self._robot_stale += bool(m.flags & StatusFlag.STALE)
+                        self._robot_watchdog += bool(m.flags & StatusFlag.WATCHDOG)
+            elif isinstance(m, codec.Pose):
+                self._poses[m.tick] = m
+
+    def _loop(self, arrival: float, base, log: CsvLog) -> str:
+        s, T, clock = self.session, self.T, self.session.clock
+        ctrl, guidance = self.controller, self.guidance
+        self.odo = EncoderOdometry(self.params, self.robot.counts_per_rev, self.start_pose)
+        self.odo.start(base.t_ms, base.counts)
+        self._base_ms, base_tick = base.t_ms, base.t_ms // self.robot.period_ms
+        self._status, self._arrival, self._poses = base, arrival, {}
+        self._robot_stale = self._robot_watchdog = 0
+        s.clear_counters()  # count exactly the frames after the last one received
+        first_seq = (s.decoder.next_seq - 1) & 0xFFFF
+        t0 = arrival + T - self.LEAD
+        n = int(round(self.duration / T))
+        k, misses, timeouts, consecutive, nonfinite = 0, 0, 0, 0, 0
+        done_at, prev_wake, reason = None, None, "duration"
+        x = self.odo.x.copy()
+        jitters, computes, periods = [], [], []
+        while True:
+            deadline = t0 + k * T
+            now = clock()
+            if deadline > now:
+                self.sleep(deadline - now)
+            wake = clock()
+            want = k + 1  # the status that ends robot period k
+            # Woken late, the robot may have been held up by the same hiccup: give its status
+            # a moment, but leave the command time to reach the robot before its next tick.
+            listen = max(deadline + self.window * T, min(wake + self.MIN_WAIT * T,
+                                                         deadline + self.LAST_CALL * T))
+            try:
+                self._absorb(s.receive_until(
+                    listen,
+                    lambda m, w=want: isinstance(m, codec.Status) and self._periods_of(m) >= w))
+            except LinkError:
+                reason = "link-error"
+                break
+            fresh = self.odo.periods >= want
+            if fresh:
+                consecutive = 0
+                if self.odo.periods > want:  # we fell behind the robot: catch up
+                    misses += self.odo.periods - want
+                    k = self.odo.periods - 1
+                    want, deadline = k + 1, t0 + k * T
+                err = (self._arrival - deadline - self.LEAD) if self._arrival > wake \
+                    else -self.LEAD
+                t0 += min(max(self.SLEW_GAIN * err, -self.MAX_SLEW), self.MAX_SLEW)
+                x, pose = self.odo.x.copy(), self.odo.pose.copy()
+            else:
+                timeouts += 1
+                consecutive += 1
+                if consecutive >= self.link_loss:
+                    reason = "link-lost"
+                    break
+                pose = self.odo.predict(want - self.odo.periods)
+            tick = (base_tick + want) & 0xFF
+            robot_pose = self._poses.get(tick) if fresh else None
+            reported = self._in_run_frame(robot_pose.pose) if robot_pose is not None else None
+            if self.pose_source == "robot" and reported is not None:
+                pose = reported
+            t = k * T
+            ready = clock()
+            xbar = guidance.references(t, pose, ctrl.H_p)
+            c0 = time.perf_counter()
+            r = ctrl.step(x, xbar)
+            step_time = time.perf_counter() - c0
+            u = tuple(float(v) for v in r.u)
+            if not all(math.isfinite(v) for v in u):  # never send NaN/inf: motors off instead
+                nonfinite += 1
+                u = (0.0, 0.0, 0.0)
+            u_max = self.params.u_max  # the robot clips too; this keeps the frame in range
+            u = codec.quantize_voltages([min(max(v, -u_max), u_max) for v in u])
+            try:
+                s.send_command(u, self._status.seq)
+            except LinkError:
+                reason = "link-error"
+                break
+            sent = clock()
+            compute = sent - ready
+            if sent > deadline + T:
+                misses += 1
+            period = wake - prev_wake if prev_wake is not None else math.nan
+            jitter = wake - deadline
+            prev_wake = wake
+            jitters.append(jitter)
+            computes.append(compute)
+            if not math.isnan(period):
+                periods.append(period)
+            c = s.decoder.counters()
+            # the robot's own pose and twist (the emulator's ground truth), if they came
+            truth_twist = robot_pose.twist if robot_pose is not None else _NAN3
+            log.write((
+                t, *map(float, pose), *map(float, x), *truth_twist, *map(float, xbar[0]),
+                *map(float, r.u_c), *map(float, r.u_f), *u,
+                int(r.status), int(r.iterations), int(bool(r.fallback)),
+                step_time, float(r.solve_time),
+                *(reported if reported is not None else _NAN3), self._status.t_ms / 1000.0,
+                self._status.seq, int(fresh), period, jitter, compute, misses, timeouts,
+                c["frames"], c["seq_lost"], c["crc_errors"], c["framing_errors"],
+                self._robot_stale, self._robot_watchdog,
+            ))
+            if self.on_period is not None:
+                self.on_period({
+                    "k": k, "t": t, "period": period, "jitter": jitter, "compute": compute,
+                    "deadline_misses": misses, "timeouts": timeouts, "fresh": fresh,
+                    "lost": c["seq_lost"], "crc": c["crc_errors"],
+                    "framing": c["framing_errors"], "robot_stale": self._robot_stale,
+                    "goal": getattr(guidance, "index", None),
+                    "goals": len(getattr(guidance, "goals", ())) or None,
+                })
+            if self.stop_when_done and guidance.done:
+                done_at = t if done_at is None else done_at
+                if t - done_at >= self.settle_time:
+                    reason = "done"
+                    break
+            if self.should_stop is not None and self.should_stop():
+                reason = "interrupted"
+                break
+            k += 1
+            if k >= n:
+                reason = "duration"
+                break
+        self.summary = self._summarise(k, misses, timeouts, nonfinite, jitters, computes,
+                                       periods, first_seq)
+        return reason
+
+    def _summarise(self, k, misses, timeouts, nonfinite, jitters, computes, periods,
+                   first_seq) -> dict:
+        c = self.session.counters()
+        nxt = self.session.decoder.next_seq
+        return {
+            "periods": k + 1, "deadline_misses": misses, "timeouts": timeouts,
+            "nonfinite_commands": nonfinite, "robot_stale": self._robot_stale,
+            "robot_watchdog": self._robot_watchdog, "link": c,
+            # errors between the origin status and the last valid frame, for exact accounting
+            "link_at_last_frame": self.session.decoder.counters(at_last_frame=True),
+            "first_seq": first_seq, "last_seq": (nxt - 1) & 0xFFFF if nxt is not None else None,
+            "jitter_s": _spread(jitters), "compute_s": _spread(computes),
+            "period_s": _spread(periods),
+            "robot": {"period_ms": self.robot.period_ms, "watchdog_ms": self.robot.watchdog_ms,
+                      "counts_per_rev": self.robot.counts_per_rev},
+        }
+
+    # -- stop ----------------------------------------------------------
+    def _stop_motors(self, repeats: int = 3) -> None:
+        """Motors off: the command goes out ``repeats`` times, one period apart."""
+        seq = self._status.seq if getattr(self, "_status", None) is not None else 0
+        for i in range(repeats):
+            try:
+                self.session.send_stop(seq)
+            except LinkError:
+                return
+            if i + 1 < repeats:
+                self.sleep(self.T)
