@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.omnimpc-installed
 CORE_BUILD := build/core
 C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src/omnimpc/*.c)
 
-.PHONY: all demo test test-c test-py lint bench clean
+.PHONY: all demo test test-c test-py lint bench fuzz clean
 
 all: $(STAMP)
 
@@ -43,3 +43,10 @@ bench: $(STAMP)
 	cmake -S core -B $(CORE_BUILD) -DCMAKE_BUILD_TYPE=Release
 	cmake --build $(CORE_BUILD) -j2 --target omnimpc_bench
 	$(VENV)/bin/omnimpc bench --c-bench $(CORE_BUILD)/omnimpc_bench --json results/bench.json
+
+# 10^6 frames per class (random, detectable, arbitrary corruption) through the C decoder
+fuzz:
+	mkdir -p build
+	$(CC) -O2 -std=c99 -Wall -Wextra -Werror -pedantic -fsanitize=address,undefined \
+	  -Icore/include core/tests/fuzz_link.c core/src/link.c -o build/fuzz_link
+	./build/fuzz_link 1000000

@@ -15,8 +15,12 @@ C_BENCH = ROOT / "build" / "core" / "omnimpc_bench"
 
 @pytest.fixture(scope="module")
 def result():
-    runner = bench.c_bench_runner(C_BENCH, rounds=1) if C_BENCH.exists() else None
-    return bench.run_bench(n_random=150, rounds=1, c_bench=runner)
+    from omnimpc import bench_c_peers
+
+    runners = [bench_c_peers.runner(rounds=1)]  # qpOASES and HPIPM from C (builds them)
+    if C_BENCH.exists():
+        runners.append(bench.c_bench_runner(C_BENCH, rounds=1))
+    return bench.run_bench(n_random=150, rounds=1, c_bench=bench_c_peers.chain(*runners))
 
 
 def test_every_solver_is_accurate(result):
@@ -31,7 +35,8 @@ def test_every_solver_is_accurate(result):
 def test_c_rows_present(result):
     assert C_BENCH.exists(), "build the C benchmark first (make test-c or make bench)"
     rows = {r["solver"]: r for r in result["rows"] if r["from"] == "c"}
-    assert set(rows) == {"omnimpc-c", "omnimpc-c (ipm)"}
+    assert {"omnimpc-c", "omnimpc-c (ipm)"} <= set(rows)
+    assert any(n.startswith("qpoases") for n in rows) and any(n.startswith("hpipm") for n in rows)
     py = {r["solver"]: r for r in result["rows"] if r["from"] == "python"}
     # the C program and the binding run the same code: same iteration totals
     assert rows["omnimpc-c"]["iterations"] == py["omnimpc-python"]["iterations"]

@@ -30,31 +30,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-static unsigned long long rng_s = 1;
-
-static unsigned rnd(void)
-{
-    rng_s ^= rng_s >> 12;
-    rng_s ^= rng_s << 25;
-    rng_s ^= rng_s >> 27;
-    return (unsigned)((rng_s * 2685821657736338717ull) >> 32);
-}
-
-static unsigned below(unsigned n) { return rnd() % n; }
+#define TESTKIT_NO_CHECK
+#include "testkit.h"
 
 static const int TYPES[] = {OML_MSG_COMMAND, OML_MSG_PING, OML_MSG_STATUS, OML_MSG_PONG,
                             OML_MSG_POSE};
-
-static unsigned bitwise_crc(const unsigned char *p, size_t n, unsigned crc)
-{
-    size_t i;
-    int k;
-    for (i = 0; i < n; ++i) {
-        crc ^= p[i];
-        for (k = 0; k < 8; ++k) crc = (crc & 1u) ? (crc >> 1) ^ 0x8408u : crc >> 1;
-    }
-    return crc & 0xFFFFu;
-}
 
 static int valid_by_spec(const oml_frame *f)
 {
@@ -159,7 +139,7 @@ int main(int argc, char **argv)
     double expected_c, rate_ok;
     unsigned long long by_kind[5] = {0, 0, 0, 0, 0};
     int fail = 0;
-    rng_s = argc > 2 ? strtoull(argv[2], NULL, 10) * 0x9E3779B97F4A7C15ull + 1u : 1u;
+    rng_seed(argc > 2 ? strtoull(argv[2], NULL, 10) : 0u);
 
     /* A: random bytes */
     oml_decoder_init(&d);

@@ -13,31 +13,7 @@
 #include <stdio.h>
 #include <string.h>
 
-static int n_checks = 0, n_failed = 0;
-
-#define CHECK(cond)                                                           \
-    do {                                                                      \
-        ++n_checks;                                                           \
-        if (!(cond)) {                                                        \
-            ++n_failed;                                                       \
-            printf("%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond);   \
-        }                                                                     \
-    } while (0)
-
-/* ---------------------------------------------------------------- rng */
-static unsigned long long rng_s = 0x9E3779B97F4A7C15ull;
-
-static void rng_seed(unsigned long long seed) { rng_s = seed * 0x9E3779B97F4A7C15ull + 1u; }
-
-static double urand(void) /* [0, 1), xorshift64* */
-{
-    rng_s ^= rng_s >> 12;
-    rng_s ^= rng_s << 25;
-    rng_s ^= rng_s >> 27;
-    return (double)((rng_s * 2685821657736338717ull) >> 11) * (1.0 / 9007199254740992.0);
-}
-
-static double uni(double a, double b) { return a + (b - a) * urand(); }
+#include "testkit.h"
 
 /* ---------------------------------------------------------------- problems */
 #define NM OMQ_NMAX

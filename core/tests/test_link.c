@@ -11,46 +11,12 @@
 #include <stdio.h>
 #include <string.h>
 
-static int n_checks = 0, n_failed = 0;
-
-#define CHECK(cond)                                                           \
-    do {                                                                      \
-        ++n_checks;                                                           \
-        if (!(cond)) {                                                        \
-            ++n_failed;                                                       \
-            printf("%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #cond);   \
-        }                                                                     \
-    } while (0)
-
-/* ---------------------------------------------------------------- rng */
-static unsigned long long rng_s = 0x9E3779B97F4A7C15ull;
-
-static unsigned rnd(void) /* xorshift64*, 32 random bits */
-{
-    rng_s ^= rng_s >> 12;
-    rng_s ^= rng_s << 25;
-    rng_s ^= rng_s >> 27;
-    return (unsigned)((rng_s * 2685821657736338717ull) >> 32);
-}
-
-static unsigned below(unsigned n) { return rnd() % n; }
+#include "testkit.h"
 
 /* ---------------------------------------------------------------- helpers */
 static const int TYPES[] = {OML_MSG_COMMAND, OML_MSG_PING, OML_MSG_STATUS, OML_MSG_PONG,
                             OML_MSG_POSE};
 #define N_TYPES 5
-
-/* bitwise CRC-16/MCRF4XX from its definition: reflected 0x1021 = 0x8408, init 0xFFFF */
-static unsigned bitwise_crc(const unsigned char *p, size_t n, unsigned crc)
-{
-    size_t i;
-    int k;
-    for (i = 0; i < n; ++i) {
-        crc ^= p[i];
-        for (k = 0; k < 8; ++k) crc = (crc & 1u) ? (crc >> 1) ^ 0x8408u : crc >> 1;
-    }
-    return crc & 0xFFFFu;
-}
 
 /* Is this 32-byte frame valid by the document (independent of link.c's CRC)? */
 static int frame_ok_by_spec(const unsigned char *b)

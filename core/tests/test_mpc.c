@@ -5,14 +5,7 @@
 
 #include "omnimpc/mpc.h"
 
-static int failures = 0;
-#define CHECK(c)                                                              \
-    do {                                                                      \
-        if (!(c)) {                                                           \
-            ++failures;                                                       \
-            fprintf(stderr, "%s:%d: CHECK failed: %s\n", __FILE__, __LINE__, #c); \
-        }                                                                     \
-    } while (0)
+#include "testkit.h"
 
 static double mem[4096];
 
@@ -141,6 +134,6 @@ int main(void)
     fallback_and_bad_input();
     setup_errors();
     not_pd_rejected();
-    if (failures) fprintf(stderr, "test_mpc: %d failure(s)\n", failures);
-    return failures ? 1 : 0;
+    printf("test_mpc: %d checks, %d failed\n", n_checks, n_failed);
+    return n_failed ? 1 : 0;
 }
