@@ -15,6 +15,22 @@
 
 /* ---- helpers -------------------------------------------------------- */
 
+/* A library that runs AVX code and returns without VZEROUPPER (proxsuite 0.8's
+ * AVX-512 build does) leaves the upper vector state dirty; every SSE
+ * instruction of the step then pays a transition penalty (measured: 2.5x
+ * slower) until some AVX code clears it.  The step clears it first. */
+#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
+static int have_avx = 0;
+#define CLEAR_UPPER_STATE()                               \
+    do {                                                  \
+        if (have_avx) __asm__ __volatile__("vzeroupper"); \
+    } while (0)
+#define DETECT_AVX() (have_avx = __builtin_cpu_supports("avx"))
+#else
+#define CLEAR_UPPER_STATE() ((void)0)
+#define DETECT_AVX() ((void)0)
+#endif
+
 static double now_s(void)
 {
     struct timespec ts;
@@ -267,6 +283,7 @@ static PyObject *Controller_step(ControllerObject *self, PyObject *const *args,
     double t0, t1;
     PyObject *res;
     if (!ready(self) || parse_step(self, args, nargs, 0) < 0) return NULL;
+    CLEAR_UPPER_STATE();
     t0 = now_s();
     omc_step(self->ctrl, self->x, self->xbar, self->ubar, &r);
     t1 = now_s();
@@ -312,6 +329,7 @@ static PyObject *Controller_step_into(ControllerObject *self, PyObject *const *a
         PyErr_SetString(PyExc_ValueError, "out: need a writable float64 buffer of 3 values");
         return NULL;
     }
+    CLEAR_UPPER_STATE();
     omc_step(self->ctrl, self->x, self->xbar, self->ubar, &r);
     memcpy(out.buf, r.u, 3 * sizeof(double));
     PyBuffer_Release(&out);
@@ -457,6 +475,7 @@ static struct PyModuleDef core_module = {
 PyMODINIT_FUNC PyInit__core(void)
 {
     PyObject *m;
+    DETECT_AVX();
     if (PyType_Ready(&ControllerType) < 0) return NULL;
     if (StepResultType.tp_name == NULL &&
         PyStructSequence_InitType2(&StepResultType, &step_desc) < 0)

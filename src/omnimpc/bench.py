@@ -9,9 +9,10 @@ Every solver answers the same QP: the paper's (19) with u_f eliminated,
 (-u_max - u_f <= u_c(k) <= u_max - u_f), H fixed, g = Gp p per step.  Peers
 are used the way an MPC loop uses them: set up once, then per step update
 the vectors and solve, warm-started where the API offers it.  Their timed
-region is update + solve only (the gradient g and the bounds are computed
-outside the timer, which favours the peers); omnimpc's timed region is its
-whole step (sgn, u_f, gradient, bounds, solve, u), one C call.
+region is one Python call of a method doing update + solve (the gradient g
+and the bounds are computed outside the timer, which favours the peers);
+omnimpc's timed region is its whole step (sgn, u_f, gradient, bounds,
+solve, u), one C call.  All solvers run single-threaded in one process.
 
 Accuracy: max |u - u_ref| over the set, u_ref from quadprog's active set
 re-solved as an equality-constrained KKT system in extended precision.
@@ -168,6 +169,11 @@ class _Peer:
     def u(self, z, k):
         return np.asarray(z[:3]) + self.data[k][3]
 
+    def call(self, k):
+        """(callable, args) timed for instance k: the peer's update + solve."""
+        self.prepare(k)
+        return self.solve, ()
+
 
 class _OmnimpcPython(_Peer):
     def __init__(self, ctrl, inst, name, solver):
@@ -179,11 +185,9 @@ class _OmnimpcPython(_Peer):
         self.x = [np.ascontiguousarray(v) for v in inst.x]
         self.xbar = [np.ascontiguousarray(v) for v in inst.xbar]
 
-    def prepare(self, k):
-        self.args = (self.out, self.x[k], self.xbar[k])
-
-    def solve(self):
-        return self.c.step_into(*self.args)
+    def call(self, k):
+        # what a control loop calls: the bound C method itself
+        return self.c.step_into, (self.out, self.x[k], self.xbar[k])
 
     def result(self, k):
         return self.out.copy()
@@ -399,9 +403,9 @@ def run_bench(n_random: int = 1500, rounds: int = 5, seed: int = 5, peers=None,
             ts = times[s.name]
             with _quiet(s.noisy):
                 for k in order:
-                    s.prepare(k)
+                    fn, args = s.call(k)
                     a = time.perf_counter_ns()
-                    s.solve()
+                    fn(*args)
                     b = time.perf_counter_ns()
                     ts.append(b - a - overhead)
                     if r == 0:
