@@ -53,11 +53,16 @@ def test_reference_is_the_qp_solution(result):
     ctrl = MPCComp(discretize(continuous_model(TABLE_I)))
     inst = bench.make_instances(20)
     u_ref = bench.reference_solutions(ctrl, inst)
-    for k in range(0, len(inst), 37):
+    checked = 0
+    for k in range(0, len(inst), 7):
         g, lb, ub, u_f = bench.qp_data(ctrl, inst.x[k], inst.xbar[k])
         z = np.linalg.solve(ctrl.H, -g)
         if np.all(z[:3] >= lb[:3]) and np.all(z[:3] <= ub[:3]):
             np.testing.assert_allclose(u_ref[k], z[:3] + u_f, atol=1e-12)
+            checked += 1
+        else:  # a bound is active: the reference's u sits on +-6 V somewhere
+            assert np.any(np.abs(np.abs(u_ref[k]) - 6.0) < 1e-9)
+    assert checked > 10
 
 
 def test_bench_cli_json(tmp_path, capsys):

@@ -81,9 +81,7 @@ def test_reproduce_all(tmp_path):
     assert len(m["fig6"]["time_to_goal_s"]["MPC-COMP"]) == 4
     assert set(m["fig5"]["deadzone_width_mps"]) >= names
     assert set(m["fig5"]["step_time_ms"]["MPC-COMP"]) == {"median", "max"}
-    # the paper's computational claim, measured in the same run
-    t = m["fig5"]["step_time_ms"]
-    assert t["MPC-COMP"]["median"] < t["MPC-LMI"]["median"]
+    # (the step times are reported, with their ratio, not asserted: no timed tests)
     assert len(m["fig4"]["steady_state_error"]) == 4
     for e in m["fig4"]["steady_state_error"].values():
         assert max(e) < 0.01

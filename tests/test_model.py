@@ -65,7 +65,8 @@ def test_zoh_closed_form_when_A_invertible():
 def test_zoh_general_geometry():
     p = TABLE_I.replace(delta=math.radians(20))  # G G' no longer diagonal
     m = continuous_model(p)
-    assert abs(m.A[0, 1]) + abs(m.A[1, 0]) + abs(m.A[1, 2]) > 0 or True
+    # (G G')[1, 2] = b (2 sin(delta) - 1) couples v_n and w
+    assert abs(m.A[1, 2]) > 1e-3 and abs(m.A[2, 1]) > 1e-3
     d = discretize(m, 0.05)
     x0, u, s = np.array([0.3, -0.2, 1.0]), np.array([1.0, -2.0, 3.0]), np.array([1.0, -1.0, 1.0])
     np.testing.assert_allclose(d.Ad @ x0 + d.Bd @ u + d.Kd @ s, _integrate(m, x0, u, s, 0.05),
