@@ -29,6 +29,31 @@ def random_instance(rng):
     return x, xbar
 
 
+def kkt_residual(ctrl, x, xbar, r, bound):
+    """Scaled KKT residual of the returned plan for the 9-variable QP (u_f eliminated).
+
+    z = [u_c(k), u_c(k+1), ...] from the plan; with y = H z + g, y_i >= 0 must
+    sit on a lower bound, y_i <= 0 on an upper one, and y_i (z_i - bound_i) = 0.
+    """
+    z = ctrl.plan().reshape(-1).copy()
+    z[:3] -= np.array(r.u_f)
+    p = np.concatenate([x, r.u_f, np.ravel(xbar), np.zeros(3 * ctrl.H_u)])
+    g = ctrl.Gp @ p
+    y = ctrl.H @ z + g  # the multipliers that make stationarity exact
+    lb = np.full(z.size, -np.inf)
+    ub = np.full(z.size, np.inf)
+    nb = 3 if bound == "first" else z.size
+    lb[:3], ub[:3] = -6.0 - np.array(r.u_f), 6.0 - np.array(r.u_f)
+    lb[3:nb], ub[3:nb] = -6.0, 6.0
+    scale = 1.0 + np.max(np.abs(g))
+    res = max(0.0, float(np.max(lb - z)), float(np.max(z - ub)))  # primal feasibility
+    # y_i > 0 needs a lower bound, y_i < 0 an upper one (dual feasibility), and
+    # y_i times the distance to that bound must vanish (complementarity)
+    dist = np.where(y > 0, z - lb, ub - z)
+    comp = np.where(np.isfinite(dist), np.abs(y) * np.minimum(dist, 1.0), np.abs(y))
+    return max(res, float(np.max(comp)) / scale)
+
+
 @pytest.mark.parametrize("bound", ["first", "horizon"])
 @pytest.mark.parametrize("solver,polish,tol", [("ipm", 2, 1e-10), ("ipm", 0, 1e-14),
                                                ("active_set", 2, 1e-10)])
@@ -36,7 +61,7 @@ def test_agrees_with_quadprog_on_random_instances(dmodel, bound, solver, polish,
     # the pure IPM (polish 0) converges like sqrt(mu) on degenerate steps: tol 1e-14
     ctrl = MPCComp(dmodel, MPCTuning(bound=bound, solver=solver, polish=polish, tol=tol))
     rng = np.random.default_rng(2014)
-    worst, n_active, n_zero_sign = 0.0, 0, 0
+    worst, n_active, n_zero_sign, worst_kkt = 0.0, 0, 0, 0.0
     for _ in range(N_RANDOM // 2):  # 5000 per solver and bound option: 30 000 in all
         x, xbar = random_instance(rng)
         u_ref, uf_ref, active = reference_u(dmodel, x, xbar, bound=bound)
@@ -47,7 +72,9 @@ def test_agrees_with_quadprog_on_random_instances(dmodel, bound, solver, polish,
         assert np.max(np.abs(r.u)) <= 6.0
         n_active += active
         n_zero_sign += bool(np.any(x == 0))
+        worst_kkt = max(worst_kkt, kkt_residual(ctrl, x, xbar, r, bound))
     assert worst <= 1e-6
+    assert worst_kkt <= 1e-9
     assert n_active > N_RANDOM // 10  # the 6 V bound is active in a good share
     assert n_zero_sign > N_RANDOM // 10
 
