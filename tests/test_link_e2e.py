@@ -462,3 +462,24 @@ def test_nan_from_the_controller_is_never_sent(tmp_path):
     sent = np.column_stack([res["u1"], res["u2"], res["u3"]])
     assert np.all(np.isfinite(sent)) and (sent == 0).all(axis=1).sum() >= 4
     assert emu.decoder.counters()["invalid"] == 0
+
+
+def test_identification_plan_plays_over_the_link(tmp_path):
+    """`omnimpc run --plan` commands the plan row by row and logs it for `identify fit`."""
+    from omnimpc.identify.plan import design_plan, read_plan, write_plan
+
+    plan_path = tmp_path / "plan.csv"
+    write_plan(design_plan(TABLE_I, levels=2, hold=0.5, axes=("v",)), plan_path)
+    plan = read_plan(plan_path)
+    pair = Pair(tmp_path, name="plan")
+    try:
+        pair.start_supervisor("--plan", str(plan_path))
+        assert pair.wait_supervisor() == 0, pair.err()
+        rows = read_rows(pair.run_log)
+    finally:
+        pair.kill_all()
+    n = min(len(rows), plan.t.size)
+    assert n >= plan.t.size - 2  # every row played (the last may end the run)
+    sent = np.array([[r["u1"], r["u2"], r["u3"]] for r in rows[:n]])
+    np.testing.assert_allclose(sent, plan.u[:n], atol=5e-4)  # 1 mV frames
+    assert max(r["v"] for r in rows) > 0.01  # and the robot moved

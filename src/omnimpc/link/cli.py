@@ -144,8 +144,17 @@ def _cmd_run(args) -> int:
     from .transport import LinkError, SerialTransport
 
     params = load_params(args.params)
-    controller = make_controller(args.controller, params)
-    guidance, default_duration = _guidance(args, params)
+    if args.plan:  # identification: play the plan's voltages, log what the robot does
+        from ..guidance import VelocityProfile
+        from ..identify.plan import PlanPlayer, read_plan
+
+        plan = read_plan(args.plan)
+        controller = PlanPlayer(plan)
+        guidance = VelocityProfile(lambda t: (0.0, 0.0, 0.0), params.T_s)  # unused
+        default_duration = float(plan.t[-1]) + 2 * params.T_s
+    else:
+        controller = make_controller(args.controller, params)
+        guidance, default_duration = _guidance(args, params)
     try:
         transport = SerialTransport(args.port, args.baud)
     except LinkError as exc:
@@ -166,8 +175,9 @@ def _cmd_run(args) -> int:
     finally:
         live.end()
         transport.close()
-    summary = dict(result.summary, arrivals=result.arrivals, controller=args.controller,
-                   trajectory=args.trajectory)
+    summary = dict(result.summary, arrivals=result.arrivals,
+                   controller="identify-plan" if args.plan else args.controller,
+                   trajectory=args.plan or args.trajectory)
     print(f"omnimpc run: {result.reason}; {json.dumps(summary, default=str)}", file=sys.stderr)
     _write_json(args.summary, summary)
     if result.reason == "interrupted":
@@ -262,6 +272,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--controller", default="MPC-COMP", metavar="NAME",
                    help="a controller of omnimpc.controllers (default MPC-COMP)")
     p.add_argument("--trajectory", choices=TRAJECTORIES, default="square")
+    p.add_argument("--plan", metavar="PLAN.csv",
+                   help="play an identification plan (omnimpc identify plan) instead of a "
+                        "controller; the log is what omnimpc identify fit reads")
     p.add_argument("--waypoints", metavar="FILE.csv", help="t,x,y,theta rows (--trajectory "
                                                            "waypoints)")
     p.add_argument("--params", metavar="FILE.toml", help="controller's robot model (default "
