@@ -35,7 +35,7 @@ from omnimpc.identify import (
 )
 from omnimpc.identify.friction import fit_friction
 from omnimpc.identify.sampling import response
-from omnimpc.identify.segments import drive_force
+from omnimpc.identify.segments import Run, drive_force, load_log, onset_delay, steady_state
 from omnimpc.log import COLUMNS, read_log
 from omnimpc.loop import run_closed_loop
 from omnimpc.model import continuous_model, drive_gains
@@ -195,6 +195,21 @@ def test_friction_fit_is_least_squares_and_robust():
     assert fit.fit.weights[3] < 0.3 and np.all(np.delete(fit.fit.weights, 3) > 0.9)
 
 
+def test_friction_fit_of_four_segments_is_least_squares():
+    # 2 levels x 2 signs: 2 of the 4 points are always fitted exactly, so a robust scale
+    # (MAD) would collapse and call the other 2 outliers: the interval was +-0.002 %
+    rng = np.random.default_rng(11)
+    v = np.array([0.0667, -0.0665, 1.4949, -1.4949])
+    F = 2.0 * v + 1.2 * np.sign(v) + rng.normal(0, 2e-3, v.size)
+    fit = fit_friction(v, F)
+    A = np.column_stack([v, np.sign(v)])
+    ref, res, *_ = np.linalg.lstsq(A, F, rcond=None)
+    np.testing.assert_allclose([fit.B, fit.C], ref, rtol=1e-6)
+    assert np.all(fit.fit.weights == 1.0)
+    np.testing.assert_allclose(np.diag(fit.fit.cov), np.diag(res[0] / 2 * np.linalg.inv(A.T @ A)),
+                               rtol=1e-6)
+
+
 def test_static_friction_rule_keeps_cs_above_c():
     p = apply_estimates(TABLE_I, {"C_v": 2.0, "C_w": 0.001})
     assert p.Cs_v == pytest.approx(2.0 * 1.5 / 1.2) and p.Cs_w == pytest.approx(0.00125)
@@ -319,14 +334,14 @@ def test_input_delay_is_detected():
     cfg = PlantConfig(encoder_cpr=CPR, noise_std=NOISE, input_delay=1, seed=2)
     log = simulate_plan(small, Plant(truth, cfg))
     res = identify(log, TABLE_I)
-    assert res.input_delay == 1 and set(res.delay_scores) == {0, 1, 2}
+    # the steps from rest move one sample late; assuming 2, every window would end a
+    # sample into the next segment, which the flatness test rejects: no score
+    assert res.input_delay == 1 and set(res.delay_scores) == {0, 1}
     assert min(res.delay_scores, key=res.delay_scores.get) == 1
     for key in ("M", "I_n"):
         assert abs(res.estimates[key].value / getattr(truth, key) - 1) < 0.01
     # assuming no delay would make the robot look 10-20 % heavier
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IdentificationWarning)  # it misfits, and says so
-        wrong = identify(log, TABLE_I, input_delay=0)
+    wrong = _warned(log, r"input_delay = 0 given, but .* first move 1 sample", input_delay=0)
     assert wrong.estimates["M"].value > 1.1 * truth.M
 
 
@@ -335,6 +350,79 @@ def test_too_few_steady_segments_is_an_error():
     log = simulate_plan(short, Plant(ROBOTS["heavy"], PlantConfig(encoder_cpr=CPR)))
     with pytest.raises(InputError, match=r"axis v: 0 steady-state segment\(s\).*did not settle"):
         identify(log, TABLE_I)
+
+
+def _short_plan_log(hold, delay=0, seed=0):
+    """The v-only plan with 2 levels and short holds, played as ``omnimpc identify simulate``."""
+    short = design_plan(TABLE_I, levels=2, hold=hold, axes=("v",))
+    cfg = PlantConfig(electrical=True, encoder_cpr=CPR, noise_std=NOISE, input_delay=delay,
+                      seed=seed)
+    return short, simulate_plan(short, Plant(TABLE_I, cfg))
+
+
+@pytest.mark.parametrize(("hold", "delay"), [(1.0, 0), (1.0, 1), (0.6, 0), (0.8, 1)])
+def test_short_holds_are_an_error_that_says_how_long(hold, delay):
+    # regression: holds of 1 s gave B_v = 2.237 (95 % CI 2.234..2.240) for B_v = 2: the
+    # right delay (0) had no steady window, so delay 1 was taken, with a settling time
+    # fitted on the misaligned steps (0.076 s) and the run-down's first sample in the window
+    short, log = _short_plan_log(hold, delay)
+    assert any(re.search(rf"hold {hold:.2f} s along v is too short.*>= 1\.10 s", n)
+               for n in short.notes)
+    assert "warning: hold" in short.summary()
+    for inertia in (False, True):
+        with pytest.raises(InputError, match=r"axis v: 0 steady-state segment\(s\).*did not "
+                           r"settle \(the holds \(\d\.\d+ s\) are too short.*tau_v = 0\.13\d s"
+                           r".*a hold of at least 1\.10 s; hold 2\.0 s"):
+            identify(log, TABLE_I, axes=("v",), inertia=inertia)
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_holds_just_long_enough_cover_the_truth(delay):
+    short, log = _short_plan_log(1.2, delay)
+    assert short.notes == ()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IdentificationWarning)  # nothing dropped, no doubt
+        res = identify(log, TABLE_I, axes=("v",), inertia=False)
+    assert res.input_delay == delay
+    for key in ("B_v", "C_v"):
+        assert res.estimates[key].covers(getattr(TABLE_I, key)), res.estimates[key]
+
+
+def test_onset_delay_reads_the_first_moving_sample():
+    for delay in (0, 1):
+        _, log = _short_plan_log(1.0, delay, seed=5)
+        d, onsets = onset_delay(load_log(log), TABLE_I)
+        assert d == delay and onsets == [delay] * len(onsets) and len(onsets) >= 2
+
+
+def test_window_with_a_transient_or_a_foreign_sample_is_not_steady():
+    """The flatness test against noise-free first-order samples plus noise (sampling.response).
+
+    The old trend test (3 standard errors of the slope from the residual scatter, or
+    1 % of the mean) accepted the window of the bug, mean 1.4605 for a plateau of 1.4937:
+    its last sample, of the next segment, cancels the rise in the slope and inflates the
+    scatter the standard error came from.
+    """
+    T, tau, x_ss, n = 0.05, 0.133, 1.4937, 40
+    rng = np.random.default_rng(1)
+    y = response(0.0, x_ss, tau, n, T) + rng.normal(0.0, 7e-4, n)
+
+    def window(v):
+        ys = np.zeros((v.size, 3))
+        ys[:, 0] = v
+        return Run(index=1, t0=0.0, u=np.array([0.0, 5.4, -5.4]), y=ys, axis=0, zero=False,
+                   after_break=False)
+
+    good = steady_state(window(y), 0, tau, T, x0=0.0)
+    assert good.steady and good.skip == 14 and good.mean[0] == pytest.approx(x_ss, abs=3e-4)
+    # a window starting 9 samples in (tau 0.076 s) and ending in the next segment
+    bad = np.concatenate([y[1:20], [1.2288]])
+    assert not steady_state(window(bad), 0, 0.076, T, x0=0.0).steady
+    assert not steady_state(window(bad[:-1]), 0, 0.076, T, x0=0.0).steady  # still rising
+    assert not steady_state(window(y[:20]), 0, 0.076, T).steady  # no transient model
+    short = steady_state(window(y[:20]), 0, tau, T, x0=0.0)
+    assert not short.steady and short.need_s == pytest.approx(1.1) and "hold >= 1.10 s" in \
+        short.reason
 
 
 def test_robot_that_never_breaks_away_is_an_error():
@@ -347,9 +435,11 @@ def test_robot_that_never_breaks_away_is_an_error():
 
 
 def test_missing_axis_and_closed_loop_logs_are_errors(heavy_log):
+    # exact velocities at the sample instants: sampling="instant" (with the default
+    # "average" the transient model is wrong and the flatness test rejects the holds)
     v_only = simulate_plan(design_plan(TABLE_I, levels=3, axes=("v",)), Plant(ROBOTS["heavy"]))
     with pytest.raises(InputError, match=r"axis vn: 0 steady-state .* run the plan"):
-        identify(v_only, TABLE_I)
+        identify(v_only, TABLE_I, sampling="instant")
     res = identify(v_only, TABLE_I, axes=("v",), sampling="instant")
     assert set(res.estimates) == {"B_v", "C_v", "M"} and res.params.B_w == TABLE_I.B_w
     loop = run_closed_loop(make_controller("MPC-COMP", TABLE_I), GoalGuidance(),
@@ -389,6 +479,17 @@ def test_cli_plan_simulate_fit(tmp_path, capsys):
     for axis in ("v", "vn", "w"):
         assert (tmp_path / "plots" / f"identify_friction_{axis}.png").stat().st_size > 0
     assert (tmp_path / "plots" / "identify_transients_M.png").stat().st_size > 0
+    # the short-hold plan: an error that says how long to hold, not a biased fit
+    short_csv, short_log = tmp_path / "short.csv", tmp_path / "short_log.csv"
+    assert main(["identify", "plan", "--levels", "2", "--hold", "1.0", "--axes", "v",
+                 "--out", str(short_csv)]) == 0
+    assert re.search(r"warning: hold 1\.00 s along v is too short", capsys.readouterr().err)
+    assert main(["identify", "simulate", str(short_csv), "--out", str(short_log)]) == 0
+    assert main(["identify", "fit", str(short_log), "--axes", "v", "--no-inertia", "--json",
+                 str(tmp_path / "short.json")]) == 2
+    err = capsys.readouterr().err
+    assert "the holds (1.00 s) are too short" in err and "at least 1.10 s" in err, err
+    assert not (tmp_path / "short.json").exists()
     bad = tmp_path / "bad.csv"
     bad.write_text("t_s,v\n0,0\n")
     assert main(["identify", "fit", str(bad)]) == 2

@@ -14,8 +14,18 @@ The method of the paper's ref. [20] (DESIGN §10), in four steps:
    change (at most ``max_passes``).
 
 Unless given, the input delay (samples between a logged voltage and its
-effect: a radio link) is chosen among 0, 1, 2 as the one whose transients
-fit best.
+effect: a radio link) is read from the log's steps from rest: the first
+sample that moves (segments.onset_delay).  Steps 1-4 are run for 0, 1, 2
+(and that delay) to report how well each fits the transients, but the
+result is the onset delay's -- and if its segments are not steady (holds
+too short), that is the error: another delay would shift every window by a
+sample, with a wrong settling time and a sample of the next segment in it,
+and give a confident, biased estimate.  Only a log without a clear step from
+rest falls back to the delay whose transients fit best.
+
+Holds too short for the steady-state rule (segments.py: 5 tau + 8 samples)
+are an InputError that says how long a hold must be when too few segments
+remain, an IdentificationWarning when some were dropped.
 
 Confidence intervals are linearised ones (robust.py: Jacobian and residual
 variance, Student t).  B, C: one residual per steady-state segment.  M, I_n:
@@ -47,9 +57,13 @@ from .inertia import InertiaFit, Transient, fit_inertia
 from .plan import AXES
 from .sampling import check_sampling
 from .segments import (
+    MIN_WINDOW,
+    N_TAU,
+    _at_rest,
     data_time_constant,
     drive_force,
     load_log,
+    onset_delay,
     split_runs,
     steady_state,
     stop_time,
@@ -192,12 +206,13 @@ def _classify(runs, tau, params, T, n_tau, min_window, sampling):
         else:
             out.append(None)
             continue
-        s = steady_state(r, ax, tau[ax], T, n_tau, min_window, settle)
-        if s.moving and sp is not None and sp.steady:
+        x0 = None  # velocity at the voltage change, if known
+        if sp is not None and sp.steady:
             x0 = 0.0 if sp.at_rest()[ax] else float(sp.mean[ax])
-            if x0 == 0.0 or np.sign(x0) == np.sign(s.mean[ax]):  # no reversal
-                s.correct_tail(ax, x0, float(tau[ax]), T, sampling)
-        out.append(s)
+        elif prev is not None and prev.zero and _at_rest(prev.y):
+            x0 = 0.0  # a rest too short for a window (the plan's first): still at rest
+        out.append(steady_state(r, ax, float(tau[ax]), T, n_tau, min_window, settle, x0,
+                                sampling))
     return out
 
 
@@ -237,15 +252,21 @@ def _transients(runs, st, axes, params, tau, T, n_fit_tau):
     return found
 
 
-def _friction_data(runs, st, axis, params):
-    pts, stuck, counts = [], [], {"segments": 0, "unsettled": 0, "stuck": 0, "reasons": []}
+def _friction_data(runs, st, axis, params, tau, T):
+    pts, stuck = [], []
+    counts = {"segments": 0, "unsettled": 0, "stuck": 0, "reasons": [], "short": 0,
+              "need_s": 0.0, "hold_s": 0.0, "tau": float(tau)}
     for r, s in zip(runs, st, strict=True):
         if r.axis != axis or s is None:
             continue
         counts["segments"] += 1
+        counts["hold_s"] = max(counts["hold_s"], r.y.shape[0] * T)
         if not s.steady:
             counts["unsettled"] += 1
             counts["reasons"].append(f"t = {r.t0:.2f} s: {s.reason}")
+            if not math.isfinite(s.drift):  # too few samples after the skip
+                counts["short"] += 1
+            counts["need_s"] = max(counts["need_s"], s.need_s)
             continue
         F = drive_force(params, r.u, s.mean)[axis]
         if s.moving:
@@ -265,11 +286,27 @@ def _too_few_message(name, counts, n, need):
                      "run the plan of 'omnimpc identify plan'"
     parts = []
     if counts["unsettled"]:
-        parts.append(f"{counts['unsettled']} did not settle (hold longer; "
+        parts.append(f"{counts['unsettled']} did not settle ({_hold_advice(name, counts)}; "
                      f"e.g. {counts['reasons'][0]})")
     if counts["stuck"]:
         parts.append(f"{counts['stuck']} stayed at rest (below break-away: raise the lowest U)")
     return msg + (": " + "; ".join(parts) if parts else "")
+
+
+def _hold_advice(name, counts):
+    """What hold the steady-state rule needs along ``name`` (for the messages)."""
+    tau = counts["tau"]
+    factor = 4.0 if name == "w" else 1.0
+    default = max(15.0 * tau, 1.5) * factor  # design_plan's rule, with the log's tau
+    rule = f"{15 * factor:g} tau, >= {1.5 * factor:g} s"
+    if counts["short"]:
+        return (f"the holds ({counts['hold_s']:.2f} s) are too short: the steady-state rule "
+                f"skips {counts['n_tau']:g} time constants (tau_{name} = {tau:.3g} s as the log "
+                f"shows) and then needs {counts['min_window']} samples, a hold of at least "
+                f"{counts['need_s']:.2f} s; hold {default:.1f} s ({rule}: the plan's rule, "
+                f"e.g. omnimpc identify plan --hold {default:.1f})")
+    return (f"still drifting after {counts['n_tau']:g} tau: hold longer, e.g. {default:.1f} s "
+            f"({rule}: the plan's rule)")
 
 
 def _fit_mass(trs, fits, damping, T, m0, sampling):
@@ -295,7 +332,7 @@ def _fit_mass(trs, fits, damping, T, m0, sampling):
 
 
 def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None = None,
-             sampling: str = "average", n_tau: float = 5.0, min_window: int = 8,
+             sampling: str = "average", n_tau: float = N_TAU, min_window: int = MIN_WINDOW,
              min_segments: int = 4, min_transients: int = 3, n_fit_tau: float = 8.0,
              level: float = 0.95, inertia: bool = True, max_passes: int = 4) -> Identification:
     """Identify friction and inertia from a log of the identification plan.
@@ -364,23 +401,49 @@ def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None 
     opts = dict(idx=idx, axes=axes, sampling=sampling, n_tau=n_tau, min_window=min_window,
                 min_segments=min_segments, min_transients=min_transients,
                 n_fit_tau=n_fit_tau, level=level, inertia=inertia, max_passes=max_passes)
-    delays = (0, 1, 2) if input_delay is None else (input_delay,)
-    results, errors = [], []
+    onset, onsets = onset_delay(data, params)
+    if onset is not None and sum(o == onset for o in onsets) < 2 * len(onsets) / 3:
+        notes = [f"the steps from rest disagree on the input delay (first moving sample "
+                 f"{', '.join(map(str, onsets))}); the transient fit decides"]
+        onset = None
+    else:
+        notes = []
+    if input_delay is not None:
+        delays = (input_delay,)
+        if onset is not None and onset != input_delay:
+            notes.append(f"input_delay = {input_delay} given, but the log's steps from rest "
+                         f"first move {onset} sample(s) after the voltage change: the windows "
+                         "are shifted and the estimates biased")
+    else:
+        delays = tuple(sorted({0, 1, 2} | ({onset} if onset is not None else set())))
+    results, errors = {}, {}
     for d in delays:
         try:
-            results.append(_identify_with_delay(data, params, d, **opts))
+            results[d] = _identify_with_delay(data, params, d, **opts)
         except InputError as exc:
-            errors.append(exc)
-    if not results:
-        raise errors[0]
-    res = results[0]
-    if len(results) > 1:
-        scored = [r for r in results if r.inertia]
-        if scored:
-            res = min(scored, key=lambda r: r.transient_rms)
-            res.delay_scores = {r.input_delay: r.transient_rms for r in scored}
-        else:
-            res.warnings.append("input delay not chosen: no transient fitted; 0 assumed")
+            errors[d] = exc
+    if input_delay is not None or onset is not None:
+        chosen = input_delay if input_delay is not None else onset
+        if chosen in errors:
+            raise errors[chosen]  # e.g. holds too short: no other delay may hide it
+        res = results[chosen]
+    elif not results:
+        raise next(iter(errors.values()))
+    else:
+        res = results[min(results)]
+    scored = [r for r in results.values() if r.inertia]
+    if len(delays) > 1 and scored:
+        res.delay_scores = {r.input_delay: r.transient_rms for r in scored}
+        best = min(scored, key=lambda r: r.transient_rms)
+        if onset is None:
+            best.delay_scores, res = res.delay_scores, best
+        elif best.input_delay != onset:
+            notes.append(f"the transients fit best with input delay {best.input_delay}, but "
+                         f"the steps from rest show {onset}; {onset} used")
+    elif len(delays) > 1 and onset is None:
+        notes.append("input delay not chosen: no clear step from rest and no transient "
+                     f"fitted; {res.input_delay} assumed")
+    res.warnings = notes + res.warnings
     for n in res.warnings:
         warnings.warn(n, IdentificationWarning, stacklevel=2)
     return res
@@ -417,9 +480,15 @@ def _identify_with_delay(data, params, input_delay, *, idx, axes, sampling, n_ta
         fits, pass_notes, points, stuck_all = {}, [], {}, {}
         for j in idx:
             name = AXES[j]
-            pts, stuck, counts = _friction_data(runs, st, j, params)
+            pts, stuck, counts = _friction_data(runs, st, j, params, tau[j], T)
+            counts.update(n_tau=n_tau, min_window=min_window)
             if len(pts) < min_segments:
                 raise InputError(_too_few_message(name, counts, len(pts), min_segments))
+            if counts["unsettled"]:
+                pass_notes.append(
+                    f"axis {name}: {counts['unsettled']} of {counts['segments']} segment(s) "
+                    f"did not settle and are not used ({_hold_advice(name, counts)}; e.g. "
+                    f"{counts['reasons'][0]})")
             vel = np.array([p[0] for p in pts])
             force = np.array([p[1] for p in pts])
             if np.all(vel > 0) or np.all(vel < 0):

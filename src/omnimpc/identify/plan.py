@@ -35,6 +35,7 @@ from ..log import CsvLog
 from ..model import continuous_model, drive_gains
 from ..params import RobotParams, wheel_matrix
 from ..plant import Plant
+from .segments import MIN_WINDOW, N_TAU
 
 __all__ = [
     "AXES", "Plan", "Segment", "axis_pattern", "breakaway_voltage", "saturation_voltage",
@@ -95,6 +96,8 @@ class Plan:
         Control period [s].
     segments : tuple of Segment
         The constant-voltage pieces (empty when read back from a CSV).
+    notes : tuple of str
+        Warnings for the operator (holds the fit cannot use), in :meth:`summary`.
     """
 
     t: np.ndarray
@@ -103,6 +106,7 @@ class Plan:
     axis: tuple
     T_s: float
     segments: tuple = ()
+    notes: tuple = ()
 
     @property
     def duration(self) -> float:
@@ -123,6 +127,7 @@ class Plan:
             lines.append(f"  {ax:>2}: U = {', '.join(f'{x:.3g}' for x in levels)} V (both signs), "
                          f"hold {holds[0].duration_s:.2f} s, longest travel of one hold "
                          f"~{travel:.2f} {unit} (predicted by the given parameters)")
+        lines += [f"  warning: {n}" for n in self.notes]
         return "\n".join(lines)
 
 
@@ -205,6 +210,8 @@ def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometr
     Returns
     -------
     Plan
+        ``notes`` warns of a ``hold`` shorter than the fit's steady-state rule
+        needs (5 tau of the given parameters + 8 samples).
         Each run-down lasts ``hold_tau`` time constants (at least ``min_hold``,
         and at least the stop time from the top speed plus 10 tau): long
         enough to stop (about 3 tau for v, 7 tau for w) and to show the robot
@@ -234,7 +241,7 @@ def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometr
     G = wheel_matrix(params.b, params.delta)
     GGt = G @ G.T
 
-    rows_u, rows_seg, rows_axis, segments = [], [], [], []
+    rows_u, rows_seg, rows_axis, segments, notes = [], [], [], [], []
 
     def add(axis, kind, U, u, seconds, v_ss):
         n = max(1, math.ceil(seconds / T - 1e-9))
@@ -265,6 +272,13 @@ def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometr
             else 10.0 * tau[j]
         down = hold if hold is not None else max(hold_tau * tau[j], min_hold,
                                                  t_stop + 10.0 * tau[j])
+        # the fit's steady-state rule (segments.py): skip 5 tau, then >= 8 samples
+        need = (max(2, math.ceil(N_TAU * tau[j] / T - 1e-9)) + MIN_WINDOW) * T
+        if seconds < need - 1e-9:
+            notes.append(f"hold {seconds:.2f} s along {axis} is too short for the fit: it skips "
+                         f"{N_TAU:g} time constants ({N_TAU * tau[j]:.2f} s) and then needs "
+                         f"{MIN_WINDOW} samples, a hold >= {need:.2f} s (the time constant the "
+                         "log shows decides; default 15 tau)")
         pattern = axis_pattern(params, axis)
         for U in _levels(lo, hi, levels, spacing):
             for sign in (1.0, -1.0):
@@ -277,7 +291,7 @@ def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometr
                 add(axis, "rundown", 0.0, np.zeros(3), down, 0.0)
     u = np.array(rows_u, dtype=float)
     return Plan(t=np.arange(u.shape[0]) * T, u=u, segment=np.array(rows_seg, dtype=int),
-                axis=tuple(rows_axis), T_s=T, segments=tuple(segments))
+                axis=tuple(rows_axis), T_s=T, segments=tuple(segments), notes=tuple(notes))
 
 
 def write_plan(plan: Plan, path: str | Path | None = None) -> str:

@@ -12,6 +12,11 @@ M-estimator, cov = [sum psi_i^2/(n - p)] / mean(psi_i')^2 (J'J)^-1 (psi the
 loss' influence function; ordinary least squares when no residual is
 down-weighted), or a cluster-robust sandwich when residuals come in groups;
 half width t_{(1+level)/2, dof} sqrt(diag cov).
+
+With n <= 2p residuals the robust stage is skipped (ordinary least squares):
+p of them can always be fitted exactly, half or more of the residuals are
+then ~0, the MAD scale collapses and the others are "outliers" -- 4 steady
+states of a 2-level plan once gave B_v with an interval of +-0.002 %.
 """
 
 from __future__ import annotations
@@ -99,7 +104,8 @@ def robust_fit(residual, x0, lower, upper, jac=None, loss: str = "cauchy",
     sigma0 = 1.4826 * float(np.median(np.abs(r1 - np.median(r1))))
     sigma0 = max(sigma0, 1e-3 * float(np.sqrt(np.mean(r1**2))), 1e-300)
     f_scale = 3.0 * sigma0
-    if loss == "linear":
+    if loss == "linear" or r1.size < 2 * x0.size + 1:  # too few to tell outliers (docstring)
+        loss = "linear"
         sol = first
     else:
         sol = least_squares(residual, first.x, bounds=bounds, loss=loss, f_scale=f_scale,

@@ -15,14 +15,36 @@ exciting axis j, skip the first ``n_tau`` = 5 time constants tau_j = -1/A_jj
 (first estimated from the log's steps from rest, then the identified
 model's) and at least 2 samples -- for a run-down (u = 0 after motion)
 skip until 2 samples after the model's stop time if that is later
-(:func:`stop_time`, about 7 tau for w); the rest is the window.  The segment is *steady* if
-the window has >= ``min_window`` finite samples and its linear trend changes
-the velocity by less than 3 of its standard errors or 1 % of the mean
-(statistically flat).  A steady segment is *moving* if |mean| > 4 standard
-errors, else *stuck* (below break-away).  When the velocity at the voltage
-change is known (the segment before was steady), the little that is left of
-the first-order transient in the window is removed from the mean
-(:meth:`Steady.correct_tail`).
+(:func:`stop_time`, about 7 tau for w); the rest is the window.  A hold of
+the plan therefore needs (ceil(5 tau / T_s) + ``min_window``) samples, 1.1 s
+for v in Table I (``Steady.need_s``); the plan's default is 15 tau.
+
+The segment is *steady* if the window has >= ``min_window`` finite samples
+and is flat: the mean of its second half differs from the mean of its first
+half by at most 4 standard errors of that difference plus 0.01 % of the
+velocity (a floor for noise-free logs).  The test is on what the samples
+leave after the first-order transient when the velocity at the voltage
+change is known (x0: the segment before was steady, and no reversal), i.e.
+on y_i - x_ss - (x0 - x_ss) g_i with g_i the samples' reading of
+exp(-t/tau) (sampling.sample_decay) and x_ss the tail-corrected mean, so the
+small remainder of a correct 5-tau skip passes and anything the model does
+not explain -- a transient still running because tau is wrong, a sample of
+the next segment in the window because the input delay is wrong -- does not.
+Its noise scale is the robust one of the successive differences,
+1.4826 MAD(diff r) / sqrt(2), which a trend, a step between the halves or a
+single outlying sample do not inflate (the sample standard deviation of a
+drifting window does, which once let a window 2 % below its plateau pass).
+Noise correlated over many samples makes the test stricter than nominal: a
+segment is then rejected, never silently biased.
+
+A steady segment is *moving* if |mean| > 4 standard errors, else *stuck*
+(below break-away).  When x0 is known, the little that is left of the
+first-order transient in the window is removed from the mean
+(:meth:`Steady.correct_tail`; the B fit is sensitive to it).
+
+Input delay: on a robot at rest the first sample that moves after a step
+shows when the voltage took effect (:func:`onset_delay`); a wrong delay
+shifts every window by a sample into the next segment or out of its own.
 """
 
 from __future__ import annotations
@@ -42,8 +64,13 @@ from .sampling import sample_decay
 
 __all__ = [
     "LogData", "Run", "Steady", "load_log", "split_runs", "steady_state", "drive_force",
-    "time_constants", "data_time_constant", "stop_time",
+    "time_constants", "data_time_constant", "stop_time", "onset_delay", "N_TAU", "MIN_WINDOW",
 ]
+
+N_TAU = 5.0  # time constants skipped after a voltage change
+MIN_WINDOW = 8  # samples a steady window needs
+FLAT_Z = 4.0  # flatness test: standard errors of the half-window difference allowed
+FLAT_REL = 1e-4  # ... plus this fraction of the velocity (noise-free logs)
 
 _REQUIRED = ("t_s", "v", "vn", "w", "u1", "u2", "u3")
 
@@ -127,6 +154,15 @@ class Steady:
         Samples skipped after the voltage change.
     reason : str
         Why not steady ("" if steady).
+    samples : ndarray of int
+        Sample numbers of the window in the segment.
+    tail : float
+        Transient remainder removed from the mean on the run's axis.
+    need_s : float
+        Hold [s] the rule needs for ``min_window`` samples after the skip.
+    drift : float
+        Second-half minus first-half mean of the window (after the
+        transient remainder when it is modelled), on the run's axis.
     """
 
     steady: bool
@@ -138,6 +174,8 @@ class Steady:
     reason: str = ""
     samples: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     tail: float = 0.0
+    need_s: float = math.nan
+    drift: float = math.nan
 
     def at_rest(self) -> np.ndarray:
         """Per axis: whether the window mean is zero within 4 standard errors."""
@@ -285,13 +323,19 @@ def stop_time(x0: float, tau: float, B: float, C: float, damping: float) -> floa
     return tau * math.log1p(abs(x0) * (B + damping) / C)
 
 
-def steady_state(run: Run, axis: int, tau: float, T: float, n_tau: float = 5.0,
-                 min_window: int = 8, settle_s: float = 0.0) -> Steady:
+def steady_state(run: Run, axis: int, tau: float, T: float, n_tau: float = N_TAU,
+                 min_window: int = MIN_WINDOW, settle_s: float = 0.0, x0: float | None = None,
+                 sampling: str = "average") -> Steady:
     """Apply the steady-state rule of the module docstring to ``run`` on ``axis``.
 
     ``settle_s`` [s] is a longer settling time if known (a run-down's stop time).
+    ``x0`` is the velocity on ``axis`` at the voltage change if known (the
+    segment before was steady; 0 at rest): the flatness test is then on what
+    the first-order transient leaves, and the mean is tail-corrected
+    (:meth:`Steady.correct_tail`) unless the velocity reverses.
     """
     skip = max(2, math.ceil(n_tau * tau / T - 1e-9), math.ceil(settle_s / T - 1e-9) + 2)
+    need_s = (skip + min_window) * T
     win = run.y[skip:]
     ok = np.isfinite(win).all(axis=1)
     win = win[ok]
@@ -299,22 +343,39 @@ def steady_state(run: Run, axis: int, tau: float, T: float, n_tau: float = 5.0,
     nan3 = np.full(3, np.nan)
     if n < min_window:
         return Steady(False, False, nan3, nan3, n, skip,
-                      f"{n} samples after {skip * T:.2f} s of settling (need {min_window})")
+                      f"{n} samples after {skip * T:.2f} s of settling (need {min_window}, "
+                      f"i.e. a hold >= {need_s:.2f} s)", need_s=need_s)
     mean = win.mean(axis=0)
     se = win.std(axis=0, ddof=1) / math.sqrt(n)
+    samples = skip + np.flatnonzero(ok)
     y = win[:, axis]
-    s = np.flatnonzero(ok).astype(float) * T
-    s -= s.mean()
-    slope = float(s @ (y - mean[axis]) / (s @ s))
-    resid = y - mean[axis] - slope * s
-    se_slope = math.sqrt(max(float(resid @ resid), 0.0) / max(n - 2, 1) / float(s @ s))
-    span = float(s.max() - s.min())
-    change = abs(slope) * span
-    if change > max(3.0 * se_slope * span, 0.01 * abs(mean[axis])):
-        return Steady(False, False, mean, se, n, skip,
-                      f"still drifting ({change:.3g} over the window; hold longer)")
     moving = abs(mean[axis]) > max(4.0 * se[axis], 1e-12)
-    return Steady(True, moving, mean, se, n, skip, samples=skip + np.flatnonzero(ok))
+    model = (x0 is not None and moving
+             and (x0 == 0.0 or np.sign(x0) == np.sign(mean[axis])))  # no reversal
+    if model:
+        g = sample_decay(samples, tau, T, sampling)
+        m = float(np.mean(g))
+        x_ss = (mean[axis] - x0 * m) / (1.0 - m)
+        r = y - x_ss - (x0 - x_ss) * g
+    else:
+        x_ss = float(mean[axis])
+        r = y - x_ss
+    h = n // 2
+    drift = float(np.mean(r[n - h:]) - np.mean(r[:h]))
+    dr = np.diff(r)
+    sigma = 1.4826 * float(np.median(np.abs(dr - np.median(dr)))) / math.sqrt(2.0)
+    se_drift = sigma * math.sqrt(2.0 / h)
+    if abs(drift) > FLAT_Z * se_drift + FLAT_REL * abs(x_ss):
+        z = abs(drift) / se_drift if se_drift > 0 else math.inf
+        return Steady(False, False, mean, se, n, skip,
+                      f"still drifting: the second half of the window after {skip * T:.2f} s "
+                      f"differs from the first by {drift:.3g} ({z:.1f} standard errors"
+                      f"{'' if model else ', no transient model'}); hold longer",
+                      samples=samples, need_s=need_s, drift=drift)
+    s = Steady(True, moving, mean, se, n, skip, samples=samples, need_s=need_s, drift=drift)
+    if model:
+        s.correct_tail(axis, float(x0), tau, T, sampling)
+    return s
 
 
 def drive_force(params: RobotParams, u: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -368,6 +429,51 @@ def data_time_constant(runs: list[Run], axis: int, T: float, tau0: float,
     sol = minimize_scalar(sse, bounds=(tau0 / 5.0, 10.0 * tau0), method="bounded",
                           options={"xatol": 1e-4 * tau0})
     return float(sol.x)
+
+
+def onset_delay(data: LogData, params: RobotParams, min_snr: float = 200.0,
+                max_delay: int = 9) -> tuple[int | None, list[int]]:
+    """Input delay [samples] the log's steps from rest show, and each step's onset.
+
+    Split without delay, a step from rest (a u = 0 segment whose last quarter
+    is at rest, then a voltage exciting one axis) reads zero in its samples
+    0..d-1 and moves from sample d on, d the input delay: the robot does not
+    move before the voltage acts and sample d already averages part of the
+    motion.  The onset of a step is its first sample beyond max(6 sigma,
+    0.1 % of its level) in the direction of the level, sigma the noise at rest
+    (the rest's last quarter), the level the median of the step's second
+    half.  Only steps whose level is >= ``min_snr`` sigma count (a weak step
+    may read its first moving sample as noise: one sample late).  Returns
+    the lower median of the onsets (None with fewer than 2 steps) and the
+    onsets.
+    """
+    runs = split_runs(data, params, 0)
+    onsets = []
+    for i in range(1, len(runs)):
+        r, prev = runs[i], runs[i - 1]
+        if r.axis is None or r.after_break or not prev.zero or prev.y.shape[0] < 4:
+            continue
+        j = r.axis
+        if not _at_rest(prev.y):
+            continue
+        rest = prev.y[-max(4, prev.y.shape[0] // 4):, j]
+        rest = rest[np.isfinite(rest)]
+        y = r.y[:, j]
+        if rest.size < 3 or y.size < 4:
+            continue
+        sigma = float(np.std(rest, ddof=1))
+        y = y - float(np.mean(rest))
+        late = y[y.size // 2:]
+        level = float(np.median(late[np.isfinite(late)])) if np.isfinite(late).any() else 0.0
+        if level == 0.0 or abs(level) < min_snr * sigma:
+            continue
+        moved = np.flatnonzero(np.sign(y) * np.sign(level) * np.abs(y)
+                               > max(6.0 * sigma, 1e-3 * abs(level)))
+        if moved.size and moved[0] <= max_delay:
+            onsets.append(int(moved[0]))
+    if len(onsets) < 2:
+        return None, onsets
+    return int(np.sort(onsets)[(len(onsets) - 1) // 2]), onsets
 
 
 def _at_rest(y: np.ndarray) -> bool:
