@@ -175,6 +175,11 @@ def prediction_matrices(model: DiscreteModel, H_p: int, H_u: int):
     return Phi, Theta
 
 
+def _c_array(a):
+    """float64, C-contiguous (what the C setup reads), or None."""
+    return None if a is None else np.ascontiguousarray(a, dtype=float)
+
+
 class MPCComp:
     """The friction-compensated MPC of the paper (MPC-COMP), built once per robot.
 
@@ -253,7 +258,6 @@ class MPCComp:
             Hr, Gr, Pz, Pp = Hbb, self.Gp, None, None
         self.Hr = 0.5 * (Hr + Hr.T)
         self.Gr = Gr
-        c = lambda a: None if a is None else np.ascontiguousarray(a, dtype=float)  # noqa: E731
         self._ctrl = _core.Controller(
             hp=t.H_p,
             hu=t.H_u,
@@ -267,12 +271,12 @@ class MPCComp:
             max_iter=t.max_iter,
             tol=t.tol,
             tau=t.tau,
-            F=c(self.F),
-            Mss=c(self.Mss),
-            Hr=c(self.Hr),
-            Gr=c(self.Gr),
-            Pz=c(Pz),
-            Pp=c(Pp),
+            F=_c_array(self.F),
+            Mss=_c_array(self.Mss),
+            Hr=_c_array(self.Hr),
+            Gr=_c_array(self.Gr),
+            Pz=_c_array(Pz),
+            Pp=_c_array(Pp),
             polish=t.polish,
         )
         # the per-step call goes straight to C

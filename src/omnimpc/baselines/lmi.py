@@ -51,8 +51,9 @@ import numpy as np
 from ..discretize import DiscreteModel
 from ..errors import ParameterError
 from ..loop import ControlResult
+from ..mpc import Status
 
-__all__ = ["LMITuning", "MPCLMI", "Status"]
+__all__ = ["LMITuning", "MPCLMI", "LMIResult"]
 
 
 @dataclass
@@ -62,14 +63,6 @@ class LMIResult(ControlResult):
     gamma: float = math.nan
     gamma_f: float = math.nan
     retried: bool = False
-
-
-class Status:
-    """Result codes of :class:`MPCLMI` steps (same numbering as omnimpc.mpc.Status)."""
-
-    SOLVED = 0
-    NUMERICAL = 3
-    INVALID_INPUT = 4
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from ..discretize import DiscreteModel
 from ..errors import ParameterError
 from ..loop import ControlResult
 from ..model import ContinuousModel
+from ..mpc import Status
 from ..params import wheel_matrix
 
 __all__ = ["PIDTuning", "PID"]
@@ -103,8 +104,9 @@ class PID:
         x = np.asarray(x, dtype=float)
         ref = np.asarray(xbar, dtype=float).reshape(-1, 3)[0]
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(ref))):
-            return ControlResult(u=(0.0, 0.0, 0.0), u_c=(0.0, 0.0, 0.0), status=4,
-                                 fallback=True, solve_time=time.perf_counter() - t0)
+            return ControlResult(u=(0.0, 0.0, 0.0), u_c=(0.0, 0.0, 0.0),
+                                 status=Status.INVALID_INPUT, fallback=True,
+                                 solve_time=time.perf_counter() - t0)
         e = ref - x
         de = np.zeros(3) if self.e_prev is None else (e - self.e_prev) / self.T_s
         self.e_prev = e
@@ -121,5 +123,5 @@ class PID:
             self.integral += self.T_s * e * allow
         else:
             self.integral += self.T_s * e
-        return ControlResult(u=tuple(u), u_c=tuple(u - u_f), u_f=tuple(u_f), status=0,
+        return ControlResult(u=tuple(u), u_c=tuple(u - u_f), u_f=tuple(u_f), status=Status.SOLVED,
                              iterations=0, fallback=False, solve_time=time.perf_counter() - t0)
