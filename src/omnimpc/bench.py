@@ -57,8 +57,8 @@ class Instances:
 
 def _closed_loop_inputs(params) -> tuple[list, list, list]:
     xs, xbars, origin = [], [], []
-    runs = [("fig4ab", VelocityProfile(fig4._profile(*fig4.REFERENCES[:2]), params.T_s), 6.0),
-            ("fig4cd", VelocityProfile(fig4._profile(*fig4.REFERENCES[2:]), params.T_s), 6.0),
+    runs = [("fig4ab", VelocityProfile(fig4.step_profile(*fig4.REFERENCES[:2]), params.T_s), 6.0),
+            ("fig4cd", VelocityProfile(fig4.step_profile(*fig4.REFERENCES[2:]), params.T_s), 6.0),
             ("square", GoalGuidance(), 40.0)]
     for tag, guidance, duration in runs:
         ctrl = make_controller("MPC-COMP", params)

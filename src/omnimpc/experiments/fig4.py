@@ -20,13 +20,14 @@ from ..loop import run_closed_loop
 from ..params import TABLE_I, RobotParams
 from .setup import robot
 
-__all__ = ["run", "REFERENCES", "STEP_S"]
+__all__ = ["run", "REFERENCES", "STEP_S", "step_profile"]
 
 REFERENCES = ([0.3, 0.3, 0.0], [0.6, 0.6, 0.0], [0.5, 0.0, 1.0], [0.7, 0.0, 2.0])
 STEP_S = 3.0
 
 
-def _profile(first, second):
+def step_profile(first, second):
+    """[v, v_n, w] reference: ``first`` for STEP_S seconds, then ``second``."""
     return lambda t: first if t < STEP_S else second
 
 
@@ -66,7 +67,7 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     steady, max_u, settle = {}, 0.0, {}
     for tag, refs in (("ab", REFERENCES[:2]), ("cd", REFERENCES[2:])):
         ctrl = make_controller(controller, params)
-        res = run_closed_loop(ctrl, VelocityProfile(_profile(*refs), params.T_s),
+        res = run_closed_loop(ctrl, VelocityProfile(step_profile(*refs), params.T_s),
                               robot(params), 2 * STEP_S, log_path=out / f"fig4{tag}.csv",
                               stop_when_done=False)
         _panels(out, tag, res, refs)
