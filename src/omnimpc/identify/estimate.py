@@ -28,7 +28,8 @@ are an InputError that says how long a hold must be when too few segments
 remain, an IdentificationWarning when some were dropped.
 
 Confidence intervals are linearised ones (robust.py: Jacobian and residual
-variance, Student t).  B, C: one residual per steady-state segment.  M, I_n:
+variance, Student t).  B, C: one residual per steady-state segment, Huber's
+M-estimator covariance floored at the least-squares one (robust.py).  M, I_n:
 the variance is cluster-robust over the transients (samples of one
 transient are not independent) and widened by the uncertainty of the B, C
 they were computed with (delta method, sensitivities by re-fitting with B or
@@ -156,7 +157,8 @@ class Identification:
     T: float = 0.05
     input_delay: int = 0
     delay_scores: dict = field(default_factory=dict)
-    ci_method: str = ("linearised (Jacobian, residual variance, Student t); for M and I_n "
+    ci_method: str = ("linearised (Jacobian, residual variance, Student t; B, C: robust "
+                      "covariance floored at least squares); for M and I_n "
                       "cluster-robust over transients and widened by the B, C uncertainty")
 
     @property

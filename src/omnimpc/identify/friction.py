@@ -6,8 +6,9 @@ At a steady state the drive force balances friction, eqs. (4)-(6):
 
 so over several levels U of both signs the points (vel, F) lie on two
 parallel lines of slope B_j, at +C_j for vel > 0 and -C_j for vel < 0.
-B_j, C_j >= 0 are fitted by robust.robust_fit (soft_l1 loss, bounds), the
-residual being the force F - B vel - C sgn(vel) [N or N m].
+B_j, C_j >= 0 are fitted by robust.robust_fit (Cauchy loss, bounds), the
+residual being the force F - B vel - C sgn(vel) [N or N m]; the interval is
+robust.py's, never narrower than the least-squares one of the segments kept.
 """
 
 from __future__ import annotations

@@ -7,11 +7,40 @@ of a few sigma are treated almost as in ordinary least squares (weight 0.9
 at 1 sigma); the loss is redescending, so a bad segment (a wheel slipping, a
 bump, a dropped packet) far out has almost no influence -- soft_l1 or Huber
 would still let it pull by about f per point.  Confidence
-intervals are linearised (Jacobian) ones, with Huber's covariance of an
-M-estimator, cov = [sum psi_i^2/(n - p)] / mean(psi_i')^2 (J'J)^-1 (psi the
-loss' influence function; ordinary least squares when no residual is
-down-weighted), or a cluster-robust sandwich when residuals come in groups;
-half width t_{(1+level)/2, dof} sqrt(diag cov).
+intervals are linearised (Jacobian) ones, half width
+t_{(1+level)/2, dof} sqrt(diag cov), with a cluster-robust sandwich when
+residuals come in groups (below, inertia), otherwise
+
+    cov = max(s2_M, s2_LS) (J_k'J_k)^-1,   dof = n_k - p,
+
+over the n_k residuals kept: all but gross outliers, a residual more than
+6 times the least-squares rms of the others (a bad segment carries neither
+information nor scatter; Gaussian residuals of a dozen segments reach that
+about once in 400 fits -- the robust weight is no test, it is relative to a
+MAD scale that with a dozen residuals can be half the true one):
+s2_M = [sum psi_i^2/(n - p)] / mean(psi_i')^2 is Huber's scale of an
+M-estimator (psi the loss' influence function), s2_LS = sum r_i^2/(n_k - p)
+the ordinary least-squares residual variance of the kept residuals.
+
+What the interval means: a (level) interval for the parameter of the
+linearised model, valid if the kept residuals are independent with a common
+variance (one per steady-state segment: the window mean's noise, plus any
+small segment-to-segment model error, e.g. of the transient model or the
+encoder quantisation, which is part of their scatter) -- the ordinary
+least-squares interval on the good segments, or Huber's when that is wider
+(heavy tails).  Why the floor: Huber's formula is asymptotic; with the
+6-12 segments of a plan its scale comes from a MAD of a dozen residuals,
+Gaussian residuals of 2-3 sigma get weights 0.5-0.7 and shrink it, and
+the intervals under-covered (over 40 noise seeds of the default plan, 99 %
+intervals of B, C missed 2.5 % of the time, |z| up to 10 for B_vn once).  Under Gaussian
+noise no estimator of (B, C) is more precise than least squares on the same
+segments (Cramer-Rao), so the least-squares covariance is a lower bound
+for the robust estimate's too.  A sandwich (HC3) or a jackknife over
+segments were tried and rejected: with 10-12 residuals they are so noisy
+that their intervals covered less than the plain ones (90-93 % at 95 %);
+the residuals of equally long steady windows are homoscedastic, which is
+what the classical formula assumes.  The point estimate is the robust
+one; only its interval changes.
 
 With n <= 2p residuals the robust stage is skipped (ordinary least squares):
 p of them can always be fitted exactly, half or more of the residuals are
@@ -21,6 +50,7 @@ states of a 2-level plan once gave B_v with an interval of +-0.002 %.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +58,26 @@ from scipy.optimize import least_squares
 from scipy.stats import t as student_t
 
 __all__ = ["FitResult", "robust_fit"]
+
+_GROSS = 6.0  # a residual beyond _GROSS x the rms of the others is a gross outlier
+
+
+def _kept(r: np.ndarray, p: int) -> np.ndarray:
+    """Residuals that count in the scatter: all but the gross outliers (module docstring).
+
+    The largest |r_i| is dropped while it exceeds _GROSS x the least-squares
+    rms of the others (n_k - 1 - p degrees of freedom), keeping >= p + 2.
+    """
+    keep = np.ones(r.size, dtype=bool)
+    while keep.sum() > p + 2:
+        i = int(np.argmax(np.where(keep, np.abs(r), -1.0)))
+        others = keep.copy()
+        others[i] = False
+        rms = math.sqrt(float(r[others] @ r[others]) / (others.sum() - p))
+        if abs(r[i]) <= _GROSS * rms:
+            break
+        keep = others
+    return keep
 
 
 @dataclass(frozen=True)
@@ -45,9 +95,9 @@ class FitResult:
     weights : ndarray (n,)
         Robust weights psi(r)/r in [0, 1] (1: treated as in ordinary least squares).
     sigma : float
-        Residual scale [units of the residuals].
+        Residual scale [units of the residuals] the covariance uses.
     dof : int
-        n - p.
+        Degrees of freedom of the interval: residuals kept - p (cluster-robust: groups - 1).
     """
 
     x: np.ndarray
@@ -128,9 +178,13 @@ def robust_fit(residual, x0, lower, upper, jac=None, loss: str = "cauchy",
     n, p = J.shape
     dof = n - p
     if clusters is None:
-        # Huber's covariance of an M-estimator: (sum psi^2/(n-p)) / mean(psi')^2 (J'J)^-1
+        # Huber's scale of an M-estimator, (sum psi^2/(n-p)) / mean(psi')^2, floored at the
+        # least-squares residual variance of the residuals kept (module docstring)
         s2 = float(psi @ psi) / max(dof, 1) / max(float(dpsi.mean()), 1e-12) ** 2
-        cov = s2 * np.linalg.pinv(J.T @ J)
+        keep = _kept(r, p)
+        dof = int(keep.sum()) - p
+        s2 = max(s2, float(r[keep] @ r[keep]) / max(dof, 1))
+        cov = s2 * np.linalg.pinv(J[keep].T @ J[keep])
     else:
         groups = np.unique(clusters)
         c = groups.size
