@@ -495,8 +495,7 @@ def write_c_data(path, ctrl: MPCComp, inst: Instances, u_ref: np.ndarray) -> Non
         fh.write(" ".join(repr(float(v)) for v in [ctrl.u_max, *t.sign_threshold]) + "\n")
         mats = [ctrl.F, ctrl.Mss, ctrl.Hr, ctrl.Gr]
         if nb < nz:
-            Hff = ctrl.H[nb:, nb:]
-            mats += [-np.linalg.solve(Hff, ctrl.H[:nb, nb:].T), -np.linalg.solve(Hff, ctrl.Gp[nb:])]
+            mats += [ctrl.Pz, ctrl.Pp]
         for a in mats:
             fh.write(" ".join(repr(float(v)) for v in np.ravel(a)) + "\n")
         fh.write(f"{len(inst)}\n")

@@ -1,7 +1,9 @@
 """Outer loop: inverse kinematics from the pose to H_p velocity references (eqs. 30-32).
 
 Two kinds of guidance share one interface, ``references(t, pose, H_p)``
-returning the (H_p, 3) array xbar(k+1..k+H_p) in body coordinates:
+returning the (H_p, 3) array xbar(k+1..k+H_p) in body coordinates (the
+paper numbers them xbar(k+j|k), j = 0..H_p-1, in eq. 30; they are the
+references of the predicted x(k+1..k+H_p) in the cost of eq. 18):
 
 * :class:`GoalGuidance` - the paper's goal sequence (Table II).  For the
   current goal (xbar_r, ybar_r, thetabar, v_nav), eqs. (30)-(32):

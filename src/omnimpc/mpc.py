@@ -252,12 +252,12 @@ class MPCComp:
             K = np.linalg.solve(Hff, Hbf.T).T  # Hbf Hff^-1
             Hr = Hbb - K @ Hbf.T
             Gr = self.Gp[:nb] - K @ self.Gp[nb:]
-            Pz = -np.linalg.solve(Hff, Hbf.T)
+            Pz = -K.T  # U_f = Pz U_b + Pp p
             Pp = -np.linalg.solve(Hff, self.Gp[nb:])
         else:
             Hr, Gr, Pz, Pp = Hbb, self.Gp, None, None
         self.Hr = 0.5 * (Hr + Hr.T)
-        self.Gr = Gr
+        self.Gr, self.Pz, self.Pp = Gr, Pz, Pp
         self._ctrl = _core.Controller(
             hp=t.H_p,
             hu=t.H_u,
@@ -290,10 +290,6 @@ class MPCComp:
     def plan(self) -> np.ndarray:
         """The last solved input plan u(k..k+H_u-1), shape (H_u, 3) [V]."""
         return np.array(self._ctrl.plan()).reshape(self.H_u, 3)
-
-    def friction_input(self, sgn) -> np.ndarray:
-        """u_f [V] for a sign vector (eq. 16); 0 without compensation."""
-        return self.F @ np.asarray(sgn, dtype=float) if self.compensation else np.zeros(3)
 
     def __repr__(self) -> str:
         t = self.tuning
