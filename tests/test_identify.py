@@ -1,4 +1,4 @@
-"""Identification (DESIGN §10, the paper's ref. [20]): plan, simulated experiment, fit.
+"""Identification (docs/identification.md, the paper's ref. [20]): plan, simulated experiment, fit.
 
 The experiments run on the simulated plant with stick-slip (Cs = 1.25-1.3 C),
 38 912-count encoders (velocity = counts over the 50 ms sample) and Gaussian

@@ -1,4 +1,4 @@
-"""Identification of friction and inertia from experiments (DESIGN §10, paper's ref. [20]).
+"""Identification of friction and inertia from experiments (paper's ref. [20]).
 
 Conceicao, Moreira, Costa, IEEE/ASME TMech 14(3):377-381, 2009.  Workflow:
 
@@ -14,6 +14,8 @@ Conceicao, Moreira, Costa, IEEE/ASME TMech 14(3):377-381, 2009.  Workflow:
 Modules: plan (excitation), segments (log -> steady states), friction,
 inertia, robust (least squares with intervals), estimate (the steps
 together), report (text, JSON, plots).
+
+Design notes: docs/identification.md.
 """
 
 from .estimate import Estimate, Identification, IdentificationWarning, apply_estimates, identify

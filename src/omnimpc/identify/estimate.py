@@ -1,6 +1,6 @@
 """Identification of B_v, B_vn, B_w, C_v, C_vn, C_w, M and I_n from a log.
 
-The method of the paper's ref. [20] (DESIGN §10), in four steps:
+The method of the paper's ref. [20] (docs/identification.md §5), in four steps:
 
 1. segments: the log is cut into constant-voltage segments
    (segments.split_runs) and the steady-state rule of segments.py picks the

@@ -1,4 +1,4 @@
-"""Friction fit of one axis from steady states (DESIGN §10, ref. [20]).
+"""Friction fit of one axis from steady states (docs/identification.md §5.4, ref. [20]).
 
 At a steady state the drive force balances friction, eqs. (4)-(6):
 

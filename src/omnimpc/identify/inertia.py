@@ -1,4 +1,4 @@
-"""Inertia from transients: steps from rest and run-downs (DESIGN §10).
+"""Inertia from transients: steps from rest and run-downs (docs/identification.md §5.5).
 
 With u held, one excited axis j follows eqs. (4)-(6), (13):
 

@@ -1,4 +1,4 @@
-"""Excitation plan of the identification (DESIGN §10, the paper's ref. [20]).
+"""Excitation plan of the identification (docs/identification.md §3, the paper's ref. [20]).
 
 Constant voltage triples excite one body motion at a time,
 
