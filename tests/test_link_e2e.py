@@ -20,13 +20,14 @@ import numpy as np
 import pytest
 
 from omnimpc import TABLE_I
+from omnimpc.contracts import ControlResult
 from omnimpc.controllers import make_controller
 from omnimpc.experiments.setup import robot
 from omnimpc.guidance import GoalGuidance
 from omnimpc.link import codec
 from omnimpc.link.emulator import RobotEmulator
 from omnimpc.log import read_log
-from omnimpc.loop import ControlResult, run_closed_loop
+from omnimpc.loop import run_closed_loop
 from omnimpc.plant import Plant
 
 T = TABLE_I.T_s

@@ -1,41 +1,147 @@
-"""Run logs: one row per control period, CSV written and flushed as it goes.
+"""Logs: every CSV the project writes, its columns declared once with their units.
 
-The columns (SI units; PlotJuggler reads the CSV as is):
-
-    t_s, x_m, y_m, theta_rad, v, vn, w (measured), v_true, vn_true, w_true
-    (simulation truth; NaN on a real robot), vbar, vnbar, wbar (xbar(k+1)),
-    uc1..uc3, uf1..uf3, u1..u3 [V], status, iterations, fallback,
-    step_time_s (controller call, wall), solve_time_s (as the controller reports)
+A log is a table of :class:`Column` (name, unit, meaning).  :data:`RUN_SCHEMA`
+is the row of one control period of the cascade (written by
+:mod:`omnimpc.cascade` for the simulator, the supervisor and the plan
+player); the supervisor, the robot emulator and the fault injector declare
+their own tables here too.  :class:`CsvLog` is the one writer: a header,
+then one row per call, flushed at once so nothing is lost on a crash
+(PlotJuggler reads the files as they are).
 """
 
 from __future__ import annotations
 
 import csv
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["COLUMNS", "CsvLog", "read_log"]
+__all__ = [
+    "Column", "RUN_SCHEMA", "COLUMNS", "SUPERVISOR_SCHEMA", "SUPERVISOR_COLUMNS",
+    "EMULATOR_SCHEMA", "EMULATOR_COLUMNS", "FAULT_SCHEMA", "FAULT_COLUMNS",
+    "CsvLog", "read_log", "names",
+]
 
-COLUMNS = (
-    "t_s", "x_m", "y_m", "theta_rad", "v", "vn", "w", "v_true", "vn_true", "w_true",
-    "vbar", "vnbar", "wbar",
-    "uc1", "uc2", "uc3", "uf1", "uf2", "uf3", "u1", "u2", "u3",
-    "status", "iterations", "fallback", "step_time_s", "solve_time_s",
+
+@dataclass(frozen=True)
+class Column:
+    """One column of a log: its CSV name, SI unit ("" if none) and meaning."""
+
+    name: str
+    unit: str
+    doc: str
+
+
+def names(schema) -> tuple[str, ...]:
+    """The column names of a schema (a tuple of :class:`Column` or of names)."""
+    return tuple(c.name if isinstance(c, Column) else str(c) for c in schema)
+
+
+def _cols(unit: str, doc: str, *names_: str) -> tuple[Column, ...]:
+    return tuple(Column(n, unit, doc) for n in names_)
+
+
+#: One control period of the cascade; the row of period k describes t_k = k T_s.
+RUN_SCHEMA = (
+    Column("t_s", "s", "time of the period's start, k T_s"),
+    *_cols("m", "position: the truth in simulation, the guidance's pose over the link",
+           "x_m", "y_m"),
+    Column("theta_rad", "rad", "heading: as x_m"),
+    *_cols("m/s", "measured body velocity (what the controller got)", "v", "vn"),
+    Column("w", "rad/s", "measured angular velocity"),
+    *_cols("m/s", "true body velocity (simulation; NaN on a robot)", "v_true", "vn_true"),
+    Column("w_true", "rad/s", "true angular velocity (simulation; NaN on a robot)"),
+    *_cols("m/s", "reference xbar(k+1)", "vbar", "vnbar"),
+    Column("wbar", "rad/s", "reference xbar(k+1)"),
+    *_cols("V", "optimised input u_c", "uc1", "uc2", "uc3"),
+    *_cols("V", "friction compensation u_f (eq. 16)", "uf1", "uf2", "uf3"),
+    *_cols("V", "voltages commanded (finite, clipped to u_max)", "u1", "u2", "u3"),
+    Column("status", "", "omnimpc.contracts.Status code of the step"),
+    Column("iterations", "", "solver iterations"),
+    Column("fallback", "", "1: u is not this step's solution"),
+    Column("step_time_s", "s", "wall time of the controller call"),
+    Column("solve_time_s", "s", "solve time the controller reports"),
 )
+COLUMNS = names(RUN_SCHEMA)
+
+#: Columns the supervisor adds after :data:`RUN_SCHEMA`.  There, x_m.. are the pose the
+#: guidance used (odometry by default) and v_true.. the robot's POSE frames (the emulator's
+#: truth; NaN when none came), in the run's frame.
+SUPERVISOR_SCHEMA = (
+    *_cols("m", "robot's reported position (POSE frames, run frame)", "x_true_m", "y_true_m"),
+    Column("theta_true_rad", "rad", "robot's reported heading (POSE frames, run frame)"),
+    Column("robot_t_s", "s", "robot time of the STATUS used"),
+    Column("status_seq", "", "sequence number of the STATUS used"),
+    Column("fresh", "", "0: no STATUS this period (timeout; measurement held)"),
+    Column("period_s", "s", "time between this wake-up and the last"),
+    Column("jitter_s", "s", "wake-up minus deadline"),
+    Column("compute_s", "s", "STATUS available -> COMMAND written"),
+    *_cols("", "count since the start of the run", "deadline_misses", "timeouts",
+           "rx_frames", "lost_frames", "crc_errors", "framing_errors", "robot_stale",
+           "robot_watchdog"),
+)
+SUPERVISOR_COLUMNS = names(SUPERVISOR_SCHEMA)
+
+#: The robot emulator's per-period log: what the robot applied and why.
+EMULATOR_SCHEMA = (
+    Column("tick", "", "robot period k"),
+    Column("t_start_s", "s", "robot time of the period's start"),
+    Column("wall_s", "s", "monotonic clock at logging"),
+    *_cols("V", "voltages applied (clipped)", "u1", "u2", "u3"),
+    Column("fresh", "", "a COMMAND arrived in the period"),
+    Column("cmd_seq", "", "its sequence number (-1: none)"),
+    Column("cmd_status_seq", "", "the STATUS it answers (-1: none)"),
+    Column("status_seq", "", "the last STATUS sent"),
+    Column("on_time", "", "the COMMAND answers the last STATUS"),
+    Column("last_cmd_s", "s", "robot time of the last valid COMMAND"),
+    Column("zero_from_s", "s", "watchdog zeroed the motors from here (NaN: not)"),
+    Column("watchdog", "", "1: motors zeroed by the watchdog"),
+    Column("enabled", "", "1: motors driven"),
+    Column("saturated", "", "1: a voltage was clipped"),
+    *_cols("m", "true position", "x_m", "y_m"),
+    Column("theta_rad", "rad", "true heading"),
+    *_cols("m/s", "true body velocity", "v", "vn"),
+    Column("w", "rad/s", "true angular velocity"),
+    *_cols("", "count since start", "tx_frames", "tx_dropped", "tx_corrupted", "tx_delayed",
+           "rx_frames", "rx_crc_errors", "rx_framing_errors", "rx_lost", "rx_dropped"),
+)
+EMULATOR_COLUMNS = names(EMULATOR_SCHEMA)
+
+#: One row per fault the injector applied.
+FAULT_SCHEMA = (
+    Column("wall_s", "s", "monotonic clock"),
+    Column("seq", "", "sequence number of the frame"),
+    Column("type", "", "message type"),
+    Column("fault", "", "drop | corrupt | delay | drop_rx"),
+    Column("detail", "", "bit flipped, delay [s], ..."),
+)
+FAULT_COLUMNS = names(FAULT_SCHEMA)
 
 
 class CsvLog:
     """Append rows to a CSV file, flushing each one (nothing is lost on a crash).
 
     Use as a context manager; ``path=None`` keeps rows in memory only.
-    ``extra`` names further columns appended after :data:`COLUMNS`.
+
+    Parameters
+    ----------
+    path : path or None
+        File to write (its directory is created).
+    extra : schema
+        Columns appended after ``columns``.
+    columns : schema
+        The table (default :data:`RUN_SCHEMA`).
+    keep : bool
+        Keep the rows in memory for :meth:`array` (default True).
     """
 
-    def __init__(self, path: str | Path | None, extra: tuple[str, ...] = ()) -> None:
-        self.columns = COLUMNS + tuple(extra)
+    def __init__(self, path: str | Path | None, extra=(), *, columns=RUN_SCHEMA,
+                 keep: bool = True) -> None:
+        self.columns = names(columns) + names(extra)
         self.rows: list[tuple] = []
+        self.keep = keep
         self._fh = None
         if path is not None:
             path = Path(path)
@@ -49,7 +155,8 @@ class CsvLog:
         """One row, in column order."""
         if len(row) != len(self.columns):
             raise ValueError(f"log row has {len(row)} values, expected {len(self.columns)}")
-        self.rows.append(tuple(row))
+        if self.keep:
+            self.rows.append(tuple(row))
         if self._fh is not None:
             self._writer.writerow(
                 [f"{v:.10g}" if isinstance(v, float) else v for v in row]

@@ -1,37 +1,23 @@
-"""Closed-loop runner: guidance -> controller -> plant at T_s, one log row per period.
+"""Closed-loop runner: the cascade against a simulated plant, one log row per period.
 
-Any controller works that has ``H_p`` and ``step(x, xbar)`` returning an
-object with ``u``, ``u_c``, ``u_f``, ``status``, ``iterations``,
-``fallback`` and ``solve_time`` (MPC-COMP's StepResult, or
-:class:`ControlResult` for the baselines).
+Any :class:`~omnimpc.contracts.Controller`, :class:`~omnimpc.contracts.Guidance`
+and :class:`~omnimpc.contracts.Plant` work together here; one period is
+:class:`omnimpc.cascade.Cascade` (shared with the link's supervisor).
 """
 
 from __future__ import annotations
 
 import sys
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from .cascade import Cascade
+from .contracts import Controller, Guidance, Plant
 from .log import CsvLog
 from .model import integrate_pose
-from .plant import Plant
 
-__all__ = ["ControlResult", "RunResult", "run_closed_loop"]
-
-
-@dataclass
-class ControlResult:
-    """What a controller step returns (the fields the runner logs)."""
-
-    u: tuple
-    u_c: tuple
-    u_f: tuple = (0.0, 0.0, 0.0)
-    status: int = 0
-    iterations: int = 0
-    fallback: bool = False
-    solve_time: float = 0.0
+__all__ = ["RunResult", "run_closed_loop"]
 
 
 @dataclass
@@ -47,17 +33,18 @@ class RunResult:
         return self.log[key]
 
 
-def run_closed_loop(controller, guidance, plant: Plant, duration: float, *, log_path=None,
-                    progress: bool | None = None, stop_when_done: bool = True,
-                    settle_time: float = 1.0, measure_pose: bool = False) -> RunResult:
+def run_closed_loop(controller: Controller, guidance: Guidance, plant: Plant,
+                    duration: float, *, log_path=None, progress: bool | None = None,
+                    stop_when_done: bool = True, settle_time: float = 1.0,
+                    measure_pose: bool = False) -> RunResult:
     """Run the cascade for ``duration`` [s] (or until the guidance is done + ``settle_time``).
 
     Parameters
     ----------
-    controller : object with ``H_p`` and ``step(x, xbar)``
-    guidance : GoalGuidance or PathGuidance (``references(t, pose, H_p)``)
+    controller : Controller
+    guidance : Guidance
     plant : Plant
-        Simulated robot, already reset to its start pose.
+        Simulated robot (omnimpc.plant.Plant or another), already reset to its start pose.
     duration : float
         Longest run [s].
     log_path : path or None
@@ -73,36 +60,25 @@ def run_closed_loop(controller, guidance, plant: Plant, duration: float, *, log_
     n = int(round(duration / T_s))
     if progress is None:
         progress = duration > 5.0 and sys.stderr.isatty()
+    cascade = Cascade(controller, guidance, u_max=plant.params.u_max,
+                      stop_when_done=stop_when_done, settle_time=settle_time)
     meas_x = true_x = plant.state
     pose = plant.pose.copy()
     odom = pose.copy()
-    done_at = None
-    name = getattr(controller, "name", type(controller).__name__)
+    name = cascade.name
     with CsvLog(log_path) as log:
         for k in range(n):
             t = k * T_s
-            guide_pose = odom if measure_pose else pose
-            xbar = guidance.references(t, guide_pose, controller.H_p)
-            t0 = time.perf_counter()
-            r = controller.step(meas_x, xbar)
-            step_time = time.perf_counter() - t0
-            log.write((
-                t, *map(float, pose), *map(float, meas_x), *map(float, true_x),
-                *map(float, xbar[0]),
-                *map(float, r.u_c), *map(float, r.u_f), *map(float, r.u),
-                int(r.status), int(r.iterations), int(bool(r.fallback)),
-                step_time, float(r.solve_time),
-            ))
-            m = plant.step(r.u)
+            p = cascade.step(t, odom if measure_pose else pose, meas_x, true_x, logged_pose=pose)
+            log.write(p.row)
+            m = plant.step(p.u)
             meas_x, pose, true_x = m.x, m.pose, plant.state
             if measure_pose:
                 odom = integrate_pose(odom, meas_x, T_s)
             if progress and k % 20 == 0:
                 print(f"\r{name}: t = {t:6.2f} / {duration:.1f} s", end="", file=sys.stderr)
-            if stop_when_done and guidance.done:
-                done_at = t if done_at is None else done_at
-                if t - done_at >= settle_time:
-                    break
+            if cascade.finished(t):
+                break
         if progress:
             print(file=sys.stderr)
         result = log.array()

@@ -25,29 +25,19 @@ or the exact active-set method on the bounded block only.
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import _core
+from .contracts import Status
 from .discretize import DiscreteModel
 from .errors import ParameterError
 
 __all__ = ["MPCTuning", "MPCComp", "Status", "StepResult"]
 
 StepResult = _core.StepResult
-
-
-class Status(enum.IntEnum):
-    """Outcome of a controller step (``StepResult.status``); see ``omnimpc/mpc.h``."""
-
-    SOLVED = 0
-    MAX_ITER = 1
-    INFEASIBLE = 2
-    NUMERICAL = 3
-    INVALID_INPUT = 4
 
 
 _BOUNDS = {"first": 0, "horizon": 1}

@@ -48,10 +48,9 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
+from ..contracts import ControlResult, Status
 from ..discretize import DiscreteModel
 from ..errors import ParameterError
-from ..loop import ControlResult
-from ..mpc import Status
 
 __all__ = ["LMITuning", "MPCLMI", "LMIResult"]
 

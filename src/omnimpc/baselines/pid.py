@@ -19,11 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..contracts import ControlResult, Status
 from ..discretize import DiscreteModel
 from ..errors import ParameterError
-from ..loop import ControlResult
 from ..model import ContinuousModel
-from ..mpc import Status
 from ..params import wheel_matrix
 
 __all__ = ["PIDTuning", "PID"]

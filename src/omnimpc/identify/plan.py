@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..contracts import ControlResult
 from ..errors import InputError, ParameterError
-from ..log import CsvLog
 from ..model import continuous_model, drive_gains
 from ..params import RobotParams, wheel_matrix
 from ..plant import Plant
@@ -39,7 +39,7 @@ from .segments import MIN_WINDOW, N_TAU
 
 __all__ = [
     "AXES", "Plan", "Segment", "axis_pattern", "breakaway_voltage", "saturation_voltage",
-    "design_plan", "write_plan", "read_plan", "simulate_plan", "PlanPlayer",
+    "design_plan", "write_plan", "read_plan", "simulate_plan", "PlanPlayer", "PlanGuidance",
 ]
 
 AXES = ("v", "vn", "w")
@@ -353,11 +353,11 @@ def read_plan(path: str | Path) -> Plan:
 def simulate_plan(plan: Plan, plant: Plant, log_path: str | Path | None = None) -> dict:
     """Play ``plan`` open loop on the simulated robot; the log in the runner's format.
 
-    Row k is written as :func:`omnimpc.loop.run_closed_loop` writes it: time
-    t_k, the pose and the velocities measured at t_k (encoder counts over the
-    sample that just ended), the truth, then the voltages commanded for
-    [t_k, t_k + T_s).  There is no controller: the references ``vbar..wbar``
-    are NaN, ``uc = u``, ``uf = 0``, status, iterations, fallback and timings 0.
+    It is :func:`omnimpc.loop.run_closed_loop` with :class:`PlanPlayer` as the
+    controller: row k holds time t_k, the pose and the velocities measured at
+    t_k (encoder counts over the sample that just ended), the truth, then the
+    voltages commanded for [t_k, t_k + T_s).  The references ``vbar..wbar``
+    are NaN, ``uc = u``, ``uf = 0``, status, iterations and fallback 0.
 
     Parameters
     ----------
@@ -375,26 +375,34 @@ def simulate_plan(plan: Plan, plant: Plant, log_path: str | Path | None = None) 
     """
     if abs(plan.T_s - plant.params.T_s) > 1e-9:
         raise InputError(f"plan T_s = {plan.T_s} s differs from the plant's {plant.params.T_s} s")
-    meas_x = true_x = plant.state
-    pose = plant.pose.copy()
-    nan3 = (math.nan,) * 3
-    with CsvLog(log_path) as log:
-        for k in range(plan.t.size):
-            u = tuple(float(c) for c in plan.u[k])
-            log.write((float(plan.t[k]), *map(float, pose), *map(float, meas_x),
-                       *map(float, true_x), *nan3, *u, 0.0, 0.0, 0.0, *u, 0, 0, 0, 0.0, 0.0))
-            m = plant.step(u)
-            meas_x, pose, true_x = m.x, m.pose, plant.state
-        return log.array()
+    from ..loop import run_closed_loop
+
+    player = PlanPlayer(plan)
+    return run_closed_loop(player, PlanGuidance(player), plant, plan.duration,
+                           log_path=log_path, progress=False, stop_when_done=False).log
+
+
+class PlanGuidance:
+    """The guidance of an open-loop plan: no references (NaN), done when the plan is."""
+
+    def __init__(self, player: PlanPlayer) -> None:
+        self.player = player
+
+    @property
+    def done(self) -> bool:
+        return self.player.done
+
+    def references(self, t: float, pose, H_p: int) -> np.ndarray:
+        return np.full((H_p, 3), math.nan)
 
 
 class PlanPlayer:
     """A "controller" that commands the plan's row k at its k-th step, then zeros.
 
-    It has the interface of omnimpc.loop (``name``, ``H_p``, ``reset()``,
-    ``step(x, xbar)``), so the runner -- or the link's supervisor, which takes
-    a controller object -- plays a plan on the simulated or the real robot
-    and logs it in its own format.  Measurements and references are ignored.
+    It is an :class:`omnimpc.contracts.Controller`, so the runner -- or the
+    link's supervisor -- plays a plan on the simulated or the real robot
+    through the same cascade and logs it in the same format.  Measurements
+    and references are ignored.
     """
 
     H_p = 1
@@ -415,8 +423,6 @@ class PlanPlayer:
 
     def step(self, x, xbar):
         """The next row's voltages [V] (zeros after the end of the plan)."""
-        from ..loop import ControlResult
-
         u = tuple(float(c) for c in self.plan.u[self.k]) if not self.done else (0.0, 0.0, 0.0)
         self.k += 1
         return ControlResult(u=u, u_c=u)

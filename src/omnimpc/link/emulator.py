@@ -39,17 +39,16 @@ applied and why, flushed row by row.
 
 from __future__ import annotations
 
-import csv
 import math
 import time
 from collections import deque
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import ParameterError
 from ..experiments.setup import ROBOT
+from ..log import EMULATOR_COLUMNS, EMULATOR_SCHEMA, CsvLog
 from ..params import TABLE_I, RobotParams
 from ..plant import Plant, PlantConfig
 from . import codec
@@ -58,13 +57,6 @@ from .faults import FaultConfig, FaultInjector
 
 __all__ = ["RobotEmulator", "EMULATOR_COLUMNS"]
 
-EMULATOR_COLUMNS = (
-    "tick", "t_start_s", "wall_s", "u1", "u2", "u3", "fresh", "cmd_seq", "cmd_status_seq",
-    "status_seq", "on_time", "last_cmd_s", "zero_from_s", "watchdog", "enabled", "saturated",
-    "x_m", "y_m", "theta_rad", "v", "vn", "w",
-    "tx_frames", "tx_dropped", "tx_corrupted", "tx_delayed",
-    "rx_frames", "rx_crc_errors", "rx_framing_errors", "rx_lost", "rx_dropped",
-)
 _ZERO = (0.0, 0.0, 0.0)
 # states of the motor drive
 _DRIVE, _OFF, _WATCHDOG = "drive", "off", "watchdog"
@@ -143,14 +135,8 @@ class RobotEmulator:
         self.T0 = None
         self.stats = {"ticks": 0, "overruns": 0, "unexpected": 0, "pings": 0, "on_time": 0,
                       "stale": 0, "watchdog_periods": 0}
-        self._fh = None
-        if log_path is not None:
-            path = Path(log_path)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = path.open("w", newline="", encoding="utf-8")
-            self._csv = csv.writer(self._fh)
-            self._csv.writerow(EMULATOR_COLUMNS)
-            self._fh.flush()
+        self._log = CsvLog(log_path, columns=EMULATOR_SCHEMA, keep=False) \
+            if log_path is not None else None
 
     # -- main loop -----------------------------------------------------
     def run(self, duration: float | None = None, should_stop=None) -> dict:
@@ -200,9 +186,9 @@ class RobotEmulator:
 
     def close(self) -> None:
         self.faults.close()
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+        if self._log is not None:
+            self._log.close()
+            self._log = None
 
     # -- receiving -----------------------------------------------------
     def _receive(self, data: bytes, now: float, t_max: float = math.inf) -> None:
@@ -317,7 +303,7 @@ class RobotEmulator:
 
     # -- log -----------------------------------------------------------
     def _log_period(self, k, t0, fresh, on_time, zero_from, saturated) -> None:
-        if self._fh is None:
+        if self._log is None:
             return
         u = self._applied()
         pose, twist = self.plant.pose, self.plant.state
@@ -330,5 +316,4 @@ class RobotEmulator:
                int(saturated), *map(float, pose), *map(float, np.asarray(twist)),
                f["tx_frames"], f["dropped"], f["corrupted"], f["delayed"], rx["frames"],
                rx["crc_errors"], rx["framing_errors"], rx["seq_lost"], f["rx_dropped"])
-        self._csv.writerow([f"{v:.10g}" if isinstance(v, float) else v for v in row])
-        self._fh.flush()
+        self._log.write(row)

@@ -18,13 +18,13 @@ the seed and the frame order.
 
 from __future__ import annotations
 
-import csv
 import math
 import random
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ParameterError
+from ..log import FAULT_SCHEMA, CsvLog
 from .codec import FRAME_SIZE, MsgType
 
 __all__ = ["FaultConfig", "FaultInjector"]
@@ -66,19 +66,12 @@ class FaultInjector:
         self._release = -math.inf
         self.counts = {"tx_frames": 0, "dropped": 0, "corrupted": 0, "delayed": 0,
                        "rx_dropped": 0}
-        self._fh = None
-        if log_path is not None:
-            path = Path(log_path)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = path.open("w", newline="", encoding="utf-8")
-            self._csv = csv.writer(self._fh)
-            self._csv.writerow(("wall_s", "seq", "type", "fault", "detail"))
-            self._fh.flush()
+        self._csv = CsvLog(log_path, columns=FAULT_SCHEMA, keep=False) \
+            if log_path is not None else None
 
     def _log(self, now: float, seq: int, frame_type: int, fault: str, detail) -> None:
-        if self._fh is not None:
-            self._csv.writerow((f"{now:.6f}", seq, MsgType(frame_type).name, fault, detail))
-            self._fh.flush()
+        if self._csv is not None:
+            self._csv.write((float(now), seq, MsgType(frame_type).name, fault, detail))
 
     def outgoing(self, frame: bytes, now: float) -> tuple[bytes | None, float]:
         """(frame to send or None if dropped, earliest time [s] to send it)."""
@@ -116,6 +109,6 @@ class FaultInjector:
         return True
 
     def close(self) -> None:
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+        if self._csv is not None:
+            self._csv.close()
+            self._csv = None

@@ -1,8 +1,8 @@
 """Supervisor: the cascade (guidance -> controller) driving a robot over the link at T_s.
 
-The loop mirrors :func:`omnimpc.loop.run_closed_loop` step for step (same
-references, same controller call, same stopping rule, same log columns),
-with the plant replaced by the link:
+Each period is the simulator's (:class:`omnimpc.cascade.Cascade`: same
+references, same controller call, same command checks, same stopping rule,
+same log row), with the plant replaced by the link:
 
 1. Start: discard stale input, PING until PONG (protocol version, period,
    encoder resolution), take the next STATUS as the odometry origin.
@@ -40,8 +40,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..cascade import NAN3, Cascade
 from ..errors import ParameterError
-from ..log import CsvLog
+from ..log import SUPERVISOR_COLUMNS, CsvLog
 from ..params import RobotParams
 from . import codec
 from .codec import StatusFlag
@@ -51,17 +52,6 @@ from .transport import LinkError
 
 __all__ = ["Supervisor", "SupervisorResult", "SUPERVISOR_COLUMNS", "HandshakeError"]
 
-# Columns after omnimpc.log.COLUMNS.  x_m, y_m, theta_rad there are the pose the guidance
-# used (odometry by default); v_true.. and x_true_m.. are the robot's POSE frames (the
-# emulator's ground truth; NaN when none came), in the run's frame.  robot_t_s and
-# status_seq identify the STATUS used; fresh is 0 in a timeout period.  period_s, jitter_s,
-# compute_s [s] are this period's; the rest are counts since the start of the run.
-SUPERVISOR_COLUMNS = (
-    "x_true_m", "y_true_m", "theta_true_rad", "robot_t_s", "status_seq", "fresh",
-    "period_s", "jitter_s", "compute_s", "deadline_misses", "timeouts",
-    "rx_frames", "lost_frames", "crc_errors", "framing_errors", "robot_stale", "robot_watchdog",
-)
-_NAN3 = (math.nan, math.nan, math.nan)
 
 
 def _spread(values) -> dict:
@@ -226,8 +216,13 @@ class Supervisor:
         first_seq = (s.decoder.next_seq - 1) & 0xFFFF
         t0 = arrival + T - self.LEAD
         n = int(round(self.duration / T))
-        k, misses, timeouts, consecutive, nonfinite = 0, 0, 0, 0, 0
-        done_at, prev_wake, reason = None, None, "duration"
+        # the robot clips too; clipping here keeps the frame in range, and the log shows
+        # what was sent (1 mV quantisation of the frame)
+        cascade = Cascade(ctrl, guidance, u_max=self.params.u_max,
+                          shape=codec.quantize_voltages, stop_when_done=self.stop_when_done,
+                          settle_time=self.settle_time)
+        k, misses, timeouts, consecutive = 0, 0, 0, 0
+        prev_wake, reason = None, "duration"
         x = self.odo.x.copy()
         jitters, computes, periods = [], [], []
         while True:
@@ -273,18 +268,11 @@ class Supervisor:
                 pose = reported
             t = k * T
             ready = clock()
-            xbar = guidance.references(t, pose, ctrl.H_p)
-            c0 = time.perf_counter()
-            r = ctrl.step(x, xbar)
-            step_time = time.perf_counter() - c0
-            u = tuple(float(v) for v in r.u)
-            if not all(math.isfinite(v) for v in u):  # never send NaN/inf: motors off instead
-                nonfinite += 1
-                u = (0.0, 0.0, 0.0)
-            u_max = self.params.u_max  # the robot clips too; this keeps the frame in range
-            u = codec.quantize_voltages([min(max(v, -u_max), u_max) for v in u])
+            # the robot's own pose and twist (the emulator's ground truth), if they came
+            truth_twist = robot_pose.twist if robot_pose is not None else NAN3
+            p = cascade.step(t, pose, x, truth_twist)
             try:
-                s.send_command(u, self._status.seq)
+                s.send_command(p.u, self._status.seq)
             except LinkError:
                 reason = "link-error"
                 break
@@ -300,14 +288,9 @@ class Supervisor:
             if not math.isnan(period):
                 periods.append(period)
             c = s.decoder.counters()
-            # the robot's own pose and twist (the emulator's ground truth), if they came
-            truth_twist = robot_pose.twist if robot_pose is not None else _NAN3
             log.write((
-                t, *map(float, pose), *map(float, x), *truth_twist, *map(float, xbar[0]),
-                *map(float, r.u_c), *map(float, r.u_f), *u,
-                int(r.status), int(r.iterations), int(bool(r.fallback)),
-                step_time, float(r.solve_time),
-                *(reported if reported is not None else _NAN3), self._status.t_ms / 1000.0,
+                *p.row,
+                *(reported if reported is not None else NAN3), self._status.t_ms / 1000.0,
                 self._status.seq, int(fresh), period, jitter, compute, misses, timeouts,
                 c["frames"], c["seq_lost"], c["crc_errors"], c["framing_errors"],
                 self._robot_stale, self._robot_watchdog,
@@ -321,11 +304,9 @@ class Supervisor:
                     "goal": getattr(guidance, "index", None),
                     "goals": len(getattr(guidance, "goals", ())) or None,
                 })
-            if self.stop_when_done and guidance.done:
-                done_at = t if done_at is None else done_at
-                if t - done_at >= self.settle_time:
-                    reason = "done"
-                    break
+            if cascade.finished(t):
+                reason = "done"
+                break
             if self.should_stop is not None and self.should_stop():
                 reason = "interrupted"
                 break
@@ -333,7 +314,7 @@ class Supervisor:
             if k >= n:
                 reason = "duration"
                 break
-        self.summary = self._summarise(k, misses, timeouts, nonfinite, jitters, computes,
+        self.summary = self._summarise(k, misses, timeouts, cascade.nonfinite, jitters, computes,
                                        periods, first_seq)
         return reason
 
