@@ -41,7 +41,7 @@ The MJCF (:func:`robot_mjcf`)
 * **Low CoM, no tipping**: the chassis CoM is at 0.4 r above the floor (the
   batteries and motors hang low), the robot's at ~0.5 r.  The robot tips only
   under a horizontal acceleration a > g (b/2)/h_CoM (b/2: distance from P to
-  an edge of the wheel triangle) = 28 m/s^2 for Table I, but the floor can
+  an edge of the wheel triangle) = 29 m/s^2 for Table I, but the floor can
   transmit at most mu g = 9.8 m/s^2, so it cannot tip.  Contacts are condim 3
   (sliding friction only, no torsional/rolling resistance).
 * **Rotor inertia**: joint ``armature`` = l^2 J_rotor.  RobotParams has no
@@ -50,7 +50,7 @@ The MJCF (:func:`robot_mjcf`)
   value :data:`AMAX22_ROTOR_INERTIA` = 4.0 g cm^2) -> 1.44e-4 kg m^2 at the
   wheel for l = 19, i.e. 0.12 kg of extra effective mass per wheel at the rim.
   The paper's model (eq. 13) neglects it: with it the time constants are
-  12-14 % longer than the model's (see :func:`effective_mass_matrix`).
+  13-15 % longer than the model's (see :func:`effective_mass_matrix`).
 * **Wheel friction**: joint ``frictionloss`` c_i [N m at the wheel] (Coulomb;
   MuJoCo's dry friction has the same static and kinetic level, so the
   break-away *is* c_i) and ``damping`` b_i [N m s/rad] (viscous, gearhead and
@@ -76,6 +76,15 @@ The MJCF (:func:`robot_mjcf`)
   proportion to the torque below the break-away; ``solimpfriction`` 0.999
   (default 0.9) and ``solreffriction`` 2 ms cut that creep to < 0.1 encoder
   count per second at 2/3 of the break-away (9 counts/s with the defaults).
+
+What differs from eq. (13) besides friction (measured, see the tests): the
+rotor inertia above; the Coriolis coupling of a rigid body turning while it
+translates, M (dv/dt - w v_n) = F_v, M (dv_n/dt + w v) = F_vn, which eq. (13)
+omits (at u = (3, -1, 2) V the steady v, v_n differ from eq. (13) by 40 %);
+wheel slip when the traction exceeds mu times the wheel load (about 4.9 N per
+wheel: from rest, a wheel slips when driven ~2.5 V beyond its break-away
+voltage, for mu = 1); and ~0.5 % rolling loss at the
+roller transitions.
 
 Measurement (:meth:`MuJoCoPlant.step`)
 --------------------------------------
