@@ -7,6 +7,12 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.omnimpc-installed
 CORE_BUILD := build/core
 C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src/omnimpc/*.c)
+# The editable install maps the package's files as they were at install time: a Python
+# file added or removed re-runs the install (the list changes only when the set does).
+PY_FILES_LIST := build/.py-files
+_ := $(shell mkdir -p build && find src -name '*.py' | sort > $(PY_FILES_LIST).new && \
+       { cmp -s $(PY_FILES_LIST).new $(PY_FILES_LIST) || mv $(PY_FILES_LIST).new $(PY_FILES_LIST); }; \
+       rm -f $(PY_FILES_LIST).new)
 
 .PHONY: all demo test test-c test-py lint bench fuzz clean
 
@@ -14,7 +20,7 @@ all: $(STAMP)
 
 # The environment: venv + omnimpc (editable: Python edits take effect at
 # once; a change to the C sources re-runs this rule and rebuilds the extension).
-$(STAMP): pyproject.toml CMakeLists.txt core/CMakeLists.txt $(C_SOURCES)
+$(STAMP): pyproject.toml CMakeLists.txt core/CMakeLists.txt $(C_SOURCES) $(PY_FILES_LIST)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip
 	$(PY) -m pip install -e ".[test]"
@@ -42,7 +48,8 @@ clean:
 bench: $(STAMP)
 	cmake -S core -B $(CORE_BUILD) -DCMAKE_BUILD_TYPE=Release
 	cmake --build $(CORE_BUILD) -j2 --target omnimpc_bench
-	$(VENV)/bin/omnimpc bench --c-bench $(CORE_BUILD)/omnimpc_bench --json results/bench.json
+	$(PY) benchmarks/bench.py --c-bench $(CORE_BUILD)/omnimpc_bench --json results/bench.json
+	$(PY) benchmarks/step_call.py
 
 # 10^6 frames per class (random, detectable, arbitrary corruption) through the C decoder
 fuzz:

@@ -16,7 +16,8 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from omnimpc import TABLE_I, bench
+import bench
+from omnimpc import TABLE_I
 from omnimpc.discretize import discretize
 from omnimpc.model import continuous_model
 from omnimpc.mpc import MPCComp, MPCTuning

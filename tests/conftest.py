@@ -1,13 +1,8 @@
-import sys
-from pathlib import Path
-
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from omnimpc import TABLE_I  # noqa: E402
-from omnimpc.discretize import discretize  # noqa: E402
-from omnimpc.model import continuous_model  # noqa: E402
+from omnimpc import TABLE_I
+from omnimpc.discretize import discretize
+from omnimpc.model import continuous_model
 
 
 @pytest.fixture(scope="session")

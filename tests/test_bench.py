@@ -6,8 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from omnimpc import bench
-from omnimpc.cli import main
+import bench
 
 ROOT = Path(__file__).resolve().parent.parent
 C_BENCH = ROOT / "build" / "core" / "omnimpc_bench"
@@ -15,7 +14,7 @@ C_BENCH = ROOT / "build" / "core" / "omnimpc_bench"
 
 @pytest.fixture(scope="module")
 def result():
-    from omnimpc import bench_c_peers
+    import bench_c_peers
 
     runners = [bench_c_peers.runner(rounds=1)]  # qpOASES and HPIPM from C (builds them)
     if C_BENCH.exists():
@@ -67,7 +66,7 @@ def test_reference_is_the_qp_solution(result):
 
 def test_bench_cli_json(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    assert main(["bench", "--random", "20", "--rounds", "1", "--no-c", "--json", str(out)]) == 0
+    assert bench.main([ "--random", "20", "--rounds", "1", "--no-c", "--json", str(out)]) == 0
     rows = json.loads(out.read_text())
     assert {"omnimpc-python"} <= {r["solver"] for r in rows}
     assert all(set(r) == {"solver", "median_us", "p99_us", "max_err"} for r in rows)

@@ -29,7 +29,7 @@ def test_model_json(capsys):
 def test_bad_params_file_exit_code(tmp_path, capsys):
     f = tmp_path / "bad.toml"
     f.write_text("M = 1.0\n")
-    assert main(["model", "--json", "--params", str(f)]) == 2
+    assert main(["model", "--json", "--params", str(f)]) == 1  # bad input: exit status 1
     assert "missing" in capsys.readouterr().err
 
 

@@ -486,11 +486,11 @@ def test_cli_plan_simulate_fit(tmp_path, capsys):
     assert re.search(r"warning: hold 1\.00 s along v is too short", capsys.readouterr().err)
     assert main(["identify", "simulate", str(short_csv), "--out", str(short_log)]) == 0
     assert main(["identify", "fit", str(short_log), "--axes", "v", "--no-inertia", "--json",
-                 str(tmp_path / "short.json")]) == 2
+                 str(tmp_path / "short.json")]) == 1
     err = capsys.readouterr().err
     assert "the holds (1.00 s) are too short" in err and "at least 1.10 s" in err, err
     assert not (tmp_path / "short.json").exists()
     bad = tmp_path / "bad.csv"
     bad.write_text("t_s,v\n0,0\n")
-    assert main(["identify", "fit", str(bad)]) == 2
+    assert main(["identify", "fit", str(bad)]) == 1
     assert "missing column" in capsys.readouterr().err

@@ -201,7 +201,7 @@ def test_tuning_validation(dmodel):
 
 def test_iteration_counts_repeat_exactly(dmodel):
     """Iterations are the solvers' exact regression measure: identical run to run."""
-    from omnimpc import bench
+    import bench  # benchmarks/bench.py
 
     inst = bench.make_instances(n_random=200)
     totals = []

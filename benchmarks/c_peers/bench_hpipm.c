@@ -1,6 +1,6 @@
 /*
  * bench_hpipm.c - HPIPM's dense QP IPM (d_dense_qp_*) timed from C on the
- * instances of `omnimpc bench`, the way an MPC loop uses it: dim, qp, sol,
+ * instances of benchmarks/bench.py, the way an MPC loop uses it: dim, qp, sol,
  * arg and workspace created once (one malloc each), H and idxb set once, then
  * per step set g, lb, ub, solve, read v.  The timed region is exactly that
  * (g and the bounds themselves are computed beforehand, as for the Python peers).

@@ -1,6 +1,6 @@
 /*
  * bench_qpoases.cpp - qpOASES::QProblemB (box constraints only) timed from
- * C++ on the instances of `omnimpc bench`, the way an MPC loop uses it: one
+ * C++ on the instances of benchmarks/bench.py, the way an MPC loop uses it: one
  * object, init() on the first instance (set-up, untimed), then per step
  * hotstart(g, lb, ub, nWSR) + getPrimalSolution.  The timed region is exactly
  * that (g and the bounds are computed beforehand, as for the Python peers).

@@ -1,6 +1,6 @@
 /*
  * peers_common.h - shared by the C-level peer benchmarks (bench_qpoases.cpp,
- * bench_hpipm.c): reads the data file omnimpc.bench.write_c_data writes (the
+ * bench_hpipm.c): reads the data file benchmarks/bench.py (write_c_data) writes (the
  * same file core/bench/bench_step.c reads), builds the reduced per-step QP
  *
  *     min 1/2 z' Hr z + gr' z,   lb <= z <= ub,   u = z(0:3) + u_f

@@ -32,7 +32,13 @@ CONTROLLERS = {
 
 
 def _lmi(d, p):
-    from .baselines.lmi import MPCLMI, LMITuning  # cvxpy: imported only when used
+    try:  # cvxpy: imported only when used, and only installed with the extra
+        from .baselines.lmi import MPCLMI, LMITuning
+    except ImportError as exc:
+        if exc.name not in ("cvxpy", "clarabel"):
+            raise
+        raise ParameterError("controller", "MPC-LMI", "needs the optional extra: "
+                             "pip install 'omnimpc[lmi]'") from exc
 
     return MPCLMI(d, LMITuning(u_max=p.u_max))
 

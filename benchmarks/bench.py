@@ -1,4 +1,4 @@
-"""``omnimpc bench``: the controller step against the peer QP solvers, one run, interleaved.
+"""`make bench`: the controller step against the peer QP solvers, one run, interleaved.
 
 Instances: one fixed, seeded set of realistic controller steps - the (x, xbar)
 met in closed-loop runs of the four Fig. 4 references and the square, plus
@@ -30,15 +30,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .controllers import make_controller
-from .discretize import discretize
-from .experiments import fig4
-from .experiments.setup import robot
-from .guidance import GoalGuidance, VelocityProfile
-from .loop import run_closed_loop
-from .model import continuous_model
-from .mpc import MPCComp, MPCTuning
-from .params import TABLE_I
+from omnimpc.controllers import make_controller
+from omnimpc.discretize import discretize
+from omnimpc.experiments import fig4
+from omnimpc.experiments.setup import robot
+from omnimpc.guidance import GoalGuidance, VelocityProfile
+from omnimpc.loop import run_closed_loop
+from omnimpc.model import continuous_model
+from omnimpc.mpc import MPCComp, MPCTuning
+from omnimpc.params import TABLE_I
 
 __all__ = ["Instances", "make_instances", "reference_solutions", "run_bench", "format_table"]
 
@@ -392,7 +392,7 @@ def run_bench(n_random: int = 1500, rounds: int = 5, seed: int = 5, peers=None,
         try:
             solvers.append(PEERS[name](ctrl, inst))
         except ImportError as exc:  # a peer that does not install here is reported, not hidden
-            print(f"omnimpc bench: skipping {name}: {exc}")
+            print(f"bench: skipping {name}: {exc}")
     overhead = _timer_overhead()
     times = {s.name: [] for s in solvers}
     err = {s.name: 0.0 for s in solvers}
@@ -477,7 +477,7 @@ def format_table(result: dict) -> str:
 
 
 def to_json(result: dict) -> str:
-    """The rows as the JSON list ``omnimpc bench --json`` writes."""
+    """The rows as the JSON list ``benchmarks/bench.py --json`` writes."""
     keep = ("solver", "median_us", "p99_us", "max_err")
     return json.dumps([{k: (None if isinstance(r[k], float) and not math.isfinite(r[k])
                             else r[k]) for k in keep} for r in result["rows"]], indent=2)
@@ -527,3 +527,52 @@ def c_bench_runner(executable, rounds: int = 5):
         return rows
 
     return run
+
+
+def main(argv=None) -> int:
+    """``python benchmarks/bench.py [--json FILE] [--rounds N] [--c-bench PATH]``."""
+    import argparse
+    from pathlib import Path
+
+    import bench_c_peers
+
+    p = argparse.ArgumentParser(prog="benchmarks/bench.py", description=__doc__.splitlines()[0])
+    p.add_argument("--json", metavar="FILE", help="write the rows as JSON ('-': stdout)")
+    p.add_argument("--rounds", type=int, default=5, help="interleaved timing rounds (default 5)")
+    p.add_argument("--random", type=int, default=1500, help="random instances beside the "
+                   "closed-loop ones (default 1500)")
+    p.add_argument("--c-bench", metavar="PATH", help="C benchmark program "
+                   "(default build/core/omnimpc_bench)")
+    p.add_argument("--no-c", action="store_true", help="leave out the C rows")
+    args = p.parse_args(argv)
+    exe = Path(args.c_bench) if args.c_bench else Path("build/core/omnimpc_bench")
+    c_bench = None
+    if not args.no_c:
+        runners = []
+        if exe.exists():
+            runners.append(c_bench_runner(exe.resolve(), rounds=args.rounds))
+        else:
+            print(f"bench: no C benchmark at {exe} (build it: make bench); "
+                  "omnimpc-c rows left out", file=sys.stderr)
+        try:
+            bench_c_peers.build()
+            runners.append(bench_c_peers.runner(args.rounds))
+        except RuntimeError as exc:  # reported, never silently dropped
+            print(f"bench: C peers (qpOASES, HPIPM) left out: {exc}", file=sys.stderr)
+        c_bench = bench_c_peers.chain(*runners) if runners else None
+    result = run_bench(n_random=args.random, rounds=args.rounds, c_bench=c_bench)
+    print(format_table(result))
+    if args.json:
+        text = to_json(result)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(text + "\n", encoding="utf-8")
+            Path(args.json).with_suffix(".full.json").write_text(
+                json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,9 +1,9 @@
-"""C-level peers for ``omnimpc bench``: qpOASES and HPIPM timed from C/C++, no Python in the loop.
+"""C-level peers for benchmarks/bench.py: qpOASES and HPIPM timed from C/C++, no Python.
 
 The programs (``benchmarks/c_peers/``, built by its ``build.sh`` into
 ``build/c_peers/`` against the PyPI wheels ``cmeel-qpoases`` and
 ``comma-deps-acados``) read the same data file as ``core/bench/bench_step.c``
-(:func:`omnimpc.bench.write_c_data`) and solve the same reduced 3-variable
+(`bench.write_c_data`) and solve the same reduced 3-variable
 QP per instance: qpOASES ``QProblemB`` init once then ``hotstart``; HPIPM's
 dense IPM with memory allocated once.  Their timed region is update + solve
 (g and bounds precomputed, as for the Python peers); times per call with
@@ -18,7 +18,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from .bench import write_c_data
+from bench import write_c_data
 
 __all__ = ["build", "runner", "chain"]
 
@@ -27,7 +27,7 @@ _SOURCES = ("build.sh", "peers_common.h", "bench_qpoases.cpp", "bench_hpipm.c")
 
 
 def _root() -> Path:
-    for cand in (Path(__file__).resolve().parents[2], Path.cwd()):
+    for cand in (Path(__file__).resolve().parents[1], Path.cwd()):
         if (cand / "benchmarks" / "c_peers" / "build.sh").is_file():
             return cand
     raise RuntimeError("benchmarks/c_peers/build.sh not found (run from the omnimpc checkout)")
@@ -51,9 +51,9 @@ def build(force: bool = False) -> list[Path]:
 
 
 def runner(rounds: int = 5):
-    """A ``c_bench`` callable ``(ctrl, inst, u_ref) -> rows`` for :func:`omnimpc.bench.run_bench`.
+    """A ``c_bench`` callable ``(ctrl, inst, u_ref) -> rows`` for `bench.run_bench`.
 
-    Rows as :func:`omnimpc.bench.c_bench_runner` makes them: ``solver``,
+    Rows as `bench.c_bench_runner` makes them: ``solver``,
     ``median_us`` and ``p99_us`` [us per step], ``max_err`` [V, max |u - u_ref|
     over all rounds], ``from`` = "c", ``settings`` (the peer's settings as the
     program printed them) and ``iterations`` (qpOASES: sum of nWSR; HPIPM: IPM

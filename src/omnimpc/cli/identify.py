@@ -1,4 +1,4 @@
-"""CLI commands of identification: ``omnimpc identify plan|simulate|fit``.
+"""``omnimpc identify plan|simulate|fit``: friction and inertia from experiments.
 
 * ``plan``: the excitation sequence as CSV (omnimpc.identify.plan);
 * ``simulate``: play a plan on the simulated robot, write a runner-format
@@ -9,18 +9,19 @@
 
 from __future__ import annotations
 
-import json
 import sys
 import warnings
+from pathlib import Path
 
-from .errors import InputError
-from .params import dump_params, load_params
+from ..errors import InputError
+from ..params import dump_params, load_params
+from ._common import EXIT_OK, add_params, dumps, info, warn, write_text
 
 __all__ = ["add_parsers"]
 
 
 def _axes(text: str) -> tuple[str, ...]:
-    from .identify import AXES
+    from ..identify import AXES
 
     axes = tuple(a.strip() for a in text.split(",") if a.strip())
     bad = [a for a in axes if a not in AXES]
@@ -30,36 +31,37 @@ def _axes(text: str) -> tuple[str, ...]:
 
 
 def _cmd_plan(args) -> int:
-    from .identify import design_plan, write_plan
+    from ..identify import design_plan, write_plan
 
     params = load_params(args.params)
     plan = design_plan(params, levels=args.levels, spacing=args.spacing, margin=args.margin,
                        top=args.top, hold=args.hold, rest=args.rest, axes=_axes(args.axes))
-    text = write_plan(plan, args.out)
+    text = write_plan(plan)
     if args.out is None:
         sys.stdout.write(text)
+    else:
+        write_text(args.out, text)
     print(plan.summary(), file=sys.stderr)
     if args.out is not None:
-        print(f"omnimpc: wrote {args.out} ({plan.t.size} rows)", file=sys.stderr)
-    return 0
+        info(f"wrote {args.out} ({plan.t.size} rows)")
+    return EXIT_OK
 
 
 def _cmd_simulate(args) -> int:
-    from .identify import read_plan, simulate_plan
-    from .plant import Plant, PlantConfig
+    from ..identify import read_plan, simulate_plan
+    from ..plant import Plant, PlantConfig
 
     params = load_params(args.params)
     plan = read_plan(args.plan)
     cfg = PlantConfig(electrical=True, encoder_cpr=args.cpr if args.cpr > 0 else None,
                       noise_std=args.noise, input_delay=args.input_delay, seed=args.seed)
     simulate_plan(plan, Plant(params, cfg), args.out)
-    print(f"omnimpc: wrote {args.out} ({plan.t.size} rows, {plan.duration:.1f} s simulated)",
-          file=sys.stderr)
-    return 0
+    info(f"wrote {args.out} ({plan.t.size} rows, {plan.duration:.1f} s simulated)")
+    return EXIT_OK
 
 
 def _cmd_fit(args) -> int:
-    from .identify import identify, plot_fit, report_dict, report_text
+    from ..identify import identify, plot_fit, report_dict, report_text
 
     params = load_params(args.params)
     with warnings.catch_warnings(record=True) as caught:
@@ -68,39 +70,32 @@ def _cmd_fit(args) -> int:
                        sampling=args.sampling, level=args.level, inertia=not args.no_inertia)
     for w in caught:
         if not any(str(w.message) == r for r in res.warnings):
-            print(f"omnimpc: warning: {w.message}", file=sys.stderr)
+            warn(str(w.message))
     report = report_text(res)
     toml = dump_params(res.params)
     if args.out is None:
         sys.stdout.write(toml)
         sys.stderr.write(report)
     else:
-        from pathlib import Path
-
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(toml, encoding="utf-8")
+        write_text(args.out, toml)
         sys.stdout.write(report)
-        print(f"omnimpc: wrote {out}", file=sys.stderr)
+        info(f"wrote {args.out}")
     if args.plot:
         files = plot_fit(res, args.plot)
-        print(f"omnimpc: wrote {len(files)} plot(s) to {args.plot}/", file=sys.stderr)
+        info(f"wrote {len(files)} plot(s) to {args.plot}/")
     if args.json:
-        from pathlib import Path
-
-        Path(args.json).write_text(json.dumps(report_dict(res), indent=1), encoding="utf-8")
-    return 0
+        write_text(Path(args.json), dumps(report_dict(res), indent=1))
+    return EXIT_OK
 
 
 def add_parsers(sub) -> None:
-    """Add ``identify`` to the ``omnimpc`` parser's ``sub``."""
     p = sub.add_parser("identify", help="identify friction and inertia from experiments "
                        "(plan, simulate, fit)")
     isub = p.add_subparsers(dest="identify_command", required=True)
 
     q = isub.add_parser("plan", help="write the excitation sequence (CSV t_s,u1,u2,u3,segment,"
                         "axis, one row per control period)")
-    q.add_argument("--params", metavar="FILE.toml", help="best guess of the robot (Table I)")
+    add_params(q, "best guess of the robot (Table I)")
     q.add_argument("--out", metavar="plan.csv", help="output file (default: stdout)")
     q.add_argument("--levels", type=int, default=6, help="levels U per sign and axis (6)")
     q.add_argument("--spacing", choices=["geometric", "linear"], default="geometric")
@@ -119,7 +114,7 @@ def add_parsers(sub) -> None:
     q = isub.add_parser("simulate", help="play a plan on the simulated robot, write a log")
     q.add_argument("plan", metavar="PLAN.csv")
     q.add_argument("--out", required=True, metavar="LOG.csv")
-    q.add_argument("--params", metavar="FILE.toml", help="the simulated robot's true parameters")
+    add_params(q, "the simulated robot's true parameters")
     q.add_argument("--cpr", type=int, default=512 * 4 * 19,
                    help="encoder counts per wheel revolution (38912; 0: exact velocities)")
     q.add_argument("--noise", type=float, default=0.02,
@@ -130,16 +125,16 @@ def add_parsers(sub) -> None:
 
     q = isub.add_parser("fit", help="identify B, C, M, I_n from a log; write parameter TOML")
     q.add_argument("log", metavar="LOG.csv", help="runner/supervisor log of the plan")
-    q.add_argument("--params", metavar="FILE.toml",
-                   help="known motor and geometry, prior friction and inertia (Table I)")
+    add_params(q, "known motor and geometry, prior friction and inertia (Table I)")
     q.add_argument("--out", metavar="robot.toml",
                    help="identified parameters (default: TOML on stdout, report on stderr)")
     q.add_argument("--plot", metavar="DIR", help="write the fit plots (PNG) here")
     q.add_argument("--json", metavar="FILE.json", help="write the report as JSON")
     q.add_argument("--axes", default="v,vn,w", help="axes to identify (others kept)")
     q.add_argument("--input-delay", type=int, default=None, metavar="SAMPLES",
-                   help="samples between a logged voltage and its effect (default: chosen "
-                   "among 0, 1, 2 by the transient fit)")
+                   help="samples between a logged voltage and its effect (default: read from "
+                   "the steps from rest in the log, else chosen among 0, 1, 2 by the "
+                   "transient fit)")
     q.add_argument("--sampling", choices=["average", "instant"], default="average",
                    help="velocity samples: encoder counts over the sample (average, default) "
                    "or speeds at the instant")

@@ -1,59 +1,39 @@
-"""CLI commands of the robot link: ``robot-sim``, ``run``, ``link-test``.
+"""``omnimpc robot-sim``, ``run`` and ``link-test``: the robot link (docs/protocol.md).
 
-Exit status: 0 success; 1 finished without completing (a goal not reached
-in time, replies lost in link-test); 2 bad arguments or parameters; 3 the
-link failed (no answer, lost, device error); 130 / 143 stopped by SIGINT /
-SIGTERM (after a clean stop).
+Exit status as every verb (omnimpc.cli._common): 1 also when a run finished
+without completing (a goal not reached in time, replies lost in link-test).
 """
 
 from __future__ import annotations
 
-import json
-import signal
 import sys
-from pathlib import Path
+
+from ..errors import InputError
+from ._common import (
+    EXIT_FAILED,
+    EXIT_LINK,
+    EXIT_OK,
+    StopFlag,
+    add_params,
+    dumps,
+    error,
+    nonneg_float,
+    positive_float,
+    positive_int,
+    write_json,
+)
 
 __all__ = ["add_parsers"]
 
 TRAJECTORIES = ("square", "circle", "figure8", "waypoints")
-EXIT_OK, EXIT_INCOMPLETE, EXIT_LINK = 0, 1, 3
-
-
-class _StopFlag:
-    """Set by SIGINT/SIGTERM; loops poll it and stop cleanly (motors off first)."""
-
-    def __init__(self) -> None:
-        self.signum = None
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._set)
-
-    def _set(self, signum, frame) -> None:
-        self.signum = signum
-
-    def __call__(self) -> bool:
-        return self.signum is not None
-
-    @property
-    def exit_code(self) -> int:
-        return 128 + int(self.signum) if self.signum is not None else EXIT_OK
-
-
-def _error(msg: str) -> None:
-    print(f"omnimpc: error: {msg}", file=sys.stderr)
-
-
-def _write_json(path, obj) -> None:
-    if path:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(json.dumps(obj, indent=2, default=str) + "\n", encoding="utf-8")
 
 
 # ---- robot-sim ---------------------------------------------------------
 def _cmd_robot_sim(args) -> int:
+    from ..link.emulator import RobotEmulator
+    from ..link.faults import FaultConfig
+    from ..link.transport import LinkError, open_transport
     from ..params import load_params
-    from .emulator import RobotEmulator
-    from .faults import FaultConfig
-    from .transport import LinkError, open_transport
 
     params = load_params(args.params)
     faults = FaultConfig(drop=args.drop, corrupt=args.corrupt, delay=args.delay,
@@ -61,9 +41,9 @@ def _cmd_robot_sim(args) -> int:
     try:
         transport = open_transport(args.port, args.baud)
     except LinkError as exc:
-        _error(str(exc))
+        error(str(exc))
         return EXIT_LINK
-    stop = _StopFlag()
+    stop = StopFlag()
     emu = RobotEmulator(transport, params, watchdog=args.watchdog, apply=args.apply,
                         faults=faults, log_path=args.log, fault_log_path=args.fault_log)
     if args.port == "pty":
@@ -74,12 +54,12 @@ def _cmd_robot_sim(args) -> int:
     try:
         summary = emu.run(duration=args.duration, should_stop=stop)
     except LinkError as exc:
-        _error(str(exc))
+        error(str(exc))
         return EXIT_LINK
     finally:
         transport.close()
-    print(f"omnimpc robot-sim: stopped; {json.dumps(summary)}", file=sys.stderr, flush=True)
-    _write_json(args.summary, summary)
+    print(f"omnimpc robot-sim: stopped; {dumps(summary)}", file=sys.stderr, flush=True)
+    write_json(args.summary, summary)
     return stop.exit_code
 
 
@@ -98,8 +78,6 @@ def _guidance(args, params):
         return GoalGuidance(TABLE_II), 40.0
     if args.trajectory == "waypoints":
         if not args.waypoints:
-            from ..errors import InputError
-
             raise InputError("--trajectory waypoints needs --waypoints FILE.csv (t,x,y,theta)")
         path = WaypointPath.from_csv(args.waypoints)
     else:
@@ -138,10 +116,10 @@ class _LiveLine:
 
 def _cmd_run(args) -> int:
     from ..controllers import make_controller
+    from ..link.session import LinkSession
+    from ..link.supervisor import HandshakeError, Supervisor
+    from ..link.transport import LinkError, SerialTransport
     from ..params import load_params
-    from .session import LinkSession
-    from .supervisor import HandshakeError, Supervisor
-    from .transport import LinkError, SerialTransport
 
     params = load_params(args.params)
     if args.plan:  # identification: play the plan's voltages, log what the robot does
@@ -158,9 +136,9 @@ def _cmd_run(args) -> int:
     try:
         transport = SerialTransport(args.port, args.baud)
     except LinkError as exc:
-        _error(str(exc))
+        error(str(exc))
         return EXIT_LINK
-    stop = _StopFlag()
+    stop = StopFlag()
     live = _LiveLine(args.quiet)
     sup = Supervisor(LinkSession(transport), controller, guidance, params,
                      duration=args.duration or default_duration, settle_time=args.settle,
@@ -170,7 +148,7 @@ def _cmd_run(args) -> int:
     try:
         result = sup.run()
     except HandshakeError as exc:
-        _error(str(exc))
+        error(str(exc))
         return EXIT_LINK
     finally:
         live.end()
@@ -178,36 +156,36 @@ def _cmd_run(args) -> int:
     summary = dict(result.summary, arrivals=result.arrivals,
                    controller="identify-plan" if args.plan else args.controller,
                    trajectory=args.plan or args.trajectory)
-    print(f"omnimpc run: {result.reason}; {json.dumps(summary, default=str)}", file=sys.stderr)
-    _write_json(args.summary, summary)
+    print(f"omnimpc run: {result.reason}; {dumps(summary)}", file=sys.stderr)
+    write_json(args.summary, summary)
     if result.reason == "interrupted":
         return stop.exit_code
     if result.reason in ("link-lost", "link-error"):
         return EXIT_LINK
-    return EXIT_OK if result.completed else EXIT_INCOMPLETE
+    return EXIT_OK if result.completed else EXIT_FAILED
 
 
 # ---- link-test -----------------------------------------------------------
 def _cmd_link_test(args) -> int:
-    from .linktest import link_test
-    from .session import HandshakeError, LinkSession
-    from .transport import LinkError, SerialTransport
+    from ..link.linktest import link_test
+    from ..link.session import HandshakeError, LinkSession
+    from ..link.transport import LinkError, SerialTransport
 
     try:
         transport = SerialTransport(args.port, args.baud)
     except LinkError as exc:
-        _error(str(exc))
+        error(str(exc))
         return EXIT_LINK
     try:
         rep = link_test(LinkSession(transport), count=args.count, interval=args.interval,
                         timeout=args.timeout)
     except (HandshakeError, LinkError) as exc:
-        _error(str(exc))
+        error(str(exc))
         return EXIT_LINK
     finally:
         transport.close()
     if args.json:
-        print(json.dumps(rep))
+        print(dumps(rep))
     else:
         r, rtt = rep["robot"], rep["rtt_s"]
         print(f"robot on {rep['port']}: protocol {r['version']}, period {r['period_ms']} ms, "
@@ -223,22 +201,27 @@ def _cmd_link_test(args) -> int:
               f"{rb['framing_errors']} framing errors, {rb['seq_lost']} lost by seq")
     errors = rep["lost"] + sum(rep["pc_decoder"][k] for k in ("crc_errors", "framing_errors",
                                                              "seq_lost"))
-    return EXIT_OK if errors == 0 else EXIT_INCOMPLETE
+    return EXIT_OK if errors == 0 else EXIT_FAILED
 
 
 # ---- parsers -------------------------------------------------------------
+def _add_port(p, help_: str = "serial device of the robot's radio") -> None:
+    from ..link.transport import DEFAULT_BAUD
+
+    p.add_argument("--port", required=True, metavar="DEVICE", help=help_)
+    p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD,
+                   help=f"line rate [b/s] (default {DEFAULT_BAUD})")
+
+
 def add_parsers(sub) -> None:
     """Add the link's subcommands to the ``omnimpc`` parser's ``sub``."""
-    from .transport import DEFAULT_BAUD
 
     p = sub.add_parser("robot-sim", help="robot emulator: the simulated plant behind the link "
                                          "protocol, on its own time base")
-    p.add_argument("--port", required=True, metavar="PTY-or-DEVICE",
-                   help="serial device, or 'pty' to create a pseudo-terminal (its path is "
-                        "printed on stdout)")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
-    p.add_argument("--params", metavar="FILE.toml", help="plant parameters (default Table I)")
-    p.add_argument("--watchdog", type=float, default=None, metavar="SECONDS",
+    _add_port(p, "serial device, or 'pty' to create a pseudo-terminal (its path is printed "
+                 "on stdout)")
+    add_params(p, "plant parameters (default Table I)")
+    p.add_argument("--watchdog", type=positive_float, default=None, metavar="SECONDS",
                    help="zero the motors when no valid command came for this long "
                         "(default 3 periods)")
     p.add_argument("--apply", choices=["tick", "arrival"], default="tick",
@@ -248,9 +231,9 @@ def add_parsers(sub) -> None:
                    help="drop each sent frame with probability P")
     p.add_argument("--corrupt", type=float, default=0.0, metavar="P",
                    help="flip one random bit of each sent frame with probability P")
-    p.add_argument("--delay", type=float, default=0.0, metavar="SECONDS",
+    p.add_argument("--delay", type=nonneg_float, default=0.0, metavar="SECONDS",
                    help="hold every sent frame back this long")
-    p.add_argument("--delay-jitter", type=float, default=0.0, metavar="SECONDS",
+    p.add_argument("--delay-jitter", type=nonneg_float, default=0.0, metavar="SECONDS",
                    help="plus a uniform random extra delay up to this")
     p.add_argument("--drop-rx", type=float, default=0.0, metavar="P",
                    help="ignore each received command with probability P")
@@ -259,14 +242,13 @@ def add_parsers(sub) -> None:
                                                      "true pose, counters)")
     p.add_argument("--fault-log", metavar="FILE.csv", help="one row per injected fault")
     p.add_argument("--summary", metavar="FILE.json", help="counters at exit")
-    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+    p.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
                    help="stop after this much robot time (default: run until SIGINT/SIGTERM)")
     p.set_defaults(func=_cmd_robot_sim)
 
     p = sub.add_parser("run", help="supervisor: the cascade driving a robot over the serial "
                                    "link at T_s")
-    p.add_argument("--port", required=True, metavar="DEVICE")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    _add_port(p)
     # not choices=CONTROLLERS: importing the controllers here would slow every command;
     # make_controller() rejects an unknown name with the list of known ones
     p.add_argument("--controller", default="MPC-COMP", metavar="NAME",
@@ -277,30 +259,28 @@ def add_parsers(sub) -> None:
                         "controller; the log is what omnimpc identify fit reads")
     p.add_argument("--waypoints", metavar="FILE.csv", help="t,x,y,theta rows (--trajectory "
                                                            "waypoints)")
-    p.add_argument("--params", metavar="FILE.toml", help="controller's robot model (default "
-                                                         "Table I)")
+    add_params(p, "controller's robot model (default Table I)")
     p.add_argument("--log", metavar="FILE.csv", help="per-period log, flushed row by row")
     p.add_argument("--summary", metavar="FILE.json", help="counters and timing at the end")
-    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+    p.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
                    help="longest run (default: 40 s for the square, the path's length else)")
-    p.add_argument("--settle", type=float, default=1.0, metavar="SECONDS",
+    p.add_argument("--settle", type=nonneg_float, default=1.0, metavar="SECONDS",
                    help="keep controlling this long after the last goal (default 1)")
     p.add_argument("--pose", choices=["odometry", "robot"], default="odometry",
                    help="pose for the guidance: encoder odometry or the robot's POSE frames")
-    p.add_argument("--link-loss", type=int, default=5, metavar="PERIODS",
+    p.add_argument("--link-loss", type=positive_int, default=5, metavar="PERIODS",
                    help="stop after this many periods in a row without a status (default 5)")
     p.add_argument("--window", type=float, default=0.5, metavar="FRACTION",
                    help="wait this fraction of a period past the deadline for the status")
-    p.add_argument("--connect-timeout", type=float, default=3.0, metavar="SECONDS")
+    p.add_argument("--connect-timeout", type=positive_float, default=3.0, metavar="SECONDS")
     p.add_argument("--quiet", action="store_true", help="no live statistics line")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("link-test", help="bring-up: round-trip latency and error counts")
-    p.add_argument("--port", required=True, metavar="DEVICE")
-    p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
-    p.add_argument("--count", type=int, default=50, help="pings (default 50)")
-    p.add_argument("--interval", type=float, default=0.02, metavar="SECONDS")
-    p.add_argument("--timeout", type=float, default=0.5, metavar="SECONDS",
+    _add_port(p)
+    p.add_argument("--count", type=positive_int, default=50, help="pings (default 50)")
+    p.add_argument("--interval", type=nonneg_float, default=0.02, metavar="SECONDS")
+    p.add_argument("--timeout", type=positive_float, default=0.5, metavar="SECONDS",
                    help="wait per reply (default 0.5)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(func=_cmd_link_test)

@@ -1,0 +1,73 @@
+"""The ``omnimpc`` command line: one module per group of verbs, one error rule for all.
+
+=============  ==========================================
+module         verbs
+=============  ==========================================
+``model``      ``params``, ``model``, ``solve``
+``reproduce``  ``reproduce``, ``compare``
+``link``       ``robot-sim``, ``run``, ``link-test``
+``identify``   ``identify plan|simulate|fit``
+=============  ==========================================
+
+Every user error -- a bad value, file, line or option, an unreadable or
+unwritable path -- is one ``omnimpc: error: ...`` line on stderr and the exit
+status of :mod:`omnimpc.cli._common` (0 ok, 1 bad input or failed run,
+2 usage, 3 link failure, 130 interrupted); never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import InputError, ParameterError
+from . import identify, link, model, reproduce
+from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, error, shorten
+
+__all__ = ["main", "build_parser"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="omnimpc",
+        description="Friction-compensated MPC for three-wheeled omnidirectional robots.",
+        epilog="exit status: 0 ok, 1 bad input or failed run, 2 usage, 3 link failure, "
+               "130 interrupted",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    for group in (model, reproduce, link, identify):
+        group.add_parsers(sub)
+    return parser
+
+
+def _describe_os_error(exc: OSError) -> str:
+    where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+    return f"{where}{exc.strerror or exc}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``omnimpc`` console script; returns the exit status."""
+    from ..link.transport import LinkError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ParameterError, InputError) as exc:
+        error(shorten(str(exc), 400))
+        return EXIT_FAILED
+    except LinkError as exc:  # an OSError too: the link's own status first
+        error(shorten(str(exc), 400))
+        return EXIT_LINK
+    except UnicodeDecodeError as exc:
+        error(f"not UTF-8 text: byte 0x{exc.object[exc.start]:02x} at offset {exc.start}")
+        return EXIT_FAILED
+    except OSError as exc:
+        error(_describe_os_error(exc))
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        error("interrupted")
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,7 @@
+"""``python -m omnimpc.cli``: the same as the ``omnimpc`` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

@@ -1,0 +1,151 @@
+"""What every ``omnimpc`` verb shares: exit codes, option helpers, messages, safe writes.
+
+Exit status, the same for every verb (README "Exit status"):
+
+    0    ok
+    1    bad input (a file, a line, a value) or a run that did not complete
+    2    usage (argparse: an unknown option, a missing argument)
+    3    the robot link failed (no answer, lost, device error)
+    130  interrupted (SIGINT; 143 for SIGTERM), after a clean stop
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import tempfile
+from pathlib import Path
+
+__all__ = [
+    "EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "EXIT_LINK", "EXIT_INTERRUPTED",
+    "error", "warn", "info", "StopFlag", "add_params", "add_tuning",
+    "positive_float", "nonneg_float", "positive_int", "write_text", "write_json",
+    "json_safe", "dumps", "shorten",
+]
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+EXIT_LINK = 3
+EXIT_INTERRUPTED = 130
+
+_MAX_SHOWN = 120  # characters of a value echoed back in a message
+
+
+def shorten(text: str, limit: int = _MAX_SHOWN) -> str:
+    """``text`` cut to ``limit`` characters, saying how long it was."""
+    text = str(text)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def error(msg: str) -> None:
+    """The one line a user error gets on stderr."""
+    print(f"omnimpc: error: {msg}", file=sys.stderr, flush=True)
+
+
+def warn(msg: str) -> None:
+    print(f"omnimpc: warning: {msg}", file=sys.stderr, flush=True)
+
+
+def info(msg: str) -> None:
+    print(f"omnimpc: {msg}", file=sys.stderr, flush=True)
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM; loops poll it and stop cleanly (motors off first)."""
+
+    def __init__(self) -> None:
+        self.signum = None
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._set)
+
+    def _set(self, signum, frame) -> None:
+        self.signum = signum
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + int(self.signum) if self.signum is not None else EXIT_OK
+
+
+# ---- option types: argparse turns their ValueError into a usage error naming the option
+def _number(kind, test, rule):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{shorten(text)!r}: not a number") from None
+        if not test(value):
+            raise argparse.ArgumentTypeError(f"{shorten(text)}: {rule}")
+        return value
+    parse.__name__ = kind.__name__
+    return parse
+
+
+def _finite(v: float) -> bool:
+    return v == v and v not in (float("inf"), float("-inf"))
+
+
+positive_float = _number(float, lambda v: _finite(v) and v > 0, "must be > 0")
+nonneg_float = _number(float, lambda v: _finite(v) and v >= 0, "must be >= 0")
+positive_int = _number(int, lambda v: v >= 1, "must be an integer >= 1")
+
+
+def add_params(p, help_: str = "robot parameters (default: Table I)") -> None:
+    p.add_argument("--params", metavar="FILE.toml", help=help_)
+
+
+def add_tuning(p) -> None:
+    """MPC-COMP's tuning flags (omnimpc.mpc.MPCTuning; defaults: the paper's)."""
+    p.add_argument("--hp", type=int, default=3, help="prediction horizon H_p (default 3)")
+    p.add_argument("--hu", type=int, default=3, help="control horizon H_u (default 3)")
+    p.add_argument("--q", type=float, default=100.0, help="state weight, Q = q I (default 100)")
+    p.add_argument("--r", type=float, default=0.01, help="input weight, R = r I (default 0.01)")
+    p.add_argument("--umax", type=float, default=None, help="voltage bound [V] (default u_max)")
+    p.add_argument("--bound", choices=["first", "horizon"], default="first",
+                   help="bound u(k) only (paper) or every move of the horizon")
+    p.add_argument("--solver", choices=["ipm", "active_set"], default="ipm")
+    p.add_argument("--no-compensation", action="store_true", help="u_f = 0 (MPC-NOCOMP)")
+
+
+# ---- outputs: written whole or not at all
+def write_text(path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (a temporary file in the same directory, then
+    rename), so a failure never leaves a half-written or misleading file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def json_safe(obj):
+    """``obj`` with every NaN or infinite float replaced by None (JSON has neither)."""
+    if isinstance(obj, float):
+        return obj if _finite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
+def dumps(obj, **kw) -> str:
+    """Strict JSON of ``obj`` (non-finite numbers as null)."""
+    return json.dumps(json_safe(obj), allow_nan=False, default=str, **kw)
+
+
+def write_json(path, obj) -> None:
+    """``obj`` as indented JSON, atomically (non-finite numbers as null)."""
+    if path:
+        write_text(path, dumps(obj, indent=2) + "\n")

@@ -1,0 +1,74 @@
+"""``omnimpc reproduce`` and ``compare``: the paper's experiments and your own comparisons."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+from ..errors import ParameterError
+from ..params import load_params
+from ._common import EXIT_OK, add_params, info, write_text
+
+__all__ = ["add_parsers", "FIGURES"]
+
+# figure name -> module under omnimpc.experiments with run(out_dir, params)
+FIGURES = {"fig2": "fig2", "fig4": "fig4", "fig5": "fig5", "fig6": "fig6"}
+EXPERIMENTS = ("square", "deadzone", "circle", "figure8", "waypoints")
+
+
+def _cmd_reproduce(args) -> int:
+    from ..experiments.output import write_metrics
+
+    params = load_params(args.params)
+    out = Path(args.out)
+    names = list(FIGURES) if args.figure == "all" else [args.figure]
+    sections = ["# omnimpc reproduction of Barreto S. et al. (2014)", ""]
+    out.mkdir(parents=True, exist_ok=True)
+    metrics_path = out / "metrics.json"
+    if metrics_path.exists() and args.figure == "all":
+        metrics_path.unlink()
+    for name in names:
+        module = importlib.import_module(f"..experiments.{FIGURES[name]}", __package__)
+        info(f"reproducing {name} ...")
+        metrics, report = module.run(out, params=params)
+        write_metrics(metrics_path, metrics)
+        sections.append(report)
+    write_text(out / "report.md", "\n".join(sections))
+    info(f"wrote {out}/ (report.md, metrics.json, PNG, CSV)")
+    return EXIT_OK
+
+
+def _cmd_compare(args) -> int:
+    from ..controllers import CONTROLLERS
+    from ..experiments import compare
+    from ..experiments.output import write_metrics
+
+    params = load_params(args.params)
+    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
+    for n in names:
+        if n not in CONTROLLERS:
+            raise ParameterError("controllers", n, f"unknown; choose from {', '.join(CONTROLLERS)}")
+    out = Path(args.out)
+    metrics, report = compare.run(out, names, args.experiment, params, args.waypoints)
+    write_metrics(out / "metrics.json", metrics)
+    write_text(out / "report.md", report)
+    print(report)
+    return EXIT_OK
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser("reproduce", help="reproduce the paper's figures in simulation")
+    p.add_argument("figure", choices=[*FIGURES, "all"])
+    p.add_argument("--out", required=True, metavar="DIR")
+    add_params(p)
+    p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("compare", help="compare controllers on one experiment")
+    p.add_argument("--controllers", default="MPC-COMP,MPC-LMI,PID",
+                   help="comma-separated names of omnimpc.controllers (MPC-COMP, MPC-COMP-REF, "
+                        "MPC-NOCOMP, MPC-LMI, PID)")
+    p.add_argument("--experiment", default="square", choices=EXPERIMENTS)
+    p.add_argument("--waypoints", metavar="FILE.csv", help="t,x,y,theta rows (waypoints)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    add_params(p)
+    p.set_defaults(func=_cmd_compare)
