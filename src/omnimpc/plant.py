@@ -25,12 +25,15 @@ flow of eq. (1) with the step's mean twist.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from .contracts import Measurement
+from .encoder import Encoders
 from .errors import InputError, ParameterError
-from .model import body_twist, drive_gains, integrate_pose
+from .model import body_twist, integrate_pose
+from .motor import Motors
 from .params import TABLE_I, RobotParams, wheel_matrix
 
 __all__ = ["PlantConfig", "Plant", "Measurement"]
@@ -77,29 +80,6 @@ class PlantConfig:
             raise ParameterError("input_delay", self.input_delay, "must be 0 or 1")
 
 
-@dataclass
-class Measurement:
-    """What the robot reports after one sample.
-
-    Attributes
-    ----------
-    x : ndarray (3,)
-        Measured body velocities [m/s, m/s, rad/s].
-    pose : ndarray (3,)
-        True pose [x_r, y_r, theta] [m, m, rad] (the simulation's ground truth).
-    u_applied : ndarray (3,)
-        Voltages applied during the sample, after delay and saturation [V].
-    t : float
-        Time at the end of the sample [s].
-    """
-
-    x: np.ndarray
-    pose: np.ndarray
-    u_applied: np.ndarray
-    t: float
-    wheel_speeds: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
-
 class Plant:
     """The simulated robot.  ``step(u)`` holds ``u`` for one sample and measures.
 
@@ -116,7 +96,9 @@ class Plant:
         self.config = config or PlantConfig()
         G = wheel_matrix(params.b, params.delta)
         self._G = [[float(v) for v in row] for row in G]
-        self._k_u, self._k_d = drive_gains(params)
+        self.motors = Motors(params, self.config.electrical)
+        self.encoders = Encoders(self.config.encoder_cpr, self.config.noise_std,
+                                 self.config.seed)
         self._mass = (params.M, params.M, params.I_n)
         self._B = (params.B_v, params.B_vn, params.B_w)
         self._C = (params.C_v, params.C_vn, params.C_w)
@@ -130,44 +112,19 @@ class Plant:
         self.x = [float(c) for c in x]
         self.current = [0.0, 0.0, 0.0]  # armature currents [A]
         if self.config.electrical:
-            self.current = self._steady_current([0.0, 0.0, 0.0], self.x)
+            self.current = self.motors.steady_current([0.0, 0.0, 0.0], self._rim_speeds(self.x))
         self.wheel_angle = [0.0, 0.0, 0.0]  # wheel shaft angles [rad]
-        self._angle_at_sample = [0.0, 0.0, 0.0]
+        self.encoders.reset(self.wheel_angle)
         self._u_pending = np.zeros(3)
-        self._rng = np.random.default_rng(self.config.seed)
 
     # -- physics ---------------------------------------------------------
     def _rim_speeds(self, x):
         G = self._G
         return [G[0][i] * x[0] + G[1][i] * x[1] + G[2][i] * x[2] for i in range(3)]
 
-    def _wheel_forces(self, u, x, current):
-        """Traction forces f [N], eqs. (10)-(12), at body velocity ``x``."""
-        p = self.params
-        if not self.config.electrical:
-            rim = self._rim_speeds(x)
-            return [self._k_u * u[i] - self._k_d * rim[i] for i in range(3)]
-        return [p.l * p.K_t * c / p.r for c in current]
-
-    def _steady_current(self, u, x):
-        p = self.params
-        rim = self._rim_speeds(x)
-        return [(u[i] - p.K_v * p.l * rim[i] / p.r) / p.R_a for i in range(3)]
-
-    def _current(self, u, h, x, mean: bool):
-        """Armature current from eq. (11), L di/dt = u - R i - e, solved exactly
-        over h [s] from the present current with the back-emf e of velocity x
-        held: its value after h, or (``mean``) its mean over the step."""
-        p = self.params
-        tau = p.L_a / p.R_a
-        decay = math.exp(-h / tau) if tau > 0 else 0.0
-        w = tau / h * (1.0 - decay) if mean else decay
-        i_ss = self._steady_current(u, x)
-        return [i_ss[i] + (self.current[i] - i_ss[i]) * w for i in range(3)]
-
     def _accel(self, u, x, regime, current):
         """Body accelerations with the friction direction ``regime`` held (0: stuck)."""
-        f = self._wheel_forces(u, x, current)
+        f = self.motors.forces(u, self._rim_speeds(x), current)
         G = self._G
         acc = [0.0, 0.0, 0.0]
         forces = [0.0, 0.0, 0.0]
@@ -183,7 +140,9 @@ class Plant:
         el = self.config.electrical
         # each stage uses the current's mean over the step (the current settles
         # in L_a/R_a = 66 us, much faster than the step)
-        cur0 = self._current(u, h, x_old, mean=True) if el else None
+        motors = self.motors
+        cur0 = motors.current(u, h, self._rim_speeds(x_old), self.current, mean=True) \
+            if el else None
         regime = [math.copysign(1.0, v) if v != 0.0 else 0.0 for v in x_old]
         a1, forces = self._accel(u, x_old, regime, cur0)
         breakaway = False
@@ -195,7 +154,8 @@ class Plant:
             a1, _ = self._accel(u, x_old, regime, cur0)
         # Heun's method with the friction direction held over the step
         x_pred = [x_old[j] + h * a1[j] for j in range(3)]
-        cur1 = self._current(u, h, x_pred, mean=True) if el else None
+        cur1 = motors.current(u, h, self._rim_speeds(x_pred), self.current, mean=True) \
+            if el else None
         a2, _ = self._accel(u, x_pred, regime, cur1)
         x_new = [0.0, 0.0, 0.0]
         for j in range(3):
@@ -209,7 +169,8 @@ class Plant:
             self.wheel_angle[i] += rim[i] / self.params.r * h
         self.x = x_new
         if el:
-            self.current = self._current(u, h, x_new, mean=False)
+            self.current = motors.current(u, h, self._rim_speeds(x_new), self.current,
+                                          mean=False)
 
     # -- interface -------------------------------------------------------
     def step(self, u, T: float | None = None) -> Measurement:
@@ -234,18 +195,11 @@ class Plant:
         return self._measure(T, u_applied)
 
     def _measure(self, T: float, u_applied: np.ndarray) -> Measurement:
-        cpr = self.config.encoder_cpr
-        if cpr is None:
-            omega = np.array(self._rim_speeds(self.x)) / self.params.r
-        else:
-            q = 2.0 * math.pi / cpr
-            counts_now = [math.floor(a / q) for a in self.wheel_angle]
-            counts_then = [math.floor(a / q) for a in self._angle_at_sample]
-            omega = np.array([(counts_now[i] - counts_then[i]) * q / T for i in range(3)])
-        self._angle_at_sample = list(self.wheel_angle)
-        if self.config.noise_std > 0.0:
-            omega = omega + self._rng.normal(0.0, self.config.noise_std, 3)
-        exact = cpr is None and self.config.noise_std == 0.0
+        exact_speeds = None
+        if self.config.encoder_cpr is None:
+            exact_speeds = np.array(self._rim_speeds(self.x)) / self.params.r
+        omega = self.encoders.sample(self.wheel_angle, T, exact_speeds)
+        exact = self.config.encoder_cpr is None and self.config.noise_std == 0.0
         return Measurement(
             x=np.array(self.x) if exact else body_twist(self.params, omega),
             pose=self.pose.copy(),

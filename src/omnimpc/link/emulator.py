@@ -119,7 +119,6 @@ class RobotEmulator:
         self.plant = Plant(params, plant_config)
         self.plant.reset()
         self.cpr = plant_config.encoder_cpr
-        self._q = 2.0 * math.pi / self.cpr
         self.clock = clock
         self.faults = FaultInjector(faults or FaultConfig(), fault_log_path)
         self.decoder = codec.Decoder()
@@ -278,7 +277,7 @@ class RobotEmulator:
             flags |= StatusFlag.STALE
         if self._period_info["saturated"]:
             flags |= StatusFlag.SATURATED
-        counts = [math.floor(a / self._q) for a in self.plant.wheel_angle]  # as Plant._measure
+        counts = self.plant.encoders.counts(self.plant.wheel_angle)  # the plant's own encoders
         now = self.clock()
         self._status_seq = self._seq.next()
         cmd_seq = self._cmd.seq if self._cmd else 0
