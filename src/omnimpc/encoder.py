@@ -57,6 +57,11 @@ class Encoders:
             return [math.floor(a / q) for a in angles]
         return [math.floor(a / q + e) for a in angles]
 
+    def mean_speeds(self, angles, T: float) -> np.ndarray:
+        """The exact mean wheel speeds [rad/s] over the sample of ``T`` [s] ending at
+        ``angles`` (what an ideal encoder would report)."""
+        return np.array([(angles[i] - self._then[i]) / T for i in range(3)])
+
     def sample(self, angles, T: float, exact=None) -> np.ndarray:
         """Wheel speeds [rad/s] measured over the sample of ``T`` [s] that ends at ``angles``.
 

@@ -123,10 +123,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .contracts import Measurement
+from .encoder import Encoders
 from .errors import InputError, ParameterError
 from .model import body_twist, drive_gains, wheel_speeds
 from .params import TABLE_I, RobotParams, wheel_matrix
-from .plant import Measurement
 
 __all__ = [
     "AMAX22_ROTOR_INERTIA",
@@ -609,9 +610,11 @@ class MuJoCoPlant:
         mj.mj_forward(m, d)
         self.t = 0.0
         self.pose = pose.copy()
-        self._angle_at_sample = self.wheel_angle
         self._u_pending = np.zeros(3)
-        self._rng = np.random.default_rng(self.config.seed)
+        # the count edges sit half a count from the rest angle 0: no stray count at rest
+        self.encoders = Encoders(self.config.encoder_cpr, self.config.noise_std,
+                                 self.config.seed, edge=0.5)
+        self.encoders.reset(self.wheel_angle)
 
     # -- interface -------------------------------------------------------
     def step(self, u, T: float | None = None) -> Measurement:
@@ -653,18 +656,8 @@ class MuJoCoPlant:
 
     def _measure(self, T: float, u_applied: np.ndarray) -> Measurement:
         angle = self.wheel_angle
-        cpr = self.config.encoder_cpr
-        if cpr is None:
-            omega = np.array([(angle[i] - self._angle_at_sample[i]) / T for i in range(3)])
-        else:
-            q = 2.0 * math.pi / cpr
-            # the encoder's count edges sit half a count from the rest angle 0
-            now = [math.floor(a / q + 0.5) for a in angle]
-            then = [math.floor(a / q + 0.5) for a in self._angle_at_sample]
-            omega = np.array([(now[i] - then[i]) * q / T for i in range(3)])
-        self._angle_at_sample = angle
-        if self.config.noise_std > 0.0:
-            omega = omega + self._rng.normal(0.0, self.config.noise_std, 3)
+        enc = self.encoders
+        omega = enc.sample(angle, T, enc.mean_speeds(angle, T) if enc.cpr is None else None)
         return Measurement(x=body_twist(self.params, omega), pose=self.pose.copy(),
                            u_applied=u_applied, t=self.t, wheel_speeds=omega)
 
