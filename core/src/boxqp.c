@@ -139,11 +139,11 @@ void omq_default_settings(omq_settings *settings)
 {
     if (settings == NULL) return;
     settings->method = OMQ_METHOD_IPM;
-    settings->max_iter = 50;
-    settings->tol = 1e-10;
-    settings->tau = 0.995;
-    settings->warm_start = 1;
-    settings->polish = 2;
+    settings->max_iter = OMQ_DEFAULT_MAX_ITER;
+    settings->tol = OMQ_DEFAULT_TOL;
+    settings->tau = OMQ_DEFAULT_TAU;
+    settings->warm_start = OMQ_DEFAULT_WARM_START;
+    settings->polish = OMQ_DEFAULT_POLISH;
 }
 
 size_t omq_calculate_size(int n)
@@ -254,8 +254,8 @@ int omq_setup(omq_solver *S, const double *H, const omq_settings *settings)
     else
         omq_default_settings(&st);
     if ((st.method != OMQ_METHOD_IPM && st.method != OMQ_METHOD_ACTIVE_SET) || st.max_iter < 1 ||
-        !(st.tol > 0.0 && st.tol < 1.0) || !(st.tau > 0.0 && st.tau < 1.0) ||
-        st.polish < 0 || st.polish > 2)
+        st.max_iter > OMQ_MAX_ITER_LIMIT || !(st.tol > 0.0 && st.tol < 1.0) ||
+        !(st.tau > 0.0 && st.tau < 1.0) || st.polish < 0 || st.polish > 2)
         return OMQ_ERR_SETTINGS;
     n = S->n;
     for (i = 0; i < n * n; ++i) {

@@ -23,14 +23,16 @@ static size_t align8(size_t n) { return (n + 7u) & ~(size_t)7u; }
 void omc_default_config(omc_config *c)
 {
     if (!c) return;
-    c->hp = 3;
-    c->hu = 3;
+    c->hp = OMC_DEFAULT_HP;
+    c->hu = OMC_DEFAULT_HU;
     c->bound_all = 0;
     c->compensate = 1;
     c->sign_mode = OMC_SIGN_ZERO;
     c->ubar_mode = OMC_UBAR_ZERO;
-    c->sign_threshold[0] = c->sign_threshold[1] = c->sign_threshold[2] = 0.0;
-    c->u_max = 6.0;
+    c->sign_threshold[0] = OMC_DEFAULT_SIGN_THRESHOLD_V;
+    c->sign_threshold[1] = OMC_DEFAULT_SIGN_THRESHOLD_VN;
+    c->sign_threshold[2] = OMC_DEFAULT_SIGN_THRESHOLD_W;
+    c->u_max = OMC_DEFAULT_U_MAX;
     omq_default_settings(&c->qp);
 }
 
@@ -218,10 +220,10 @@ static void refresh_plan(omc_controller *m)
     m->plan_fresh = 1;
 }
 
-const double *omc_plan(const omc_controller *m)
+const double *omc_plan(omc_controller *m)
 {
     if (!m) return NULL;
-    refresh_plan((omc_controller *)m);
+    refresh_plan(m);
     return m->plan;
 }
 

@@ -364,6 +364,8 @@ static void test_errors(void)
           st.warm_start == 1);
     st.max_iter = 0;
     CHECK(omq_setup(s, p.H, &st) == OMQ_ERR_SETTINGS);
+    st.max_iter = OMQ_MAX_ITER_LIMIT + 1;
+    CHECK(omq_setup(s, p.H, &st) == OMQ_ERR_SETTINGS);
     omq_default_settings(&st);
     st.tol = 0.0;
     CHECK(omq_setup(s, p.H, &st) == OMQ_ERR_SETTINGS);
@@ -384,6 +386,9 @@ static void test_errors(void)
     /* solve before a successful setup */
     CHECK(omq_solve(s, p.g, p.lb, p.ub, z, y, &info) == OMQ_INVALID_INPUT);
     CHECK(info.status == OMQ_INVALID_INPUT);
+    omq_default_settings(&st);
+    st.max_iter = OMQ_MAX_ITER_LIMIT; /* the limit itself is allowed */
+    CHECK(omq_setup(s, p.H, &st) == OMQ_OK);
 
     /* H: not PD, not symmetric, not finite */
     memcpy(H, p.H, sizeof(double) * (size_t)(n * n));

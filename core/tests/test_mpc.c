@@ -3,7 +3,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "omnimpc/mpc.h"
+#include "omnimpc/omnimpc.h"
 
 #include "testkit.h"
 
@@ -127,8 +127,28 @@ static void not_pd_rejected(void)
     CHECK(omc_setup(ctrl, &d) == OMC_ERR_DATA);
 }
 
+/* The version string is the numeric macros joined (firmware compares the
+ * numbers, pyproject.toml reads the string), and the default configuration
+ * is the paper's tuning (Sec. IV: H_p = H_u = 3, 6 V). */
+#define STR2(x) #x
+#define STR(x) STR2(x)
+static void version_and_defaults(void)
+{
+    omc_config c;
+    CHECK(strcmp(omnimpc_version(), STR(OMNIMPC_VERSION_MAJOR) "." STR(OMNIMPC_VERSION_MINOR) "."
+                 STR(OMNIMPC_VERSION_PATCH)) == 0);
+    CHECK(strcmp(omnimpc_version(), OMNIMPC_VERSION) == 0);
+    omc_default_config(&c);
+    CHECK(c.hp == 3 && c.hu == 3 && c.u_max == 6.0 && c.sign_mode == OMC_SIGN_ZERO);
+    CHECK(c.sign_threshold[0] == OMC_DEFAULT_SIGN_THRESHOLD_V &&
+          c.sign_threshold[1] == OMC_DEFAULT_SIGN_THRESHOLD_VN &&
+          c.sign_threshold[2] == OMC_DEFAULT_SIGN_THRESHOLD_W);
+    CHECK(3 * OMC_HU_MAX == OMQ_NMAX);
+}
+
 int main(void)
 {
+    version_and_defaults();
     known_solution(OMQ_METHOD_IPM);
     known_solution(OMQ_METHOD_ACTIVE_SET);
     fallback_and_bad_input();

@@ -32,6 +32,15 @@ extern "C" {
 /* Largest problem supported (3 inputs x control horizon 16). */
 #define OMQ_NMAX 48
 
+/* Defaults of omq_settings (omq_default_settings) and the range checked by
+ * omq_setup.  The Python binding exports these; omnimpc.mpc reads them. */
+#define OMQ_DEFAULT_MAX_ITER 50      /* IPM Newton steps */
+#define OMQ_MAX_ITER_LIMIT 10000     /* omq_setup rejects max_iter outside 1..this */
+#define OMQ_DEFAULT_TOL 1e-10        /* KKT tolerance; omq_setup needs 0 < tol < 1 */
+#define OMQ_DEFAULT_TAU 0.995        /* fraction to the boundary (eq. 29); 0 < tau < 1 */
+#define OMQ_DEFAULT_WARM_START 1
+#define OMQ_DEFAULT_POLISH 2         /* 0..2, see omq_settings.polish */
+
 /* Setup / usage errors (returned by omq_assign, omq_setup). */
 typedef enum {
     OMQ_OK = 0,
@@ -58,9 +67,10 @@ typedef enum {
 
 typedef struct {
     int method;          /* omq_method; default OMQ_METHOD_IPM */
-    int max_iter;        /* default 50 (IPM) - active set uses max(max_iter, 4n) */
-    double tol;          /* KKT tolerance (inf-norm, scaled), default 1e-10 */
-    double tau;          /* fraction to the boundary, eq. (29); default 0.995 */
+    int max_iter;        /* default OMQ_DEFAULT_MAX_ITER (IPM) - active set uses
+                          * max(max_iter, 4n) */
+    double tol;          /* KKT tolerance (inf-norm, scaled), default OMQ_DEFAULT_TOL */
+    double tau;          /* fraction to the boundary, eq. (29); default OMQ_DEFAULT_TAU */
     int warm_start;      /* active set: start from the previous active set; default 1 */
     int polish;          /* IPM: 0 none (eqs. 24-29 only), 1 crossover to the active set
                           * after convergence, 2 also try the guessed active set early

@@ -28,10 +28,23 @@
 extern "C" {
 #endif
 
+/* Horizon limits checked by omc_calculate_size / omc_assign: 1 <= hu <= hp,
+ * hu <= OMC_HU_MAX (3 OMC_HU_MAX = OMQ_NMAX), hp <= OMC_HP_MAX. */
 #define OMC_HU_MAX 16
 #define OMC_HP_MAX 64
 /* |x|, |xbar|, |ubar| above this are rejected as absurd (OMC_STATUS_INVALID_INPUT). */
 #define OMC_INPUT_LIMIT 1e6
+
+/* Defaults of omc_default_config: the paper's tuning (Sec. IV, H_p = H_u = 3)
+ * and the motor limit of its robot (6 V).  The sign thresholds [m/s, m/s,
+ * rad/s] matter only with OMC_SIGN_REFERENCE.  The Python binding exports
+ * these; omnimpc.mpc and omnimpc.params read them. */
+#define OMC_DEFAULT_HP 3
+#define OMC_DEFAULT_HU 3
+#define OMC_DEFAULT_U_MAX 6.0
+#define OMC_DEFAULT_SIGN_THRESHOLD_V 0.01
+#define OMC_DEFAULT_SIGN_THRESHOLD_VN 0.01
+#define OMC_DEFAULT_SIGN_THRESHOLD_W 0.05
 
 typedef enum {
     OMC_SIGN_ZERO = 0,       /* sgn(0) = 0: the paper; no compensation at rest */
@@ -117,8 +130,11 @@ int omc_step(omc_controller *ctrl, const double *x, const double *xbar, const do
 int omc_nz(const omc_controller *ctrl);
 int omc_nb(const omc_controller *ctrl);
 int omc_np(const omc_controller *ctrl);
-/* Current plan u(k..k+hu-1) (3 hu values) of the last step. */
-const double *omc_plan(const omc_controller *ctrl);
+/* Current plan u(k..k+hu-1) (3 hu values) of the last step, read-only; valid
+ * until the next omc_step / omc_reset.  Not a const controller: the moves
+ * after the bounded block are computed here on demand (U_f = Pp p + Pz U_b),
+ * off the per-step path, and cached. */
+const double *omc_plan(omc_controller *ctrl);
 
 const char *omc_status_string(int status);
 const char *omc_error_string(int error);

@@ -2,6 +2,10 @@
 #ifndef OMNIMPC_H
 #define OMNIMPC_H
 
+/* The project's one version: pyproject.toml reads OMNIMPC_VERSION from this
+ * file (scikit-build-core's regex provider), the binding exports it, and a
+ * test checks it is MAJOR.MINOR.PATCH. */
+#define OMNIMPC_VERSION "0.1.0"
 #define OMNIMPC_VERSION_MAJOR 0
 #define OMNIMPC_VERSION_MINOR 1
 #define OMNIMPC_VERSION_PATCH 0
