@@ -9,6 +9,15 @@ add_subdirectory(core)
 find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
 Python_add_library(_core MODULE WITH_SOABI src/omnimpc/_core.c)
 target_link_libraries(_core PRIVATE omnimpc_core)
+# The binding is held to the core's warnings (core/CMakeLists.txt) as errors,
+# and C99 like the core; it needs no exception, not even the core's
+# -Wno-sign-conversion.  (CPython's headers come in through the imported
+# Python::Module target, i.e. as system headers; they also pass these flags
+# as plain -I includes with CPython 3.11.)
+set_target_properties(_core PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(_core PRIVATE -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion)
+endif()
 install(TARGETS _core DESTINATION omnimpc)
 
 # Robot-link framing (core/src/link.c) for Python.

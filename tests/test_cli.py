@@ -34,9 +34,7 @@ def test_bad_params_file_exit_code(tmp_path, capsys):
 
 
 def test_console_script_and_extension():
-    import omnimpc._core as core
-
-    assert core.version() == "0.1.0"
+    # the version against the header: tests/test_core_binding.py
     out = subprocess.run([sys.executable, "-m", "omnimpc.cli", "params"], capture_output=True,
                          text=True, check=True)
     assert out.stdout.startswith("# omnimpc robot parameters")

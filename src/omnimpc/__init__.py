@@ -5,10 +5,9 @@ An implementation of Barreto S., Conceicao, Dorea, Martinez, de Pieri,
 Compensation on an Omnidirectional Mobile Robot", IEEE/ASME TMech 19(2), 2014.
 """
 
+from ._core import VERSION as __version__  # OMNIMPC_VERSION of omnimpc/omnimpc.h
 from .errors import InputError, ParameterError
 from .params import TABLE_I, RobotParams, dump_params, load_params
-
-__version__ = "0.1.0"
 
 __all__ = [
     "InputError",

@@ -8,6 +8,7 @@
 #include <Python.h>
 #include <structmember.h>
 
+#include <limits.h>
 #include <string.h>
 #include <time.h>
 
@@ -128,34 +129,166 @@ static int read_array(PyObject *obj, double **out, Py_ssize_t n, const char *nam
 
 /* ---- StepResult ----------------------------------------------------- */
 
+/* A C-level result type holding the omc_result by value: creating it is one
+ * small allocation and a copy (not GC-tracked: it holds no objects).  The
+ * tuples u, u_c, u_f, sgn are built only when read.  (A PyStructSequence of
+ * eleven ready-made fields cost more than the QP solve: issue 11.) */
+typedef struct {
+    PyObject_HEAD
+    omc_result r;
+    double solve_time;
+} StepResultObject;
+
 static PyTypeObject StepResultType;
-
-static PyStructSequence_Field step_fields[] = {
-    {"u", "applied voltages u(k) = u_c(k) + u_f(k) [V] (tuple of 3)"},
-    {"u_c", "MPC part u_c(k) [V]"},
-    {"u_f", "friction compensation u_f(k), eq. (16) [V]"},
-    {"status", "omc_status: 0 solved, 1 max_iter, 2 infeasible, 3 numerical, 4 invalid_input"},
-    {"iterations", "solver iterations"},
-    {"fallback", "True if u is the fallback plan, not this step's solution"},
-    {"solve_time", "wall time of the C step [s]"},
-    {"sgn", "sign vector used for u_f"},
-    {"prim_res", "primal residual of the QP solution"},
-    {"dual_res", "dual residual of the QP solution"},
-    {"gap", "complementarity of the QP solution"},
-    {NULL, NULL},
-};
-
-static PyStructSequence_Desc step_desc = {
-    "omnimpc.StepResult",
-    "Result of one MPC-COMP step (see omnimpc/mpc.h).  Field status is an int; "
-    "omnimpc.mpc.Status gives its name.",
-    step_fields,
-    11,
-};
 
 static PyObject *triple(const double *a)
 {
-    return Py_BuildValue("(ddd)", a[0], a[1], a[2]);
+    PyObject *t = PyTuple_New(3);
+    Py_ssize_t i;
+    if (!t) return NULL;
+    for (i = 0; i < 3; ++i) {
+        PyObject *v = PyFloat_FromDouble(a[i]);
+        if (!v) {
+            Py_DECREF(t);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(t, i, v);
+    }
+    return t;
+}
+
+static PyObject *SR_u(PyObject *o, void *c)
+{
+    (void)c;
+    return triple(((StepResultObject *)o)->r.u);
+}
+static PyObject *SR_u_c(PyObject *o, void *c)
+{
+    (void)c;
+    return triple(((StepResultObject *)o)->r.u_c);
+}
+static PyObject *SR_u_f(PyObject *o, void *c)
+{
+    (void)c;
+    return triple(((StepResultObject *)o)->r.u_f);
+}
+static PyObject *SR_sgn(PyObject *o, void *c)
+{
+    (void)c;
+    return triple(((StepResultObject *)o)->r.sgn);
+}
+static PyObject *SR_fallback(PyObject *o, void *c)
+{
+    (void)c;
+    return PyBool_FromLong(((StepResultObject *)o)->r.fallback);
+}
+
+static PyGetSetDef SR_getset[] = {
+    {"u", SR_u, NULL, "applied voltages u(k) = u_c(k) + u_f(k) [V] (tuple of 3)", NULL},
+    {"u_c", SR_u_c, NULL, "MPC part u_c(k) [V] (tuple of 3)", NULL},
+    {"u_f", SR_u_f, NULL, "friction compensation u_f(k), eq. (16) [V] (tuple of 3)", NULL},
+    {"sgn", SR_sgn, NULL, "sign vector used for u_f (tuple of 3)", NULL},
+    {"fallback", SR_fallback, NULL, "True if u is the fallback plan, not this step's solution",
+     NULL},
+    {NULL, NULL, NULL, NULL, NULL},
+};
+
+static PyMemberDef SR_members[] = {
+    {"status", T_INT, offsetof(StepResultObject, r.status), READONLY,
+     "omc_status (an int; omnimpc.mpc.Status names it)"},
+    {"iterations", T_INT, offsetof(StepResultObject, r.iterations), READONLY,
+     "solver iterations"},
+    {"solve_time", T_DOUBLE, offsetof(StepResultObject, solve_time), READONLY,
+     "wall time of the C step [s]"},
+    {"prim_res", T_DOUBLE, offsetof(StepResultObject, r.prim_res), READONLY,
+     "primal residual of the QP solution"},
+    {"dual_res", T_DOUBLE, offsetof(StepResultObject, r.dual_res), READONLY,
+     "dual residual of the QP solution"},
+    {"gap", T_DOUBLE, offsetof(StepResultObject, r.gap), READONLY,
+     "complementarity of the QP solution"},
+    {NULL, 0, 0, 0, NULL},
+};
+
+/* The fields in the order of repr() and _asdict(). */
+static const char *const SR_field_names[] = {"u",        "u_c",        "u_f",      "status",
+                                             "iterations", "fallback", "solve_time", "sgn",
+                                             "prim_res", "dual_res",   "gap"};
+#define SR_NFIELDS ((Py_ssize_t)(sizeof SR_field_names / sizeof SR_field_names[0]))
+
+static PyObject *SR_asdict(PyObject *o, PyObject *noargs)
+{
+    PyObject *d = PyDict_New();
+    Py_ssize_t i;
+    (void)noargs;
+    if (!d) return NULL;
+    for (i = 0; i < SR_NFIELDS; ++i) {
+        PyObject *v = PyObject_GetAttrString(o, SR_field_names[i]);
+        if (!v || PyDict_SetItemString(d, SR_field_names[i], v) < 0) {
+            Py_XDECREF(v);
+            Py_DECREF(d);
+            return NULL;
+        }
+        Py_DECREF(v);
+    }
+    return d;
+}
+
+static PyObject *SR_repr(PyObject *o)
+{
+    PyObject *d = SR_asdict(o, NULL), *parts = NULL, *sep = NULL, *body = NULL, *out = NULL;
+    Py_ssize_t i;
+    if (!d) return NULL;
+    parts = PyList_New(0);
+    if (!parts) goto done;
+    for (i = 0; i < SR_NFIELDS; ++i) {
+        PyObject *s = PyUnicode_FromFormat("%s=%R", SR_field_names[i],
+                                           PyDict_GetItemString(d, SR_field_names[i]));
+        if (!s || PyList_Append(parts, s) < 0) {
+            Py_XDECREF(s);
+            goto done;
+        }
+        Py_DECREF(s);
+    }
+    sep = PyUnicode_FromString(", ");
+    if (!sep) goto done;
+    body = PyUnicode_Join(sep, parts);
+    if (body) out = PyUnicode_FromFormat("StepResult(%U)", body);
+done:
+    Py_XDECREF(body);
+    Py_XDECREF(sep);
+    Py_XDECREF(parts);
+    Py_DECREF(d);
+    return out;
+}
+
+static PyMethodDef SR_methods[] = {
+    {"_asdict", SR_asdict, METH_NOARGS, "The fields as a dict (tuples for the vectors)."},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyTypeObject StepResultType = {
+    PyVarObject_HEAD_INIT(NULL, 0)
+    .tp_name = "omnimpc._core.StepResult",
+    .tp_basicsize = sizeof(StepResultObject),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "Result of one MPC-COMP step (omc_result of omnimpc/mpc.h), read-only.\n\n"
+              "u, u_c, u_f, sgn are tuples of 3 floats [V]; status is an int\n"
+              "(omnimpc.mpc.Status names it); iterations, fallback, solve_time [s],\n"
+              "prim_res, dual_res, gap describe the solve.",
+    .tp_repr = SR_repr,
+    .tp_methods = SR_methods,
+    .tp_members = SR_members,
+    .tp_getset = SR_getset,
+};
+
+/* tp_new is NULL: results come only from Controller.step. */
+static PyObject *new_result(const omc_result *r, double solve_time)
+{
+    StepResultObject *o = PyObject_New(StepResultObject, &StepResultType);
+    if (!o) return NULL;
+    o->r = *r;
+    o->solve_time = solve_time;
+    return (PyObject *)o;
 }
 
 /* ---- Controller ----------------------------------------------------- */
@@ -175,6 +308,15 @@ static void Controller_dealloc(ControllerObject *self)
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
+static void free_setup(double **arrays, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) PyMem_Free(arrays[i]);
+}
+
+/* Everything is built in new memory first; the object's old controller is
+ * replaced (and freed) only once the new one is set up, so a failed second
+ * __init__ leaves the previous controller working (issue 11, item 9). */
 static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
 {
     static char *kwlist[] = {"hp", "hu", "bound_all", "compensate", "sign_mode", "ubar_mode",
@@ -183,8 +325,11 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
     omc_config c;
     PyObject *thr, *oF, *oM, *oH, *oG, *oPz, *oPp;
     omc_data data;
-    double *F = NULL, *M = NULL, *H = NULL, *G = NULL, *Pz = NULL, *Pp = NULL;
-    int err, nz, nb, nf, np, rc = -1;
+    double *arr[6] = {NULL, NULL, NULL, NULL, NULL, NULL};
+    void *mem = NULL;
+    double *x = NULL;
+    omc_controller *ctrl = NULL;
+    int err, nz, nb, nf, np;
     size_t size;
     omc_default_config(&c);
     if (!PyArg_ParseTupleAndKeywords(args, kw, "iippiiOdiiddOOOOOO|i", kwlist, &c.hp, &c.hu,
@@ -195,54 +340,57 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
     if (read_doubles(thr, c.sign_threshold, 3, "sign_threshold") < 0) return -1;
     size = omc_calculate_size(&c);
     if (size == 0) {
-        PyErr_Format(PyExc_ValueError, "horizons: hp = %d, hu = %d out of range", c.hp, c.hu);
+        PyErr_Format(PyExc_ValueError, "horizons: hp = %d, hu = %d: need 1 <= hu <= %d, "
+                     "hu <= hp <= %d", c.hp, c.hu, OMC_HU_MAX, OMC_HP_MAX);
         return -1;
     }
-    PyMem_Free(self->mem);
-    PyMem_Free(self->x);
-    self->mem = PyMem_Malloc(size);
-    self->x = PyMem_Malloc((size_t)(3 + 3 * c.hp + 3 * c.hu) * sizeof(double));
-    if (!self->mem || !self->x) {
+    mem = PyMem_Malloc(size);
+    x = PyMem_Malloc((size_t)(3 + 3 * c.hp + 3 * c.hu) * sizeof(double));
+    if (!mem || !x) {
         PyErr_NoMemory();
-        return -1;
+        goto fail;
     }
-    self->xbar = self->x + 3;
-    self->ubar = self->xbar + 3 * c.hp;
-    err = omc_assign(&c, self->mem, size, &self->ctrl);
+    err = omc_assign(&c, mem, size, &ctrl);
     if (err != OMC_OK) {
         PyErr_Format(PyExc_ValueError, "controller config rejected: %s", omc_error_string(err));
-        return -1;
+        goto fail;
     }
-    nz = omc_nz(self->ctrl);
-    nb = omc_nb(self->ctrl);
-    np = omc_np(self->ctrl);
+    nz = omc_nz(ctrl);
+    nb = omc_nb(ctrl);
+    np = omc_np(ctrl);
     nf = nz - nb;
-    if (read_array(oF, &F, 9, "F") < 0 || read_array(oM, &M, 9, "Mss") < 0 ||
-        read_array(oH, &H, nb * nb, "Hr") < 0 || read_array(oG, &G, nb * np, "Gr") < 0 ||
-        read_array(oPz, &Pz, nf * nb, "Pz") < 0 || read_array(oPp, &Pp, nf * np, "Pp") < 0)
-        goto done;
-    data.F = F;
-    data.Mss = M;
-    data.Hr = H;
-    data.Gr = G;
-    data.Pz = Pz;
-    data.Pp = Pp;
-    err = omc_setup(self->ctrl, &data);
+    if (read_array(oF, &arr[0], 9, "F") < 0 || read_array(oM, &arr[1], 9, "Mss") < 0 ||
+        read_array(oH, &arr[2], nb * nb, "Hr") < 0 ||
+        read_array(oG, &arr[3], nb * np, "Gr") < 0 ||
+        read_array(oPz, &arr[4], nf * nb, "Pz") < 0 ||
+        read_array(oPp, &arr[5], nf * np, "Pp") < 0)
+        goto fail;
+    data.F = arr[0];
+    data.Mss = arr[1];
+    data.Hr = arr[2];
+    data.Gr = arr[3];
+    data.Pz = arr[4];
+    data.Pp = arr[5];
+    err = omc_setup(ctrl, &data);
     if (err != OMC_OK) {
         PyErr_Format(PyExc_ValueError, "controller setup rejected: %s", omc_error_string(err));
-        self->ctrl = NULL;
-        goto done;
+        goto fail;
     }
+    free_setup(arr, 6);
+    PyMem_Free(self->mem);
+    PyMem_Free(self->x);
+    self->mem = mem;
+    self->x = x;
+    self->xbar = x + 3;
+    self->ubar = self->xbar + 3 * c.hp;
+    self->ctrl = ctrl;
     self->cfg = c;
-    rc = 0;
-done:
-    PyMem_Free(F);
-    PyMem_Free(M);
-    PyMem_Free(H);
-    PyMem_Free(G);
-    PyMem_Free(Pz);
-    PyMem_Free(Pp);
-    return rc;
+    return 0;
+fail:
+    free_setup(arr, 6);
+    PyMem_Free(mem);
+    PyMem_Free(x);
+    return -1;
 }
 
 static int ready(ControllerObject *self)
@@ -281,30 +429,12 @@ static PyObject *Controller_step(ControllerObject *self, PyObject *const *args,
 {
     omc_result r;
     double t0, t1;
-    PyObject *res;
     if (!ready(self) || parse_step(self, args, nargs, 0) < 0) return NULL;
     CLEAR_UPPER_STATE();
     t0 = now_s();
     omc_step(self->ctrl, self->x, self->xbar, self->ubar, &r);
     t1 = now_s();
-    res = PyStructSequence_New(&StepResultType);
-    if (!res) return NULL;
-    PyStructSequence_SET_ITEM(res, 0, triple(r.u));
-    PyStructSequence_SET_ITEM(res, 1, triple(r.u_c));
-    PyStructSequence_SET_ITEM(res, 2, triple(r.u_f));
-    PyStructSequence_SET_ITEM(res, 3, PyLong_FromLong(r.status));
-    PyStructSequence_SET_ITEM(res, 4, PyLong_FromLong(r.iterations));
-    PyStructSequence_SET_ITEM(res, 5, PyBool_FromLong(r.fallback));
-    PyStructSequence_SET_ITEM(res, 6, PyFloat_FromDouble(t1 - t0));
-    PyStructSequence_SET_ITEM(res, 7, triple(r.sgn));
-    PyStructSequence_SET_ITEM(res, 8, PyFloat_FromDouble(r.prim_res));
-    PyStructSequence_SET_ITEM(res, 9, PyFloat_FromDouble(r.dual_res));
-    PyStructSequence_SET_ITEM(res, 10, PyFloat_FromDouble(r.gap));
-    if (PyErr_Occurred()) {
-        Py_DECREF(res);
-        return NULL;
-    }
-    return res;
+    return new_result(&r, t1 - t0);
 }
 
 /* step_into(out, x, xbar[, ubar]) -> status: u written into a writable float64 buffer
@@ -361,11 +491,15 @@ static PyObject *Controller_plan(ControllerObject *self, PyObject *noargs)
 
 static PyMethodDef Controller_methods[] = {
     {"step", (PyCFunction)(void (*)(void))Controller_step, METH_FASTCALL,
-     "step(x, xbar[, ubar]) -> StepResult: one MPC-COMP step (one C call)."},
+     "step($self, x, xbar, ubar=None, /)\n--\n\n"
+     "One MPC-COMP step (omc_step): returns a StepResult."},
     {"step_into", (PyCFunction)(void (*)(void))Controller_step_into, METH_FASTCALL,
-     "step_into(out, x, xbar[, ubar]) -> status: write u into out (3 float64)."},
-    {"reset", (PyCFunction)Controller_reset, METH_NOARGS, "Forget the stored plan."},
+     "step_into($self, out, x, xbar, ubar=None, /)\n--\n\n"
+     "One step writing u into out (writable float64 buffer of 3); returns the status."},
+    {"reset", (PyCFunction)Controller_reset, METH_NOARGS,
+     "reset($self, /)\n--\n\nForget the stored plan."},
     {"plan", (PyCFunction)Controller_plan, METH_NOARGS,
+     "plan($self, /)\n--\n\n"
      "Input plan u(k..k+hu-1) of the last solved step (flat tuple) [V]."},
     {NULL, NULL, 0, NULL},
 };
@@ -384,8 +518,8 @@ static PyTypeObject ControllerType = {
 
 /* ---- QP solver, for tests and benchmarks ---------------------------- */
 
-/* solve_qp(H, g, lb, ub, method=0, max_iter=50, tol=1e-10, tau=0.995, polish=2)
- *   -> (z, y, status, iterations, prim_res, dual_res, gap) */
+/* solve_qp(H, g, lb, ub, method, max_iter, tol, tau, polish) with the defaults of
+ * omq_default_settings -> (z, y, status, iterations, prim_res, dual_res, gap) */
 static PyObject *core_solve_qp(PyObject *self, PyObject *args, PyObject *kw)
 {
     static char *kwlist[] = {"H", "g", "lb", "ub", "method", "max_iter", "tol", "tau", "polish",
@@ -455,39 +589,192 @@ static PyObject *core_status_string(PyObject *self, PyObject *arg)
     long s = PyLong_AsLong(arg);
     (void)self;
     if (s == -1 && PyErr_Occurred()) return NULL;
+    if (s < INT_MIN || s > INT_MAX) return PyUnicode_FromString(omc_status_string(-1));
     return PyUnicode_FromString(omc_status_string((int)s));
 }
 
 static PyMethodDef core_methods[] = {
-    {"version", core_version, METH_NOARGS, "Version string of the C core."},
+    {"version", core_version, METH_NOARGS, "Version string of the C core (OMNIMPC_VERSION)."},
     {"status_string", core_status_string, METH_O, "Name of an omc_status value."},
     {"solve_qp", (PyCFunction)(void (*)(void))core_solve_qp, METH_VARARGS | METH_KEYWORDS,
-     "solve_qp(H, g, lb, ub, method=0, max_iter=50, tol=1e-10, tau=0.995, polish=2) -> "
-     "(z, y, status, iterations, prim_res, dual_res, gap): the box QP solver of boxqp.h."},
+     "solve_qp(H, g, lb, ub, method, max_iter, tol, tau, polish) -> "
+     "(z, y, status, iterations, prim_res, dual_res, gap): the box QP solver of boxqp.h; "
+     "settings default to omq_default_settings (DEFAULTS)."},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef core_module = {
-    PyModuleDef_HEAD_INIT, "_core", "C99 core of omnimpc (solver, controller step).", -1,
-    core_methods, NULL, NULL, NULL, NULL,
+    PyModuleDef_HEAD_INIT, "_core",
+    "C99 core of omnimpc (solver, controller step).\n\n"
+    "Besides Controller, StepResult and solve_qp it exports what the headers\n"
+    "define, so Python repeats none of it:\n\n"
+    "ENUMS      {C enum type: {C name: value}} (omc_status, omq_status, ...)\n"
+    "CONSTANTS  {C macro: value} (limits and defaults of mpc.h, boxqp.h)\n"
+    "STATUS     {name: code} of omc_status (omnimpc.mpc.Status is built from it)\n"
+    "VERSION    OMNIMPC_VERSION; also module constants such as DEFAULT_TOL.",
+    -1, core_methods, NULL, NULL, NULL, NULL,
 };
+
+/* ---- exports of the headers ----------------------------------------- */
+
+typedef struct {
+    const char *name;
+    long value;
+} enum_entry;
+
+#define E(x) {#x, (long)(x)}
+static const enum_entry omc_status_entries[] = {
+    E(OMC_STATUS_SOLVED), E(OMC_STATUS_MAX_ITER), E(OMC_STATUS_INFEASIBLE),
+    E(OMC_STATUS_NUMERICAL), E(OMC_STATUS_INVALID_INPUT), {NULL, 0}};
+static const enum_entry omc_error_entries[] = {
+    E(OMC_OK), E(OMC_ERR_DIMENSION), E(OMC_ERR_MEMORY), E(OMC_ERR_DATA), E(OMC_ERR_SOLVER),
+    E(OMC_ERR_NULL), {NULL, 0}};
+static const enum_entry omc_sign_entries[] = {E(OMC_SIGN_ZERO), E(OMC_SIGN_REFERENCE),
+                                              {NULL, 0}};
+static const enum_entry omc_ubar_entries[] = {E(OMC_UBAR_ZERO), E(OMC_UBAR_STEADY),
+                                              E(OMC_UBAR_GIVEN), {NULL, 0}};
+static const enum_entry omq_status_entries[] = {
+    E(OMQ_SOLVED), E(OMQ_MAX_ITER), E(OMQ_INFEASIBLE), E(OMQ_NUMERICAL), E(OMQ_INVALID_INPUT),
+    {NULL, 0}};
+static const enum_entry omq_error_entries[] = {
+    E(OMQ_OK), E(OMQ_ERR_DIMENSION), E(OMQ_ERR_MEMORY), E(OMQ_ERR_SETTINGS), E(OMQ_ERR_NOT_PD),
+    E(OMQ_ERR_NULL), {NULL, 0}};
+static const enum_entry omq_method_entries[] = {E(OMQ_METHOD_IPM), E(OMQ_METHOD_ACTIVE_SET),
+                                                {NULL, 0}};
+static const enum_entry int_constants[] = {
+    E(OMNIMPC_VERSION_MAJOR), E(OMNIMPC_VERSION_MINOR), E(OMNIMPC_VERSION_PATCH),
+    E(OMQ_NMAX), E(OMQ_DEFAULT_MAX_ITER), E(OMQ_MAX_ITER_LIMIT), E(OMQ_DEFAULT_WARM_START),
+    E(OMQ_DEFAULT_POLISH), E(OMC_HU_MAX), E(OMC_HP_MAX), E(OMC_DEFAULT_HP), E(OMC_DEFAULT_HU),
+    {NULL, 0}};
+#undef E
+
+typedef struct {
+    const char *name;
+    double value;
+} real_entry;
+
+#define R(x) {#x, (double)(x)}
+static const real_entry real_constants[] = {
+    R(OMQ_DEFAULT_TOL), R(OMQ_DEFAULT_TAU), R(OMC_INPUT_LIMIT), R(OMC_DEFAULT_U_MAX),
+    R(OMC_DEFAULT_SIGN_THRESHOLD_V), R(OMC_DEFAULT_SIGN_THRESHOLD_VN),
+    R(OMC_DEFAULT_SIGN_THRESHOLD_W), {NULL, 0.0}};
+#undef R
+
+/* d[key] = value, stealing the reference to value. */
+static int set_item(PyObject *d, const char *key, PyObject *value)
+{
+    int rc;
+    if (!value) return -1;
+    rc = PyDict_SetItemString(d, key, value);
+    Py_DECREF(value);
+    return rc;
+}
+
+/* {C name: value}, and, if short is given, {name without prefix: value}. */
+static PyObject *enum_dict(const enum_entry *e, size_t prefix, PyObject *shortnames)
+{
+    PyObject *d = PyDict_New();
+    if (!d) return NULL;
+    for (; e->name; ++e) {
+        if (set_item(d, e->name, PyLong_FromLong(e->value)) < 0 ||
+            (shortnames && set_item(shortnames, e->name + prefix, PyLong_FromLong(e->value)) < 0)) {
+            Py_DECREF(d);
+            return NULL;
+        }
+    }
+    return d;
+}
+
+/* m.name = value, stealing the reference to value. */
+static int add_object(PyObject *m, const char *name, PyObject *value)
+{
+    if (!value) return -1;
+    if (PyModule_AddObject(m, name, value) < 0) {
+        Py_DECREF(value);
+        return -1;
+    }
+    return 0;
+}
+
+static int add_exports(PyObject *m)
+{
+    PyObject *enums = NULL, *consts = NULL, *status = NULL;
+    const enum_entry *e;
+    const real_entry *r;
+    int rc = -1;
+    enums = PyDict_New();
+    consts = PyDict_New();
+    status = PyDict_New();
+    if (!enums || !consts || !status) goto done;
+    if (set_item(enums, "omc_status", enum_dict(omc_status_entries, strlen("OMC_STATUS_"),
+                                                status)) < 0 ||
+        set_item(enums, "omc_error", enum_dict(omc_error_entries, 0, NULL)) < 0 ||
+        set_item(enums, "omc_sign_mode", enum_dict(omc_sign_entries, 0, NULL)) < 0 ||
+        set_item(enums, "omc_ubar_mode", enum_dict(omc_ubar_entries, 0, NULL)) < 0 ||
+        set_item(enums, "omq_status", enum_dict(omq_status_entries, 0, NULL)) < 0 ||
+        set_item(enums, "omq_error", enum_dict(omq_error_entries, 0, NULL)) < 0 ||
+        set_item(enums, "omq_method", enum_dict(omq_method_entries, 0, NULL)) < 0)
+        goto done;
+    for (e = int_constants; e->name; ++e)
+        if (set_item(consts, e->name, PyLong_FromLong(e->value)) < 0) goto done;
+    for (r = real_constants; r->name; ++r)
+        if (set_item(consts, r->name, PyFloat_FromDouble(r->value)) < 0) goto done;
+    if (set_item(consts, "OMNIMPC_VERSION", PyUnicode_FromString(OMNIMPC_VERSION)) < 0) goto done;
+    /* the names Python code uses */
+    if (PyModule_AddStringConstant(m, "VERSION", OMNIMPC_VERSION) < 0 ||
+        PyModule_AddStringConstant(m, "__version__", OMNIMPC_VERSION) < 0 ||
+        PyModule_AddIntConstant(m, "METHOD_IPM", OMQ_METHOD_IPM) < 0 ||
+        PyModule_AddIntConstant(m, "METHOD_ACTIVE_SET", OMQ_METHOD_ACTIVE_SET) < 0 ||
+        PyModule_AddIntConstant(m, "HP_MAX", OMC_HP_MAX) < 0 ||
+        PyModule_AddIntConstant(m, "HU_MAX", OMC_HU_MAX) < 0 ||
+        PyModule_AddIntConstant(m, "NMAX", OMQ_NMAX) < 0 ||
+        PyModule_AddIntConstant(m, "DEFAULT_HP", OMC_DEFAULT_HP) < 0 ||
+        PyModule_AddIntConstant(m, "DEFAULT_HU", OMC_DEFAULT_HU) < 0 ||
+        PyModule_AddIntConstant(m, "DEFAULT_MAX_ITER", OMQ_DEFAULT_MAX_ITER) < 0 ||
+        PyModule_AddIntConstant(m, "MAX_ITER_LIMIT", OMQ_MAX_ITER_LIMIT) < 0 ||
+        PyModule_AddIntConstant(m, "DEFAULT_POLISH", OMQ_DEFAULT_POLISH) < 0 ||
+        add_object(m, "DEFAULT_TOL", PyFloat_FromDouble(OMQ_DEFAULT_TOL)) < 0 ||
+        add_object(m, "DEFAULT_TAU", PyFloat_FromDouble(OMQ_DEFAULT_TAU)) < 0 ||
+        add_object(m, "DEFAULT_U_MAX", PyFloat_FromDouble(OMC_DEFAULT_U_MAX)) < 0 ||
+        add_object(m, "INPUT_LIMIT", PyFloat_FromDouble(OMC_INPUT_LIMIT)) < 0 ||
+        add_object(m, "DEFAULT_SIGN_THRESHOLD",
+                   Py_BuildValue("(ddd)", OMC_DEFAULT_SIGN_THRESHOLD_V,
+                                 OMC_DEFAULT_SIGN_THRESHOLD_VN, OMC_DEFAULT_SIGN_THRESHOLD_W)) < 0)
+        goto done;
+    if (PyModule_AddObject(m, "ENUMS", enums) < 0) goto done;
+    enums = NULL;
+    if (PyModule_AddObject(m, "CONSTANTS", consts) < 0) goto done;
+    consts = NULL;
+    if (PyModule_AddObject(m, "STATUS", status) < 0) goto done;
+    status = NULL;
+    rc = 0;
+done:
+    Py_XDECREF(enums);
+    Py_XDECREF(consts);
+    Py_XDECREF(status);
+    return rc;
+}
 
 PyMODINIT_FUNC PyInit__core(void)
 {
     PyObject *m;
     DETECT_AVX();
-    if (PyType_Ready(&ControllerType) < 0) return NULL;
-    if (StepResultType.tp_name == NULL &&
-        PyStructSequence_InitType2(&StepResultType, &step_desc) < 0)
-        return NULL;
+    if (PyType_Ready(&ControllerType) < 0 || PyType_Ready(&StepResultType) < 0) return NULL;
     m = PyModule_Create(&core_module);
     if (!m) return NULL;
     Py_INCREF(&ControllerType);
-    if (PyModule_AddObject(m, "Controller", (PyObject *)&ControllerType) < 0) return NULL;
+    if (PyModule_AddObject(m, "Controller", (PyObject *)&ControllerType) < 0) {
+        Py_DECREF(&ControllerType);
+        goto fail;
+    }
     Py_INCREF(&StepResultType);
-    if (PyModule_AddObject(m, "StepResult", (PyObject *)&StepResultType) < 0) return NULL;
-    PyModule_AddIntConstant(m, "METHOD_IPM", OMQ_METHOD_IPM);
-    PyModule_AddIntConstant(m, "METHOD_ACTIVE_SET", OMQ_METHOD_ACTIVE_SET);
-    PyModule_AddIntConstant(m, "INPUT_LIMIT", (long)OMC_INPUT_LIMIT);
+    if (PyModule_AddObject(m, "StepResult", (PyObject *)&StepResultType) < 0) {
+        Py_DECREF(&StepResultType);
+        goto fail;
+    }
+    if (add_exports(m) < 0) goto fail;
     return m;
+fail:
+    Py_DECREF(m);
+    return NULL;
 }

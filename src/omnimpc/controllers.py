@@ -17,13 +17,13 @@ __all__ = ["CONTROLLERS", "make_controller"]
 
 CONTROLLERS = {
     # the paper's controller: sgn(0) = 0
-    "MPC-COMP": lambda d, p: MPCComp(d, u_max=p.u_max),
+    "MPC-COMP": lambda d, p: MPCComp(d, u_max=p.u_max, params=p),
     # the same with the reference's sign where the robot is measured at rest
     "MPC-COMP-REF": lambda d, p: MPCComp(
-        d, MPCTuning(sign_at_rest="reference"), u_max=p.u_max, name="MPC-COMP-REF"
+        d, MPCTuning(sign_at_rest="reference"), u_max=p.u_max, name="MPC-COMP-REF", params=p
     ),
     # the same MPC without friction compensation (u_f = 0)
-    "MPC-NOCOMP": lambda d, p: MPCComp(d, u_max=p.u_max, compensation=False),
+    "MPC-NOCOMP": lambda d, p: MPCComp(d, u_max=p.u_max, compensation=False, params=p),
     # Araujo et al. (2011), the paper's comparison: incremental model, LMI cost bound
     "MPC-LMI": lambda d, p: _lmi(d, p),
     # PI per body axis with anti-windup (gains from the model)

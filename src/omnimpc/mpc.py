@@ -34,25 +34,24 @@ import numpy as np
 from . import _core
 from .discretize import DiscreteModel
 from .errors import ParameterError
+from .params import RobotParams, check_sample_time
 
 __all__ = ["MPCTuning", "MPCComp", "Status", "StepResult"]
 
 StepResult = _core.StepResult
 
-
-class Status(enum.IntEnum):
-    """Outcome of a controller step (``StepResult.status``); see ``omnimpc/mpc.h``."""
-
-    SOLVED = 0
-    MAX_ITER = 1
-    INFEASIBLE = 2
-    NUMERICAL = 3
-    INVALID_INPUT = 4
-
+# omc_status of core/include/omnimpc/mpc.h, as the binding exports it: the
+# codes are defined once, in C.
+Status = enum.IntEnum("Status", _core.STATUS, module=__name__, qualname="Status")
+Status.__doc__ = """Outcome of a controller step (``StepResult.status``): ``omc_status`` of
+``omnimpc/mpc.h``, exported by ``omnimpc._core.STATUS`` (SOLVED, MAX_ITER,
+INFEASIBLE, NUMERICAL, INVALID_INPUT)."""
 
 _BOUNDS = {"first": 0, "horizon": 1}
-_UBAR = {"zero": 0, "steady": 1, "given": 2}
-_SIGN = {"zero": 0, "reference": 1}
+_UBAR = {n.removeprefix("OMC_UBAR_").lower(): v
+         for n, v in _core.ENUMS["omc_ubar_mode"].items()}
+_SIGN = {n.removeprefix("OMC_SIGN_").lower(): v
+         for n, v in _core.ENUMS["omc_sign_mode"].items()}
 _SOLVERS = {"ipm": _core.METHOD_IPM, "active_set": _core.METHOD_ACTIVE_SET}
 
 
@@ -80,7 +79,8 @@ class MPCTuning:
     Q, R : float, (3,) or (3, 3)
         State and input weights (scalar -> scalar * I).  Paper: Q = 100 I, R = 0.01 I.
     H_p, H_u : int
-        Prediction and control horizons [samples], H_p >= H_u >= 1.  Paper: 3, 3.
+        Prediction and control horizons [samples], 1 <= H_u <= H_p, H_u <=
+        ``_core.HU_MAX`` (16), H_p <= ``_core.HP_MAX`` (64).  Paper: 3, 3.
     u_max : float or None
         Voltage bound [V]; None takes the robot's ``u_max`` (6 V).
     bound : {"first", "horizon"}
@@ -96,12 +96,15 @@ class MPCTuning:
         gets no compensation.  ``"reference"``: where |x_i| <= sign_threshold_i
         the sign of xbar_i(k+1) is used instead.
     sign_threshold : (3,)
-        [m/s, m/s, rad/s] for ``"reference"``; default (0.01, 0.01, 0.05).
+        [m/s, m/s, rad/s] for ``"reference"``; default (0.01, 0.01, 0.05),
+        ``OMC_DEFAULT_SIGN_THRESHOLD_*``.
     solver : {"ipm", "active_set"}
         The paper's primal-dual interior-point method (eqs. 24-29, Mehrotra
         predictor-corrector, tau = 0.995) or the exact active-set method.
     max_iter, tol, tau : int, float, float
-        Solver iteration limit, KKT tolerance, fraction to the boundary (eq. 29).
+        Solver iteration limit (1..``_core.MAX_ITER_LIMIT``), KKT tolerance,
+        fraction to the boundary (eq. 29); defaults ``OMQ_DEFAULT_*`` of
+        ``omnimpc/boxqp.h`` (50, 1e-10, 0.995).
     polish : {0, 1, 2}
         Interior point only: 0 is the paper's method alone (eqs. 24-29);
         1 adds a crossover to the active set after convergence (exact
@@ -113,25 +116,25 @@ class MPCTuning:
 
     Q: object = 100.0
     R: object = 0.01
-    H_p: int = 3
-    H_u: int = 3
+    H_p: int = _core.DEFAULT_HP
+    H_u: int = _core.DEFAULT_HU
     u_max: float | None = None
     bound: str = "first"
     ubar: str = "zero"
     sign_at_rest: str = "zero"
-    sign_threshold: tuple = (0.01, 0.01, 0.05)
+    sign_threshold: tuple = _core.DEFAULT_SIGN_THRESHOLD
     solver: str = "ipm"
-    max_iter: int = 50
-    tol: float = 1e-10
-    tau: float = 0.995
-    polish: int = 2
+    max_iter: int = _core.DEFAULT_MAX_ITER
+    tol: float = _core.DEFAULT_TOL
+    tau: float = _core.DEFAULT_TAU
+    polish: int = _core.DEFAULT_POLISH
     Qm: np.ndarray = field(init=False, repr=False, compare=False)
     Rm: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "Qm", _weight("Q", self.Q))
         object.__setattr__(self, "Rm", _weight("R", self.R))
-        for name, lo, hi in (("H_u", 1, 16), ("H_p", 1, 64)):
+        for name, lo, hi in (("H_u", 1, _core.HU_MAX), ("H_p", 1, _core.HP_MAX)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
                 raise ParameterError(name, v, f"must be an integer in {lo}..{hi}")
@@ -146,8 +149,9 @@ class MPCTuning:
         thr = np.asarray(self.sign_threshold, dtype=float)
         if thr.shape != (3,) or not np.all(np.isfinite(thr)) or np.any(thr < 0):
             raise ParameterError("sign_threshold", self.sign_threshold, "need 3 values >= 0")
-        if not (isinstance(self.max_iter, int) and 1 <= self.max_iter <= 10000):
-            raise ParameterError("max_iter", self.max_iter, "must be an integer in 1..10000")
+        if not (isinstance(self.max_iter, int) and 1 <= self.max_iter <= _core.MAX_ITER_LIMIT):
+            raise ParameterError("max_iter", self.max_iter,
+                                 f"must be an integer in 1..{_core.MAX_ITER_LIMIT}")
         if not (0.0 < self.tol < 1.0):
             raise ParameterError("tol", self.tol, "must be in (0, 1)")
         if not (0.0 < self.tau < 1.0):
@@ -190,23 +194,26 @@ class MPCComp:
     tuning : MPCTuning
         Weights, horizons, bounds and options (paper defaults).
     u_max : float
-        Voltage bound [V] used when ``tuning.u_max`` is None (default 6 V).
+        Voltage bound [V] used when ``tuning.u_max`` is None (default
+        ``OMC_DEFAULT_U_MAX``, 6 V).
     compensation : bool
         True: MPC-COMP.  False: the same MPC with u_f = 0 (MPC-NOCOMP).
     name : str or None
         Label in logs and plots; default "MPC-COMP" / "MPC-NOCOMP".
+    params : RobotParams or None
+        The robot the model was built for.  Its ``T_s`` owns the sample
+        time: ``model.T_s`` must equal it.
+
+    Raises
+    ------
+    ParameterError
+        For a bad tuning, a rank-deficient B_d, a Hessian that is not
+        positive definite, or a model sampled at another T_s than ``params``.
 
     Notes
     -----
-    ``step(x, xbar[, ubar])`` is a single C call; x is [v, v_n, w]
-    [m/s, m/s, rad/s], xbar the references x(k+1..k+H_p) as an (H_p, 3)
-    array, ubar (``ubar="given"`` only) u(k..k+H_u-1) as (H_u, 3) [V].  It
-    returns a :class:`StepResult` with ``u``, ``u_c``, ``u_f`` [V],
-    ``status`` (an int; :class:`Status` names it), ``iterations``,
-    ``fallback`` and ``solve_time`` [s].  When the solve fails or the input
-    is NaN, infinite or larger than 1e6, u is the previous plan shifted one
-    step and clipped to +-u_max (zero once the plan is used up), and
-    ``fallback`` is True.
+    :meth:`step` is one C call (``omc_step`` in ``core/src/mpc.c``);
+    :meth:`step_into` is the same step without a result object.
     """
 
     def __init__(
@@ -214,10 +221,13 @@ class MPCComp:
         model: DiscreteModel,
         tuning: MPCTuning | None = None,
         *,
-        u_max: float = 6.0,
+        u_max: float = _core.DEFAULT_U_MAX,
         compensation: bool = True,
         name: str | None = None,
+        params: RobotParams | None = None,
     ) -> None:
+        if params is not None:
+            check_sample_time("model.T_s", model.T_s, params)
         t = tuning or MPCTuning()
         self.model = model
         self.tuning = t
@@ -279,9 +289,71 @@ class MPCComp:
             Pp=_c_array(Pp),
             polish=t.polish,
         )
-        # the per-step call goes straight to C
-        self.step = self._ctrl.step
-        self.step_into = self._ctrl.step_into
+        # bound once: the per-step call is then one attribute load away from C
+        self._step = self._ctrl.step
+        self._step_into = self._ctrl.step_into
+
+    @property
+    def T_s(self) -> float:
+        """Sample time of the controller's model [s]."""
+        return self.model.T_s
+
+    def step(self, x, xbar, ubar=None) -> StepResult:
+        """One MPC-COMP step: u(k) = u_c(k) + u_f(k) for the measured x(k).
+
+        Parameters
+        ----------
+        x : array_like (3,)
+            Measured body velocities [v, v_n, w] [m/s, m/s, rad/s].
+        xbar : array_like (H_p, 3)
+            References x(k+1..k+H_p), row by row (any float64 buffer or
+            nested sequence of 3 H_p numbers).
+        ubar : array_like (H_u, 3) or None
+            Input references u(k..k+H_u-1) [V]; required with
+            ``MPCTuning(ubar="given")``, not allowed otherwise.
+
+        Returns
+        -------
+        StepResult
+            ``u``, ``u_c``, ``u_f`` (tuples of 3 [V]), ``status`` (an int;
+            :class:`Status` names it), ``iterations``, ``fallback``,
+            ``solve_time`` [s] of the C step, and ``sgn``, ``prim_res``,
+            ``dual_res``, ``gap``.
+
+        Raises
+        ------
+        ValueError
+            Wrong number of values in ``x``, ``xbar`` or ``ubar``.
+        TypeError
+            Values that are not numbers.
+
+        Notes
+        -----
+        One C call (``omc_step``): no allocation besides the result.  When
+        the solve fails or an input is NaN, infinite or larger than
+        ``_core.INPUT_LIMIT`` (1e6), ``u`` is the previous plan shifted one
+        step and clipped to +-u_max (zero once the plan is used up) and
+        ``fallback`` is True; ``u`` is always finite and within +-u_max.
+        """
+        return self._step(x, xbar, ubar)
+
+    def step_into(self, out, x, xbar, ubar=None) -> int:
+        """The step of :meth:`step` writing u(k) into ``out``; returns the status.
+
+        Parameters
+        ----------
+        out : writable float64 buffer of 3 values (e.g. ``np.empty(3)``)
+            Receives u(k) [V].
+        x, xbar, ubar
+            As for :meth:`step`.
+
+        Returns
+        -------
+        int
+            The status (:class:`Status` names it).  No object is created:
+            the fast path for loops and benchmarks.
+        """
+        return self._step_into(out, x, xbar, ubar)
 
     def reset(self) -> None:
         """Forget the stored plan (the fallback starts from zero volts)."""

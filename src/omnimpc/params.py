@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from . import _core
 from .errors import ParameterError
 
-__all__ = ["RobotParams", "TABLE_I", "load_params", "dump_params"]
+__all__ = ["RobotParams", "TABLE_I", "load_params", "dump_params", "check_sample_time"]
 
 # (field, unit, description) in file order; the TOML writer and the docs use it.
 _FIELDS: tuple[tuple[str, str, str], ...] = (
@@ -113,7 +114,7 @@ class RobotParams:
     Cs_v: float = 1.5
     Cs_vn: float = 1.0
     Cs_w: float = 0.004375
-    u_max: float = 6.0
+    u_max: float = _core.DEFAULT_U_MAX  # OMC_DEFAULT_U_MAX of mpc.h: the 6 V of Table I
     T_s: float = 0.05
 
     def __post_init__(self) -> None:
@@ -170,6 +171,19 @@ class RobotParams:
     def to_dict(self) -> dict[str, float]:
         """Field name -> value (SI)."""
         return asdict(self)
+
+
+def check_sample_time(what: str, T_s: float, params: RobotParams) -> None:
+    """Raise :class:`ParameterError` unless ``T_s`` equals ``params.T_s``.
+
+    ``RobotParams.T_s`` owns the sample time; the discretised model, the
+    controller and the plant are checked against it when they are built.
+    Equal means equal to 1e-12 relative: both come from the same float, a
+    difference is a mix-up, not rounding.
+    """
+    if not math.isclose(float(T_s), params.T_s, rel_tol=1e-12, abs_tol=0.0):
+        raise ParameterError(what, T_s, f"differs from RobotParams.T_s = {params.T_s!r} s "
+                                        "(the one sample time; build both from the same params)")
 
 
 def wheel_matrix(b: float, delta: float) -> np.ndarray:

@@ -43,7 +43,8 @@ class PlantConfig:
     Attributes
     ----------
     dt : float
-        Integration step [s], default 1e-3; independent of T_s.
+        Integration step [s], default 1e-3; independent of T_s but at most
+        T_s (checked by :class:`Plant` against its ``RobotParams.T_s``).
     electrical : bool
         Integrate the armature current (L_a) instead of neglecting it. Default False.
     encoder_cpr : int or None
@@ -65,8 +66,8 @@ class PlantConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.dt) and 0.0 < self.dt <= 0.05):
-            raise ParameterError("dt", self.dt, "must be in (0, 0.05] s")
+        if not (math.isfinite(self.dt) and self.dt > 0.0):
+            raise ParameterError("dt", self.dt, "must be a finite step > 0 s")
         if self.encoder_cpr is not None and (
             not isinstance(self.encoder_cpr, int) or self.encoder_cpr < 1
         ):
@@ -114,6 +115,9 @@ class Plant:
     def __init__(self, params: RobotParams = TABLE_I, config: PlantConfig | None = None) -> None:
         self.params = params
         self.config = config or PlantConfig()
+        if self.config.dt > params.T_s:
+            raise ParameterError("dt", self.config.dt,
+                                 f"must be <= RobotParams.T_s = {params.T_s!r} s (the sample)")
         G = wheel_matrix(params.b, params.delta)
         self._G = [[float(v) for v in row] for row in G]
         self._k_u, self._k_d = drive_gains(params)
