@@ -6,9 +6,17 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.omnimpc-installed
 CORE_BUILD := build/core
+# the C tests again under AddressSanitizer + UndefinedBehaviorSanitizer
+ASAN_BUILD := build/core-asan
+SAN_FLAGS  := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+SAN_ENV    := ASAN_OPTIONS=abort_on_error=1:strict_string_checks=1 \
+              UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+# frames per class for `make fuzz`; `make test` runs a short fuzz of FUZZ_SHORT
+FUZZ_FRAMES ?= 1000000
+FUZZ_SHORT  := 20000
 C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src/omnimpc/*.c)
 
-.PHONY: all demo test test-c test-py lint bench fuzz clean
+.PHONY: all demo test test-c test-c-asan fuzz-short test-py lint bench fuzz clean
 
 all: $(STAMP)
 
@@ -23,12 +31,23 @@ $(STAMP): pyproject.toml CMakeLists.txt core/CMakeLists.txt $(C_SOURCES)
 demo: $(STAMP)
 	$(VENV)/bin/omnimpc reproduce all --out results/
 
-test: test-c lint test-py
+test: test-c test-c-asan fuzz-short lint test-py
 
 test-c: $(STAMP)
 	cmake -S core -B $(CORE_BUILD) -DCMAKE_BUILD_TYPE=Release -DOMNIMPC_BUILD_TESTS=ON
 	cmake --build $(CORE_BUILD) -j2
 	ctest --test-dir $(CORE_BUILD) --output-on-failure
+
+# Debug info, -O1: the sanitizers' reports name lines; no Python needed.
+test-c-asan:
+	cmake -S core -B $(ASAN_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DOMNIMPC_BUILD_TESTS=ON \
+	  -DOMNIMPC_BUILD_BENCH=OFF "-DCMAKE_C_FLAGS=$(SAN_FLAGS) -O1" \
+	  "-DCMAKE_EXE_LINKER_FLAGS=$(SAN_FLAGS)"
+	cmake --build $(ASAN_BUILD) -j2
+	$(SAN_ENV) ctest --test-dir $(ASAN_BUILD) --output-on-failure
+
+fuzz-short: build/fuzz_link
+	$(SAN_ENV) ./build/fuzz_link $(FUZZ_SHORT)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests $(wildcard benchmarks)
@@ -44,9 +63,12 @@ bench: $(STAMP)
 	cmake --build $(CORE_BUILD) -j2 --target omnimpc_bench
 	$(VENV)/bin/omnimpc bench --c-bench $(CORE_BUILD)/omnimpc_bench --json results/bench.json
 
-# 10^6 frames per class (random, detectable, arbitrary corruption) through the C decoder
-fuzz:
+# FUZZ_FRAMES (10^6) frames per class (random, detectable, arbitrary corruption)
+# through the C decoder, under the sanitizers
+build/fuzz_link: core/tests/fuzz_link.c core/tests/testkit.h core/src/link.c core/include/omnimpc/link.h
 	mkdir -p build
-	$(CC) -O2 -std=c99 -Wall -Wextra -Werror -pedantic -fsanitize=address,undefined \
-	  -Icore/include core/tests/fuzz_link.c core/src/link.c -o build/fuzz_link
-	./build/fuzz_link 1000000
+	$(CC) -O2 -std=c99 -Wall -Wextra -Werror -pedantic $(SAN_FLAGS) \
+	  -Icore/include core/tests/fuzz_link.c core/src/link.c -o $@
+
+fuzz: build/fuzz_link
+	$(SAN_ENV) ./build/fuzz_link $(FUZZ_FRAMES)
