@@ -682,21 +682,32 @@ static int same_set(const int *w1, const int *w2, int n)
     return 1;
 }
 
-static int ipm_solve(omq_solver *S, const double *g, const double *lb, const double *ub, double *z,
-                     double *y, omq_info *info, double gn)
+/* Sizes of one IPM solve, fixed by the bounds of this g, lb, ub. */
+typedef struct {
+    int nv;          /* non-fixed variables, S->vi[0..nv-1] */
+    int m;           /* inequality rows: finite bounds of the non-fixed variables */
+    double minv;     /* 1/m: mu = s'y / m */
+    double cmax;     /* max |finite bound|: scale of the primal residual */
+} ipm_dims;
+
+/* Residual norms of the KKT conditions (26) at one iterate. */
+typedef struct {
+    double rdn;      /* inf-norm of the dual residual H z + g - yl + yu */
+    double rpn;      /* inf-norm of the primal residuals of the rows */
+    double sy;       /* complementarity s'y (mu = sy / m) */
+    double hz;       /* max |(H z)_i|: scale of the dual residual */
+} ipm_kkt;
+
+/* Start point: -H^-1 g (S->zu) pulled into the interior of the box, slacks,
+ * the kind of each variable; fixed variables are set and eliminated. */
+static void ipm_start(omq_solver *S, const double *lb, const double *ub, double *z, ipm_dims *d)
 {
     const int n = S->n;
-    const double tau = S->set.tau, tol = S->set.tol;
-    const int maxit = S->set.max_iter;
-    int *vi = S->vi, *kd = S->kd, *w = S->wk, *wp = S->ws2;
-    double *sl = S->sl, *su = S->su, *yl = S->yl, *yu = S->yu, *il = S->il, *iu = S->iu;
-    double *rpl = S->rpl, *rpu = S->rpu, *dsl = S->dsl, *dsu = S->dsu, *dyl = S->dyl, *dyu = S->dyu;
-    double *dsla = S->dsla, *dsua = S->dsua, *dyla = S->dyla, *dyua = S->dyua;
-    double *gr = S->gr, *q = S->q, *dz = S->dz, *D = S->D, *rd = S->rd, *x = S->t1, *M = S->M;
-    int i, a, b, m = 0, nv = 0, it = 0, status = OMQ_SOLVED, polished = 0, tried = 0;
-    double cmax = 0.0, minv;
-
-    /* start point: -H^-1 g pulled into the interior of the box */
+    int *vi = S->vi, *kd = S->kd;
+    int i;
+    d->nv = 0;
+    d->m = 0;
+    d->cmax = 0.0;
     for (i = 0; i < n; ++i) {
         const double l = lb[i], u = ub[i];
         double v = S->zu[i];
@@ -720,214 +731,337 @@ static int ipm_solve(omq_solver *S, const double *g, const double *lb, const dou
         }
         z[i] = v;
         if (k & K_LOW) {
-            sl[i] = v - l;
-            cmax = dmax(cmax, fabs(l));
-            ++m;
+            S->sl[i] = v - l;
+            d->cmax = dmax(d->cmax, fabs(l));
+            ++d->m;
         }
         if (k & K_UP) {
-            su[i] = u - v;
-            cmax = dmax(cmax, fabs(u));
-            ++m;
+            S->su[i] = u - v;
+            d->cmax = dmax(d->cmax, fabs(u));
+            ++d->m;
         }
         kd[i] = k;
-        dz[i] = 0.0;
-        vi[nv++] = i;
+        S->dz[i] = 0.0;
+        vi[d->nv++] = i;
     }
+    d->minv = d->m > 0 ? 1.0 / (double)d->m : 0.0;
+}
 
-    if (m == 0) { /* no finite bounds (besides fixed variables): one solve */
-        for (i = 0; i < n; ++i) w[i] = (kd[i] & K_FIXED) ? W_FIXED : W_FREE;
-        if (nv < n && eqp(S, w, g, z)) status = OMQ_NUMERICAL;
-        if (nv == n) memcpy(z, S->zu, (size_t)n * sizeof(double));
-        (void)grad(S, g, z, gr);
-        for (i = 0; i < n; ++i) S->yv[i] = (w[i] == W_FIXED) ? gr[i] : 0.0;
-        return finish(S, g, lb, ub, z, y, info, status, 0, 1);
-    }
-    minv = 1.0 / (double)m;
+/* No finite bounds besides fixed variables: one equality-constrained solve. */
+static int ipm_no_bounds(omq_solver *S, const double *g, const double *lb, const double *ub,
+                         double *z, double *y, omq_info *info, int nv)
+{
+    const int n = S->n;
+    int *w = S->wk;
+    int i, status = OMQ_SOLVED;
+    for (i = 0; i < n; ++i) w[i] = (S->kd[i] & K_FIXED) ? W_FIXED : W_FREE;
+    if (nv < n && eqp(S, w, g, z)) status = OMQ_NUMERICAL;
+    if (nv == n) memcpy(z, S->zu, (size_t)n * sizeof(double));
+    (void)grad(S, g, z, S->gr);
+    for (i = 0; i < n; ++i) S->yv[i] = (w[i] == W_FIXED) ? S->gr[i] : 0.0;
+    return finish(S, g, lb, ub, z, y, info, status, 0, 1);
+}
 
-    /* start multipliers: roughly dual feasible, bounded away from 0 */
-    (void)grad(S, g, z, gr);
+/* Start multipliers: roughly dual feasible, bounded away from 0. */
+static void ipm_start_multipliers(omq_solver *S, const double *g, const double *z, int nv)
+{
+    const int *vi = S->vi;
+    int a;
+    (void)grad(S, g, z, S->gr);
     for (a = 0; a < nv; ++a) {
-        const double v = gr[vi[a]], e = IPM_Y0 * (1.0 + fabs(v));
-        yl[vi[a]] = (v > 0.0 ? v : 0.0) + e;
-        yu[vi[a]] = (v < 0.0 ? -v : 0.0) + e;
+        const double v = S->gr[vi[a]], e = IPM_Y0 * (1.0 + fabs(v));
+        S->yl[vi[a]] = (v > 0.0 ? v : 0.0) + e;
+        S->yu[vi[a]] = (v < 0.0 ? -v : 0.0) + e;
     }
+}
 
-    for (;;) {
-        double rdn = 0.0, rpn = 0.0, mu = 0.0, hz = 0.0, sd, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-        double mua, sigma, sm, smax, ymax, ap, ad, chk = 0.0;
-        /* KKT residuals (26), D = Y S^-1, predictor right-hand side and
-         * M = H + D (lower triangle) of the reduced Newton system (27) */
+/* KKT residuals (26), D = Y S^-1, the predictor's right-hand side q and
+ * M = H + D (lower triangle) of the reduced Newton system (27). */
+static ipm_kkt ipm_residuals(omq_solver *S, const double *g, const double *lb, const double *ub,
+                             const double *z, int nv)
+{
+    const int n = S->n;
+    const int *vi = S->vi, *kd = S->kd;
+    const double *sl = S->sl, *su = S->su, *yl = S->yl, *yu = S->yu;
+    ipm_kkt k = {0.0, 0.0, 0.0, 0.0};
+    int a, b;
+    for (a = 0; a < nv; ++a) {
+        const int ii = vi[a], kind = kd[ii];
+        const double *Hi = S->H + ii * n;
+        double *Ma = S->M + a * nv;
+        double v = 0.0, r, di = 0.0, qi = 0.0;
+        int j;
+        for (j = 0; j < n; ++j) v += Hi[j] * z[j];
+        k.hz = dmax(k.hz, fabs(v));
+        r = v + g[ii];
+        if (kind & K_LOW) {
+            const double rp = sl[ii] - z[ii] + lb[ii], is = 1.0 / sl[ii];
+            S->rpl[ii] = rp;
+            S->il[ii] = is;
+            r -= yl[ii];
+            di += yl[ii] * is;
+            qi -= yl[ii] * (sl[ii] - rp) * is;
+            k.sy += sl[ii] * yl[ii];
+            k.rpn = dmax(k.rpn, fabs(rp));
+        }
+        if (kind & K_UP) {
+            const double rp = su[ii] + z[ii] - ub[ii], is = 1.0 / su[ii];
+            S->rpu[ii] = rp;
+            S->iu[ii] = is;
+            r += yu[ii];
+            di += yu[ii] * is;
+            qi += yu[ii] * (su[ii] - rp) * is;
+            k.sy += su[ii] * yu[ii];
+            k.rpn = dmax(k.rpn, fabs(rp));
+        }
+        S->rd[ii] = r;
+        k.rdn = dmax(k.rdn, fabs(r));
+        S->q[ii] = qi - r;
+        S->D[ii] = di;
+        if (nv == n) {
+            for (b = 0; b < a; ++b) Ma[b] = Hi[b];
+        } else {
+            for (b = 0; b < a; ++b) Ma[b] = Hi[vi[b]];
+        }
+        Ma[a] = Hi[ii] + di;
+    }
+    return k;
+}
+
+/* Mehrotra predictor (the barrier-parameter rule; the paper leaves it open):
+ * the affine step (target S y = 0) with the factor of M in S->M, its step
+ * lengths, and mu of the barrier (25) set to sigma mu with
+ * sigma = (mu_aff / mu)^3.  Keeps the affine ds, dy; returns sigma mu. */
+static double ipm_predictor(omq_solver *S, int nv, double mu, double minv)
+{
+    const int *vi = S->vi, *kd = S->kd;
+    double *x = S->t1;
+    double s1 = 0.0, s2 = 0.0, s3 = 0.0, smax = 1.0, ymax = 1.0, ap, ad, mua, sigma;
+    int a;
+    for (a = 0; a < nv; ++a) x[a] = S->q[vi[a]];
+    ldl_solve(S->M, nv, x);
+    for (a = 0; a < nv; ++a) {
+        const int ii = vi[a], k = kd[ii];
+        const double d = x[a];
+        if (k & K_LOW) { /* ds = -rp + dz, dy = -y (1 + ds/s) */
+            const double ds = d - S->rpl[ii], r = ds * S->il[ii], dy = -S->yl[ii] * (1.0 + r);
+            S->dsla[ii] = ds;
+            S->dyla[ii] = dy;
+            smax = dmax(smax, -r);
+            ymax = dmax(ymax, 1.0 + r);
+            s1 += ds * S->yl[ii];
+            s2 += S->sl[ii] * dy;
+            s3 += ds * dy;
+        }
+        if (k & K_UP) { /* ds = -rp - dz */
+            const double ds = -d - S->rpu[ii], r = ds * S->iu[ii], dy = -S->yu[ii] * (1.0 + r);
+            S->dsua[ii] = ds;
+            S->dyua[ii] = dy;
+            smax = dmax(smax, -r);
+            ymax = dmax(ymax, 1.0 + r);
+            s1 += ds * S->yu[ii];
+            s2 += S->su[ii] * dy;
+            s3 += ds * dy;
+        }
+    }
+    ap = 1.0 / smax;
+    ad = 1.0 / ymax;
+    mua = mu + (ap * s1 + ad * s2 + ap * ad * s3) * minv; /* (s + ap ds)'(y + ad dy) / m */
+    sigma = mua > mu ? 1.0 : mua / mu;
+    sigma = sigma * sigma * sigma;
+    return sigma * mu;
+}
+
+/* Corrector: target S y = sigma mu e - dS_aff dy_aff, same factor; dz in S->t1. */
+static void ipm_corrector(omq_solver *S, int nv, double sm)
+{
+    const int *vi = S->vi, *kd = S->kd;
+    double *x = S->t1;
+    int a;
+    for (a = 0; a < nv; ++a) {
+        const int ii = vi[a], k = kd[ii];
+        double qi = S->q[ii];
+        if (k & K_LOW) qi -= (S->dsla[ii] * S->dyla[ii] - sm) * S->il[ii];
+        if (k & K_UP) qi += (S->dsua[ii] * S->dyua[ii] - sm) * S->iu[ii];
+        S->q[ii] = qi;
+        x[a] = qi;
+    }
+    ldl_solve(S->M, nv, x);
+}
+
+/* The step (dz, ds, dy) from the corrector's dz and its lengths: fraction to
+ * the boundary (29), separate primal / dual lengths (28) unless a common one
+ * leaves a smaller dual residual.  Returns -1 if the step is not finite. */
+static int ipm_step_lengths(omq_solver *S, int nv, double sm, const ipm_kkt *kkt, double sd,
+                            double *ap_out, double *ad_out)
+{
+    const int *vi = S->vi, *kd = S->kd;
+    const double tau = S->set.tau, tol = S->set.tol;
+    const double *x = S->t1;
+    double *sl = S->sl, *su = S->su, *yl = S->yl, *yu = S->yu;
+    double smax = tau, ymax = tau, ap, ad, chk = 0.0;
+    int a;
+    for (a = 0; a < nv; ++a) {
+        const int ii = vi[a], k = kd[ii];
+        const double d = x[a];
+        S->dz[ii] = d;
+        chk += d * 0.0;
+        if (k & K_LOW) {
+            const double ds = d - S->rpl[ii];
+            const double dy =
+                -(sl[ii] * yl[ii] + S->dsla[ii] * S->dyla[ii] - sm + yl[ii] * ds) * S->il[ii];
+            S->dsl[ii] = ds;
+            S->dyl[ii] = dy;
+            smax = dmax(smax, -ds * S->il[ii]);
+            ymax = dmax(ymax, -dy / yl[ii]);
+            chk += dy * 0.0;
+        }
+        if (k & K_UP) {
+            const double ds = -d - S->rpu[ii];
+            const double dy =
+                -(su[ii] * yu[ii] + S->dsua[ii] * S->dyua[ii] - sm + yu[ii] * ds) * S->iu[ii];
+            S->dsu[ii] = ds;
+            S->dyu[ii] = dy;
+            smax = dmax(smax, -ds * S->iu[ii]);
+            ymax = dmax(ymax, -dy / yu[ii]);
+            chk += dy * 0.0;
+        }
+    }
+    if (chk != 0.0) return -1;
+    ap = tau / smax;
+    ad = tau / ymax;
+    if (ap != ad) {
+        /* In a QP z and y meet in r_d: keep separate lengths only if
+         * r_d + ap H dz + ad A_I' dy (H dz = q - D dz) is no worse than
+         * with the common length min(ap, ad) */
+        const double amin = ap < ad ? ap : ad;
+        double rsep = 0.0;
         for (a = 0; a < nv; ++a) {
             const int ii = vi[a], k = kd[ii];
-            const double *Hi = S->H + ii * n;
-            double *Ma = M + a * nv;
-            double v = 0.0, r, di = 0.0, qi = 0.0;
-            int j;
-            for (j = 0; j < n; ++j) v += Hi[j] * z[j];
-            hz = dmax(hz, fabs(v));
-            r = v + g[ii];
-            if (k & K_LOW) {
-                const double rp = sl[ii] - z[ii] + lb[ii], is = 1.0 / sl[ii];
-                rpl[ii] = rp;
-                il[ii] = is;
-                r -= yl[ii];
-                di += yl[ii] * is;
-                qi -= yl[ii] * (sl[ii] - rp) * is;
-                mu += sl[ii] * yl[ii];
-                rpn = dmax(rpn, fabs(rp));
-            }
-            if (k & K_UP) {
-                const double rp = su[ii] + z[ii] - ub[ii], is = 1.0 / su[ii];
-                rpu[ii] = rp;
-                iu[ii] = is;
-                r += yu[ii];
-                di += yu[ii] * is;
-                qi += yu[ii] * (su[ii] - rp) * is;
-                mu += su[ii] * yu[ii];
-                rpn = dmax(rpn, fabs(rp));
-            }
-            rd[ii] = r;
-            rdn = dmax(rdn, fabs(r));
-            q[ii] = qi - r;
-            D[ii] = di;
-            if (nv == n) {
-                for (b = 0; b < a; ++b) Ma[b] = Hi[b];
-            } else {
-                for (b = 0; b < a; ++b) Ma[b] = Hi[vi[b]];
-            }
-            Ma[a] = Hi[ii] + di;
+            double r = S->rd[ii] + ap * (S->q[ii] - S->D[ii] * S->dz[ii]);
+            if (k & K_LOW) r -= ad * S->dyl[ii];
+            if (k & K_UP) r += ad * S->dyu[ii];
+            rsep = dmax(rsep, fabs(r));
         }
-        mu *= minv;
-        sd = 1.0 + dmax(gn, hz);
-        if (rdn <= tol * sd && rpn <= tol * (1.0 + cmax) && mu <= tol * sd) break;
-        if (!(mu - mu == 0.0) || !(rdn - rdn == 0.0)) {
+        if (rsep > dmax((1.0 - amin) * kkt->rdn, tol * sd)) ap = ad = amin;
+    }
+    *ap_out = ap;
+    *ad_out = ad;
+    return 0;
+}
+
+/* Update (28) of z, s (length ap) and y (length ad); returns the new s'y. */
+static double ipm_update(omq_solver *S, int nv, double *z, double ap, double ad)
+{
+    const int *vi = S->vi, *kd = S->kd;
+    double sy = 0.0;
+    int a;
+    for (a = 0; a < nv; ++a) {
+        const int ii = vi[a], k = kd[ii];
+        z[ii] += ap * S->dz[ii];
+        if (k & K_LOW) {
+            S->sl[ii] += ap * S->dsl[ii];
+            S->yl[ii] += ad * S->dyl[ii];
+            sy += S->sl[ii] * S->yl[ii];
+        }
+        if (k & K_UP) {
+            S->su[ii] += ap * S->dsu[ii];
+            S->yu[ii] += ad * S->dyu[ii];
+            sy += S->su[ii] * S->yu[ii];
+        }
+    }
+    return sy;
+}
+
+/* Final polish as a crossover: primal active-set iterations (exact) from the
+ * IPM iterate and the active set it points at; usually 0 working-set
+ * changes.  Kept (1) only if it ends with the KKT conditions; otherwise z is
+ * restored (0). */
+static int ipm_crossover(omq_solver *S, const double *g, const double *lb, const double *ub,
+                         double *z, double gn)
+{
+    const int n = S->n;
+    int *w = S->wk;
+    double *zs = S->dz;
+    int i, xit;
+    ipm_guess(S, w);
+    memcpy(zs, z, (size_t)n * sizeof(double));
+    for (i = 0; i < n; ++i) {
+        double v = z[i];
+        if (w[i] == W_LOWER || w[i] == W_FIXED)
+            v = lb[i];
+        else if (w[i] == W_UPPER)
+            v = ub[i];
+        else if (v < lb[i])
+            v = lb[i];
+        else if (v > ub[i])
+            v = ub[i];
+        z[i] = v;
+    }
+    if (as_run(S, g, lb, ub, z, w, S->ws2, gn, &xit) == OMQ_SOLVED) return 1;
+    memcpy(z, zs, (size_t)n * sizeof(double));
+    return 0;
+}
+
+/* S->gr = H z + g and the multipliers y = y_l - y_u of the last iterate in
+ * S->yv; fixed variables carry the whole gradient. */
+static void ipm_multipliers(omq_solver *S, const double *g, const double *z, int nv)
+{
+    const int n = S->n;
+    const int *vi = S->vi, *kd = S->kd;
+    int i, a;
+    (void)grad(S, g, z, S->gr);
+    for (i = 0; i < n; ++i) S->yv[i] = (kd[i] & K_FIXED) ? S->gr[i] : 0.0;
+    for (a = 0; a < nv; ++a) {
+        const int ii = vi[a], k = kd[ii];
+        if (k & K_LOW) S->yv[ii] += S->yl[ii];
+        if (k & K_UP) S->yv[ii] -= S->yu[ii];
+    }
+}
+
+/* The interior-point method, eqs. (24)-(29): start, then Newton steps on the
+ * reduced system (27) with Mehrotra's predictor-corrector until the KKT
+ * conditions (26) hold to tol, with the polish of omq_settings.polish. */
+static int ipm_solve(omq_solver *S, const double *g, const double *lb, const double *ub, double *z,
+                     double *y, omq_info *info, double gn)
+{
+    const int n = S->n;
+    const double tol = S->set.tol;
+    int *w = S->wk, *wp = S->ws2;
+    int it = 0, status = OMQ_SOLVED, polished = 0, tried = 0;
+    ipm_dims d;
+
+    ipm_start(S, lb, ub, z, &d);
+    if (d.m == 0) return ipm_no_bounds(S, g, lb, ub, z, y, info, d.nv);
+    ipm_start_multipliers(S, g, z, d.nv);
+    for (;;) {
+        double mu, sd, sm, ap, ad;
+        const ipm_kkt kkt = ipm_residuals(S, g, lb, ub, z, d.nv);
+        mu = kkt.sy * d.minv;
+        sd = 1.0 + dmax(gn, kkt.hz);
+        if (kkt.rdn <= tol * sd && kkt.rpn <= tol * (1.0 + d.cmax) && mu <= tol * sd) break;
+        if (!(mu - mu == 0.0) || !(kkt.rdn - kkt.rdn == 0.0)) {
             status = OMQ_NUMERICAL;
             break;
         }
-        if (it >= maxit) {
+        if (it >= S->set.max_iter) {
             status = OMQ_MAX_ITER;
             break;
         }
-        if (ldl_factor(M, nv, 0.0, S->t2)) {
+        if (ldl_factor(S->M, d.nv, 0.0, S->t2)) {
             status = OMQ_NUMERICAL;
             break;
         }
-
-        /* Mehrotra predictor-corrector: the barrier-parameter rule (the paper
-         * leaves it open): mu of the barrier (25) is set to sigma * mu with
-         * sigma = (mu_aff / mu)^3.  Predictor: affine step (target S y = 0). */
-        for (a = 0; a < nv; ++a) x[a] = q[vi[a]];
-        ldl_solve(M, nv, x);
-        smax = 1.0;
-        ymax = 1.0;
-        for (a = 0; a < nv; ++a) {
-            const int ii = vi[a], k = kd[ii];
-            const double d = x[a];
-            if (k & K_LOW) { /* ds = -rp + dz, dy = -y (1 + ds/s) */
-                const double ds = d - rpl[ii], r = ds * il[ii], dy = -yl[ii] * (1.0 + r);
-                dsla[ii] = ds;
-                dyla[ii] = dy;
-                smax = dmax(smax, -r);
-                ymax = dmax(ymax, 1.0 + r);
-                s1 += ds * yl[ii];
-                s2 += sl[ii] * dy;
-                s3 += ds * dy;
-            }
-            if (k & K_UP) { /* ds = -rp - dz */
-                const double ds = -d - rpu[ii], r = ds * iu[ii], dy = -yu[ii] * (1.0 + r);
-                dsua[ii] = ds;
-                dyua[ii] = dy;
-                smax = dmax(smax, -r);
-                ymax = dmax(ymax, 1.0 + r);
-                s1 += ds * yu[ii];
-                s2 += su[ii] * dy;
-                s3 += ds * dy;
-            }
-        }
-        ap = 1.0 / smax;
-        ad = 1.0 / ymax;
-        mua = mu + (ap * s1 + ad * s2 + ap * ad * s3) * minv; /* (s + ap ds)'(y + ad dy) / m */
-        sigma = mua > mu ? 1.0 : mua / mu;
-        sigma = sigma * sigma * sigma;
-        sm = sigma * mu;
-
-        /* corrector: target S y = sigma mu e - dS_aff dy_aff, same factor */
-        for (a = 0; a < nv; ++a) {
-            const int ii = vi[a], k = kd[ii];
-            double qi = q[ii];
-            if (k & K_LOW) qi -= (dsla[ii] * dyla[ii] - sm) * il[ii];
-            if (k & K_UP) qi += (dsua[ii] * dyua[ii] - sm) * iu[ii];
-            q[ii] = qi;
-            x[a] = qi;
-        }
-        ldl_solve(M, nv, x);
-
-        /* fraction to the boundary (29), separate primal / dual lengths (28) */
-        smax = tau;
-        ymax = tau;
-        for (a = 0; a < nv; ++a) {
-            const int ii = vi[a], k = kd[ii];
-            const double d = x[a];
-            dz[ii] = d;
-            chk += d * 0.0;
-            if (k & K_LOW) {
-                const double ds = d - rpl[ii];
-                const double dy = -(sl[ii] * yl[ii] + dsla[ii] * dyla[ii] - sm + yl[ii] * ds) * il[ii];
-                dsl[ii] = ds;
-                dyl[ii] = dy;
-                smax = dmax(smax, -ds * il[ii]);
-                ymax = dmax(ymax, -dy / yl[ii]);
-                chk += dy * 0.0;
-            }
-            if (k & K_UP) {
-                const double ds = -d - rpu[ii];
-                const double dy = -(su[ii] * yu[ii] + dsua[ii] * dyua[ii] - sm + yu[ii] * ds) * iu[ii];
-                dsu[ii] = ds;
-                dyu[ii] = dy;
-                smax = dmax(smax, -ds * iu[ii]);
-                ymax = dmax(ymax, -dy / yu[ii]);
-                chk += dy * 0.0;
-            }
-        }
-        if (chk != 0.0) {
+        sm = ipm_predictor(S, d.nv, mu, d.minv);
+        ipm_corrector(S, d.nv, sm);
+        if (ipm_step_lengths(S, d.nv, sm, &kkt, sd, &ap, &ad)) {
             status = OMQ_NUMERICAL;
             break;
         }
-        ap = tau / smax;
-        ad = tau / ymax;
-        if (ap != ad) {
-            /* In a QP z and y meet in r_d: keep separate lengths only if
-             * r_d + ap H dz + ad A_I' dy (H dz = q - D dz) is no worse than
-             * with the common length min(ap, ad) */
-            const double amin = ap < ad ? ap : ad;
-            double rsep = 0.0;
-            for (a = 0; a < nv; ++a) {
-                const int ii = vi[a], k = kd[ii];
-                double r = rd[ii] + ap * (q[ii] - D[ii] * dz[ii]);
-                if (k & K_LOW) r -= ad * dyl[ii];
-                if (k & K_UP) r += ad * dyu[ii];
-                rsep = dmax(rsep, fabs(r));
-            }
-            if (rsep > dmax((1.0 - amin) * rdn, tol * sd)) ap = ad = amin;
-        }
-        mu = 0.0; /* update (28) */
-        for (a = 0; a < nv; ++a) {
-            const int ii = vi[a], k = kd[ii];
-            z[ii] += ap * dz[ii];
-            if (k & K_LOW) {
-                sl[ii] += ap * dsl[ii];
-                yl[ii] += ad * dyl[ii];
-                mu += sl[ii] * yl[ii];
-            }
-            if (k & K_UP) {
-                su[ii] += ap * dsu[ii];
-                yu[ii] += ad * dyu[ii];
-                mu += su[ii] * yu[ii];
-            }
-        }
+        mu = ipm_update(S, d.nv, z, ap, ad);
         ++it;
         /* early polish once mu is small, once per guessed active set */
-        if (S->set.polish >= 2 && mu * minv <= OMQ_IPM_POLISH_MU * sd) {
+        if (S->set.polish >= 2 && mu * d.minv <= OMQ_IPM_POLISH_MU * sd) {
             ipm_guess(S, w);
             if (!tried || !same_set(w, wp, n)) {
                 tried = 1;
@@ -939,41 +1073,9 @@ static int ipm_solve(omq_solver *S, const double *g, const double *lb, const dou
             }
         }
     }
-
-    if (!polished && status == OMQ_SOLVED && S->set.polish >= 1) {
-        /* final polish as a crossover: primal active-set iterations (exact)
-         * from the IPM iterate and the active set it points at; usually 0
-         * working-set changes.  Kept only if it ends with the KKT conditions. */
-        int xit;
-        double *zs = S->dz;
-        ipm_guess(S, w);
-        memcpy(zs, z, (size_t)n * sizeof(double));
-        for (i = 0; i < n; ++i) {
-            double v = z[i];
-            if (w[i] == W_LOWER || w[i] == W_FIXED)
-                v = lb[i];
-            else if (w[i] == W_UPPER)
-                v = ub[i];
-            else if (v < lb[i])
-                v = lb[i];
-            else if (v > ub[i])
-                v = ub[i];
-            z[i] = v;
-        }
-        if (as_run(S, g, lb, ub, z, w, wp, gn, &xit) == OMQ_SOLVED)
-            polished = 1;
-        else
-            memcpy(z, zs, (size_t)n * sizeof(double));
-    }
-    if (polished) return finish(S, g, lb, ub, z, y, info, status, it, 1);
-    /* y = y_l - y_u; fixed variables carry the whole gradient */
-    (void)grad(S, g, z, gr);
-    for (i = 0; i < n; ++i) S->yv[i] = (kd[i] & K_FIXED) ? gr[i] : 0.0;
-    for (a = 0; a < nv; ++a) {
-        const int ii = vi[a], k = kd[ii];
-        if (k & K_LOW) S->yv[ii] += yl[ii];
-        if (k & K_UP) S->yv[ii] -= yu[ii];
-    }
+    if (!polished && status == OMQ_SOLVED && S->set.polish >= 1)
+        polished = ipm_crossover(S, g, lb, ub, z, gn);
+    if (!polished) ipm_multipliers(S, g, z, d.nv);
     return finish(S, g, lb, ub, z, y, info, status, it, 1);
 }
 
