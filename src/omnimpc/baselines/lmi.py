@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
+from .._core import DEFAULT_U_MAX
 from ..discretize import DiscreteModel
 from ..errors import ParameterError
 from ..loop import ControlResult
@@ -90,7 +91,7 @@ class LMITuning:
     R: float = 0.01
     N_y: int = 3
     N_u: int = 3
-    u_max: float = 6.0
+    u_max: float = DEFAULT_U_MAX
     du_max: float = 1.0
     gamma_eps: float = 800.0
     gamma_free: float = 1e9

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._core import DEFAULT_U_MAX
 from ..discretize import DiscreteModel
 from ..errors import ParameterError
 from ..loop import ControlResult
@@ -78,7 +79,7 @@ class PID:
     H_p = 1
 
     def __init__(self, model: ContinuousModel, dmodel: DiscreteModel,
-                 tuning: PIDTuning | None = None, u_max: float = 6.0, name: str = "PID"):
+                 tuning: PIDTuning | None = None, u_max: float = DEFAULT_U_MAX, name: str = "PID"):
         t = tuning or PIDTuning()
         p = model.params
         self.name, self.tuning, self.u_max, self.T_s = name, t, float(u_max), dmodel.T_s
