@@ -232,3 +232,20 @@ def test_sample_time_is_checked_against_the_robot():
     with pytest.raises(ParameterError, match=r"dt = 0\.06.*RobotParams\.T_s = 0\.05"):
         Plant(TABLE_I, PlantConfig(dt=0.06))
     Plant(TABLE_I.replace(T_s=0.1), PlantConfig(dt=0.06))
+
+
+def test_type_stub_names_what_the_module_exports():
+    import ast
+
+    tree = ast.parse((ROOT / "src" / "omnimpc" / "_core.pyi").read_text())
+    names = set()
+    for node in tree.body:
+        if isinstance(node, ast.AnnAssign):
+            names.add(node.target.id)
+        elif isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            names.add(node.name)
+    exported = {n for n in dir(core) if not n.startswith("_")} | {"__version__"}
+    assert names == exported
+    stub_fields = {f.name for c in tree.body if isinstance(c, ast.ClassDef)
+                   and c.name == "StepResult" for f in c.body if isinstance(f, ast.FunctionDef)}
+    assert stub_fields == {n for n in dir(core.StepResult) if not n.startswith("__")}
