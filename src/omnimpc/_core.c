@@ -2,7 +2,9 @@
  *
  * Controller wraps omc_controller: memory is obtained once in __init__;
  * step() is one call of omc_step() with the inputs read straight from any
- * float64 buffer (or a sequence), and returns a StepResult struct sequence.
+ * float64 buffer (or a sequence), and returns a StepResult (a small C type
+ * holding the omc_result).  The module also exports the enums, limits,
+ * defaults and version of the headers, so Python repeats none of them.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -131,8 +133,9 @@ static int read_array(PyObject *obj, double **out, Py_ssize_t n, const char *nam
 
 /* A C-level result type holding the omc_result by value: creating it is one
  * small allocation and a copy (not GC-tracked: it holds no objects).  The
- * tuples u, u_c, u_f, sgn are built only when read.  (A PyStructSequence of
- * eleven ready-made fields cost more than the QP solve: issue 11.) */
+ * tuples u, u_c, u_f, sgn are built only when read.  (A PyStructSequence
+ * with its eleven fields built up front cost more than the QP solve;
+ * benchmarks/step_call.py compares step() with step_into().) */
 typedef struct {
     PyObject_HEAD
     omc_result r;
@@ -316,7 +319,8 @@ static void free_setup(double **arrays, int n)
 
 /* Everything is built in new memory first; the object's old controller is
  * replaced (and freed) only once the new one is set up, so a failed second
- * __init__ leaves the previous controller working (issue 11, item 9). */
+ * __init__ leaves the previous controller working instead of a dangling
+ * pointer into freed memory. */
 static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
 {
     static char *kwlist[] = {"hp", "hu", "bound_all", "compensate", "sign_mode", "ubar_mode",
