@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError, ParameterError
+from .params import TABLE_I
 
 __all__ = [
     "Goal",
@@ -273,7 +274,9 @@ class PathGuidance:
     k_p (pose_d(t_j) - pose)].
     """
 
-    def __init__(self, path: _Path, T_s: float = 0.05, k_p: float = 2.0, k_theta: float = 2.0):
+    # T_s: the robot's RobotParams.T_s (the default is Table I's, not a second value)
+    def __init__(self, path: _Path, T_s: float = TABLE_I.T_s, k_p: float = 2.0,
+                 k_theta: float = 2.0):
         if not (T_s > 0 and k_p >= 0 and k_theta >= 0):
             raise ParameterError("T_s/k_p/k_theta", (T_s, k_p, k_theta), "must be >= 0")
         self.path, self.T_s, self.gains = path, T_s, np.array([k_p, k_p, k_theta])
@@ -302,7 +305,7 @@ class VelocityProfile:
     profile(t + j T_s), j = 1..H_p (the controller sees the future profile).
     """
 
-    def __init__(self, profile, T_s: float = 0.05) -> None:
+    def __init__(self, profile, T_s: float = TABLE_I.T_s) -> None:
         self.profile, self.T_s = profile, T_s
 
     @property
