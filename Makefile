@@ -16,7 +16,7 @@ FUZZ_FRAMES ?= 1000000
 FUZZ_SHORT  := 20000
 C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src/omnimpc/*.c)
 
-.PHONY: all demo test test-c test-c-asan fuzz-short test-py lint bench fuzz clean
+.PHONY: all demo test test-c test-c-asan fuzz-short cortex-m test-py lint bench fuzz clean
 
 all: $(STAMP)
 
@@ -31,7 +31,7 @@ $(STAMP): pyproject.toml CMakeLists.txt core/CMakeLists.txt $(C_SOURCES)
 demo: $(STAMP)
 	$(VENV)/bin/omnimpc reproduce all --out results/
 
-test: test-c test-c-asan fuzz-short lint test-py
+test: test-c test-c-asan fuzz-short cortex-m lint test-py
 
 test-c: $(STAMP)
 	cmake -S core -B $(CORE_BUILD) -DCMAKE_BUILD_TYPE=Release -DOMNIMPC_BUILD_TESTS=ON
@@ -45,6 +45,18 @@ test-c-asan:
 	  "-DCMAKE_EXE_LINKER_FLAGS=$(SAN_FLAGS)"
 	cmake --build $(ASAN_BUILD) -j2
 	$(SAN_ENV) ctest --test-dir $(ASAN_BUILD) --output-on-failure
+
+# The core must stay firmware C: compile every core/src file for a Cortex-M4
+# (no OS, no libc beyond math/string) when arm-none-eabi-gcc is installed.
+ARM_CC ?= arm-none-eabi-gcc
+cortex-m:
+	@if command -v $(ARM_CC) >/dev/null 2>&1; then \
+	  mkdir -p build/cortex-m && for f in core/src/*.c; do \
+	    $(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -std=c99 -O2 \
+	      -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion \
+	      -Icore/include -c $$f -o build/cortex-m/$$(basename $$f .c).o || exit 1; \
+	  done && echo "cortex-m: core/src/*.c compiled for cortex-m4"; \
+	else echo "cortex-m: $(ARM_CC) not found, skipped"; fi
 
 fuzz-short: build/fuzz_link
 	$(SAN_ENV) ./build/fuzz_link $(FUZZ_SHORT)
