@@ -6,6 +6,14 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.omnimpc-installed
 CORE_BUILD := build/core
+# the C tests again under AddressSanitizer + UndefinedBehaviorSanitizer
+ASAN_BUILD := build/core-asan
+SAN_FLAGS  := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+SAN_ENV    := ASAN_OPTIONS=abort_on_error=1:strict_string_checks=1 \
+              UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+# frames per class for `make fuzz`; `make test` runs a short fuzz of FUZZ_SHORT
+FUZZ_FRAMES ?= 1000000
+FUZZ_SHORT  := 20000
 C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src/omnimpc/*.c)
 # The editable install maps the package's files as they were at install time: a Python
 # file added or removed re-runs the install (the list changes only when the set does).
@@ -14,7 +22,7 @@ _ := $(shell mkdir -p build && find src -name '*.py' | sort > $(PY_FILES_LIST).n
        { cmp -s $(PY_FILES_LIST).new $(PY_FILES_LIST) || mv $(PY_FILES_LIST).new $(PY_FILES_LIST); }; \
        rm -f $(PY_FILES_LIST).new)
 
-.PHONY: all demo test test-c test-py lint bench fuzz clean
+.PHONY: all demo test test-c test-c-asan fuzz-short cortex-m test-py lint bench fuzz clean
 
 all: $(STAMP)
 
@@ -29,12 +37,35 @@ $(STAMP): pyproject.toml CMakeLists.txt core/CMakeLists.txt $(C_SOURCES) $(PY_FI
 demo: $(STAMP)
 	$(VENV)/bin/omnimpc reproduce all --out results/
 
-test: test-c lint test-py
+test: test-c test-c-asan fuzz-short cortex-m lint test-py
 
 test-c: $(STAMP)
 	cmake -S core -B $(CORE_BUILD) -DCMAKE_BUILD_TYPE=Release -DOMNIMPC_BUILD_TESTS=ON
 	cmake --build $(CORE_BUILD) -j2
 	ctest --test-dir $(CORE_BUILD) --output-on-failure
+
+# Debug info, -O1: the sanitizers' reports name lines; no Python needed.
+test-c-asan:
+	cmake -S core -B $(ASAN_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DOMNIMPC_BUILD_TESTS=ON \
+	  -DOMNIMPC_BUILD_BENCH=OFF "-DCMAKE_C_FLAGS=$(SAN_FLAGS) -O1" \
+	  "-DCMAKE_EXE_LINKER_FLAGS=$(SAN_FLAGS)"
+	cmake --build $(ASAN_BUILD) -j2
+	$(SAN_ENV) ctest --test-dir $(ASAN_BUILD) --output-on-failure
+
+# The core must stay firmware C: compile every core/src file for a Cortex-M4
+# (no OS, no libc beyond math/string) when arm-none-eabi-gcc is installed.
+ARM_CC ?= arm-none-eabi-gcc
+cortex-m:
+	@if command -v $(ARM_CC) >/dev/null 2>&1; then \
+	  mkdir -p build/cortex-m && for f in core/src/*.c; do \
+	    $(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -std=c99 -O2 \
+	      -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion \
+	      -Icore/include -c $$f -o build/cortex-m/$$(basename $$f .c).o || exit 1; \
+	  done && echo "cortex-m: core/src/*.c compiled for cortex-m4"; \
+	else echo "cortex-m: $(ARM_CC) not found, skipped"; fi
+
+fuzz-short: build/fuzz_link
+	$(SAN_ENV) ./build/fuzz_link $(FUZZ_SHORT)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests $(wildcard benchmarks)
@@ -51,9 +82,12 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench.py --c-bench $(CORE_BUILD)/omnimpc_bench --json results/bench.json
 	$(PY) benchmarks/step_call.py
 
-# 10^6 frames per class (random, detectable, arbitrary corruption) through the C decoder
-fuzz:
+# FUZZ_FRAMES (10^6) frames per class (random, detectable, arbitrary corruption)
+# through the C decoder, under the sanitizers
+build/fuzz_link: core/tests/fuzz_link.c core/tests/testkit.h core/src/link.c core/include/omnimpc/link.h
 	mkdir -p build
-	$(CC) -O2 -std=c99 -Wall -Wextra -Werror -pedantic -fsanitize=address,undefined \
-	  -Icore/include core/tests/fuzz_link.c core/src/link.c -o build/fuzz_link
-	./build/fuzz_link 1000000
+	$(CC) -O2 -std=c99 -Wall -Wextra -Werror -pedantic $(SAN_FLAGS) \
+	  -Icore/include core/tests/fuzz_link.c core/src/link.c -o $@
+
+fuzz: build/fuzz_link
+	$(SAN_ENV) ./build/fuzz_link $(FUZZ_FRAMES)

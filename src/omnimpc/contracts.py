@@ -23,27 +23,16 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from . import _core
+
 __all__ = [
     "Status", "StepResult", "ControlResult", "Controller", "Guidance", "Measurement", "Plant",
 ]
 
 
-def _status_codes() -> dict[str, int]:
-    from . import _core
-
-    codes = getattr(_core, "STATUS_CODES", None)
-    if codes is not None:
-        return dict(codes)
-    codes = {name[len("STATUS_"):]: getattr(_core, name) for name in dir(_core)
-             if name.startswith("STATUS_")}
-    # MERGE-TODO: the binding exports the codes (core branch); drop this copy then
-    return codes or {"SOLVED": 0, "MAX_ITER": 1, "INFEASIBLE": 2, "NUMERICAL": 3,
-                     "INVALID_INPUT": 4}
-
-
 #: Outcome of a controller step: the ``omc_status`` codes of ``core/include/omnimpc/mpc.h``,
 #: read from the C core so that C and Python cannot disagree.
-Status = enum.IntEnum("Status", _status_codes(), module=__name__)
+Status = enum.IntEnum("Status", _core.STATUS, module=__name__, qualname="Status")
 Status.__doc__ = ("Outcome of a controller step (``omc_status`` in core/include/omnimpc/mpc.h); "
                   "``fallback`` in the step result says whether u is the shifted previous plan.")
 
