@@ -16,6 +16,7 @@ from .cascade import Cascade
 from .contracts import Controller, Guidance, Plant
 from .log import CsvLog
 from .model import integrate_pose
+from .params import check_sample_time
 
 __all__ = ["RunResult", "run_closed_loop"]
 
@@ -57,6 +58,9 @@ def run_closed_loop(controller: Controller, guidance: Guidance, plant: Plant,
         (odometry) instead of the true pose.
     """
     T_s = plant.params.T_s
+    for what, part in (("controller T_s", controller), ("guidance T_s", guidance)):
+        if getattr(part, "T_s", None) is not None:  # the plant's params own T_s
+            check_sample_time(what, part.T_s, plant.params)
     n = int(round(duration / T_s))
     if progress is None:
         progress = duration > 5.0 and sys.stderr.isatty()

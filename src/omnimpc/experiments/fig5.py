@@ -91,8 +91,7 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     ax.legend(fontsize=8)
     plots.save(fig, out / "fig5b_step_time.png")
 
-    fig, axes = plots.plt.subplots(len(names), 1, figsize=(6.4, 2.2 * len(names)),
-                                   sharex=True, constrained_layout=True)
+    fig, axes = plots.new_figure(len(names), 1, size=(6.4, 2.2 * len(names)), sharex=True)
     axes = np.atleast_1d(axes)
     for ax, name in zip(axes, names, strict=True):
         res = runs[name]

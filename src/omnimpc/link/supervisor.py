@@ -43,7 +43,7 @@ import numpy as np
 from ..cascade import NAN3, Cascade
 from ..errors import ParameterError
 from ..log import SUPERVISOR_COLUMNS, CsvLog
-from ..params import RobotParams
+from ..params import RobotParams, check_sample_time
 from . import codec
 from .codec import StatusFlag
 from .odometry import EncoderOdometry, wrap32
@@ -126,6 +126,9 @@ class Supervisor:
             raise ParameterError("link_loss", link_loss, "must be an integer >= 1 (periods)")
         if not (0.0 < window < 1.0):
             raise ParameterError("window", window, "must be in (0, 1) periods")
+        for what, part in (("controller T_s", controller), ("guidance T_s", guidance)):
+            if getattr(part, "T_s", None) is not None:  # params own T_s
+                check_sample_time(what, part.T_s, params)
         self.session, self.controller, self.guidance = session, controller, guidance
         self.params, self.T = params, params.T_s
         self.duration, self.stop_when_done, self.settle_time = duration, stop_when_done, settle_time
