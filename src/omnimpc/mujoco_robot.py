@@ -128,6 +128,7 @@ from .encoder import Encoders
 from .errors import InputError, ParameterError
 from .model import body_twist, drive_gains, wheel_speeds
 from .params import TABLE_I, RobotParams, wheel_matrix
+from .plant import checked_voltages
 
 __all__ = [
     "AMAX22_ROTOR_INERTIA",
@@ -623,9 +624,7 @@ class MuJoCoPlant:
         ``u`` is saturated at +-u_max.  Non-finite voltages raise
         :class:`InputError`: a controller must never send them.
         """
-        u = np.asarray(u, dtype=float).reshape(-1)
-        if u.shape != (3,) or not np.all(np.isfinite(u)):
-            raise InputError(f"u = {u!r}: need 3 finite motor voltages [V]")
+        u = checked_voltages(u)
         T = self.params.T_s if T is None else float(T)
         if not (math.isfinite(T) and T > 0.0):
             raise InputError(f"T = {T!r}: need a sample time > 0 [s]")

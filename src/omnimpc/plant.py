@@ -36,7 +36,7 @@ from .model import body_twist, integrate_pose
 from .motor import Motors
 from .params import TABLE_I, RobotParams, wheel_matrix
 
-__all__ = ["PlantConfig", "Plant", "Measurement"]
+__all__ = ["PlantConfig", "Plant", "Measurement", "checked_voltages"]
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,15 @@ class PlantConfig:
             raise ParameterError("noise_std", self.noise_std, "must be >= 0")
         if self.input_delay not in (0, 1):
             raise ParameterError("input_delay", self.input_delay, "must be 0 or 1")
+
+
+def checked_voltages(u) -> np.ndarray:
+    """``u`` as 3 finite voltages [V], or :class:`InputError`: a controller must never send
+    anything else to a plant."""
+    u = np.asarray(u, dtype=float).reshape(-1)
+    if u.shape != (3,) or not np.all(np.isfinite(u)):
+        raise InputError(f"u = {u!r}: need 3 finite motor voltages [V]")
+    return u
 
 
 class Plant:
@@ -183,9 +192,7 @@ class Plant:
         ``u`` is saturated at +-u_max.  Non-finite voltages raise
         :class:`InputError`: a controller must never send them.
         """
-        u = np.asarray(u, dtype=float).reshape(-1)
-        if u.shape != (3,) or not np.all(np.isfinite(u)):
-            raise InputError(f"u = {u!r}: need 3 finite motor voltages [V]")
+        u = checked_voltages(u)
         T = self.params.T_s if T is None else float(T)
         if self.config.input_delay:
             u, self._u_pending = self._u_pending, u

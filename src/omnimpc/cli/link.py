@@ -16,7 +16,6 @@ from ._common import (
     StopFlag,
     add_params,
     dumps,
-    error,
     nonneg_float,
     positive_float,
     positive_int,
@@ -32,17 +31,13 @@ TRAJECTORIES = ("square", "circle", "figure8", "waypoints")
 def _cmd_robot_sim(args) -> int:
     from ..link.emulator import RobotEmulator
     from ..link.faults import FaultConfig
-    from ..link.transport import LinkError, open_transport
+    from ..link.transport import open_transport
     from ..params import load_params
 
     params = load_params(args.params)
     faults = FaultConfig(drop=args.drop, corrupt=args.corrupt, delay=args.delay,
                          delay_jitter=args.delay_jitter, drop_rx=args.drop_rx, seed=args.seed)
-    try:
-        transport = open_transport(args.port, args.baud)
-    except LinkError as exc:
-        error(str(exc))
-        return EXIT_LINK
+    transport = open_transport(args.port, args.baud)  # a LinkError: exit 3 (omnimpc.cli)
     stop = StopFlag()
     emu = RobotEmulator(transport, params, watchdog=args.watchdog, apply=args.apply,
                         faults=faults, log_path=args.log, fault_log_path=args.fault_log)
@@ -53,9 +48,6 @@ def _cmd_robot_sim(args) -> int:
           + (f", faults {faults}" if faults.active else ""), file=sys.stderr, flush=True)
     try:
         summary = emu.run(duration=args.duration, should_stop=stop)
-    except LinkError as exc:
-        error(str(exc))
-        return EXIT_LINK
     finally:
         transport.close()
     print(f"omnimpc robot-sim: stopped; {dumps(summary)}", file=sys.stderr, flush=True)
@@ -117,8 +109,8 @@ class _LiveLine:
 def _cmd_run(args) -> int:
     from ..controllers import make_controller
     from ..link.session import LinkSession
-    from ..link.supervisor import HandshakeError, Supervisor
-    from ..link.transport import LinkError, SerialTransport
+    from ..link.supervisor import Supervisor
+    from ..link.transport import SerialTransport
     from ..params import load_params
 
     params = load_params(args.params)
@@ -133,11 +125,7 @@ def _cmd_run(args) -> int:
     else:
         controller = make_controller(args.controller, params)
         guidance, default_duration = _guidance(args, params)
-    try:
-        transport = SerialTransport(args.port, args.baud)
-    except LinkError as exc:
-        error(str(exc))
-        return EXIT_LINK
+    transport = SerialTransport(args.port, args.baud)
     stop = StopFlag()
     live = _LiveLine(args.quiet)
     sup = Supervisor(LinkSession(transport), controller, guidance, params,
@@ -147,9 +135,6 @@ def _cmd_run(args) -> int:
                      connect_timeout=args.connect_timeout)
     try:
         result = sup.run()
-    except HandshakeError as exc:
-        error(str(exc))
-        return EXIT_LINK
     finally:
         live.end()
         transport.close()
@@ -168,20 +153,13 @@ def _cmd_run(args) -> int:
 # ---- link-test -----------------------------------------------------------
 def _cmd_link_test(args) -> int:
     from ..link.linktest import link_test
-    from ..link.session import HandshakeError, LinkSession
-    from ..link.transport import LinkError, SerialTransport
+    from ..link.session import LinkSession
+    from ..link.transport import SerialTransport
 
-    try:
-        transport = SerialTransport(args.port, args.baud)
-    except LinkError as exc:
-        error(str(exc))
-        return EXIT_LINK
+    transport = SerialTransport(args.port, args.baud)
     try:
         rep = link_test(LinkSession(transport), count=args.count, interval=args.interval,
                         timeout=args.timeout)
-    except (HandshakeError, LinkError) as exc:
-        error(str(exc))
-        return EXIT_LINK
     finally:
         transport.close()
     if args.json:
