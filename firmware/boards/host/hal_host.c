@@ -1,0 +1,287 @@
+/*
+ * hal_host.c - the firmware as a POSIX process (hal.h): the UART is a
+ * pseudo-terminal (or a serial device), the time base CLOCK_MONOTONIC on
+ * absolute deadlines, motors and encoders the simulated robot (sim_robot.h),
+ * the battery a constant 12 V.  Usage, as `omnimpc robot-sim`:
+ *
+ *     omnimpc-robot-host --port pty|DEVICE [--duration S] [--watchdog-periods N]
+ *
+ * With --port pty the pty's path is the first line on stdout.
+ */
+#define _XOPEN_SOURCE 600
+
+#include <errno.h>
+#include <fcntl.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/select.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "omnimpc_fw/hal.h"
+#include "omnimpc_fw/robot.h"
+#include "sim_robot.h"
+
+#define SUPPLY_MV 12000u
+#define PWM_TOP 12000u
+
+static int g_fd = -1;
+static sim_robot g_sim;
+static uint64_t g_t0_ns, g_period_us = 50000u;
+static int g_started;
+static uint8_t g_rx[4096];
+static unsigned g_rx_head, g_rx_tail;
+static unsigned long g_tx_dropped;
+static volatile sig_atomic_t g_stop;
+
+static uint64_t mono_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
+}
+
+static uint64_t next_tick_us(void)
+{
+    return ((uint64_t)fw_app_timebase()->ticks + 1u) * g_period_us;
+}
+
+/* Hardware time [us since start]: never past the next tick until it has fired. */
+static uint64_t hw_now_us(void)
+{
+    uint64_t t, limit;
+    if (!g_started)
+        return 0;
+    t = (mono_ns() - g_t0_ns) / 1000u;
+    limit = next_tick_us();
+    return t < limit ? t : limit;
+}
+
+void hal_init(uint32_t baud) { (void)baud; }
+
+void hal_tick_start(uint32_t period_ms)
+{
+    g_period_us = (uint64_t)period_ms * 1000u;
+    g_t0_ns = mono_ns();
+    g_started = 1;
+}
+
+uint32_t hal_subtick_us(void)
+{
+    uint64_t now = hw_now_us(), tick = (uint64_t)fw_app_timebase()->ticks * g_period_us;
+    return now > tick ? (uint32_t)(now - tick) : 0u;
+}
+
+static int read_input(void)
+{
+    uint8_t buf[512];
+    ssize_t n = read(g_fd, buf, sizeof buf);
+    ssize_t i;
+    if (n <= 0)
+        return 0;
+    for (i = 0; i < n; i++) {
+        unsigned next = (g_rx_head + 1u) % sizeof g_rx;
+        if (next == g_rx_tail)
+            break; /* full: a UART overrun */
+        g_rx[g_rx_head] = buf[i];
+        g_rx_head = next;
+    }
+    return 1;
+}
+
+void hal_idle(void)
+{
+    uint64_t now_us = (mono_ns() - g_t0_ns) / 1000u, deadline = next_tick_us();
+    struct timeval tv;
+    fd_set rd;
+    FD_ZERO(&rd);
+    FD_SET(g_fd, &rd);
+    if (now_us < deadline) {
+        uint64_t wait = deadline - now_us;
+        tv.tv_sec = (time_t)(wait / 1000000u);
+        tv.tv_usec = (suseconds_t)(wait % 1000000u);
+        if (select(g_fd + 1, &rd, NULL, NULL, &tv) > 0 && read_input())
+            return; /* the firmware handles the bytes; the tick is not due yet */
+        if ((mono_ns() - g_t0_ns) / 1000u < deadline)
+            return;
+    } else {
+        /* late (the process was not scheduled): bytes waiting now came before the
+         * tick, as a UART interrupt would have taken them in time */
+        tv.tv_sec = 0;
+        tv.tv_usec = 0;
+        if (select(g_fd + 1, &rd, NULL, NULL, &tv) > 0 && read_input())
+            return;
+    }
+    /* the tick interrupt: the simulated hardware reaches the tick, then the firmware */
+    sim_robot_advance(&g_sim, deadline);
+    sim_robot_latch(&g_sim);
+    fw_tick_isr();
+}
+
+void hal_pwm_set(unsigned ch, uint16_t duty) { sim_robot_pwm(&g_sim, ch, duty, hw_now_us()); }
+void hal_dir_set(unsigned ch, unsigned reverse)
+{
+    sim_robot_dir(&g_sim, ch, reverse, hw_now_us());
+}
+uint16_t hal_encoder_count(unsigned ch) { return sim_robot_encoder(&g_sim, ch); }
+
+int hal_uart_getc(uint8_t *byte)
+{
+    if (g_rx_tail == g_rx_head)
+        return 0;
+    *byte = g_rx[g_rx_tail];
+    g_rx_tail = (g_rx_tail + 1u) % sizeof g_rx;
+    return 1;
+}
+
+void hal_uart_write(const uint8_t *data, size_t n)
+{
+    ssize_t w = write(g_fd, data, n);
+    if (w < 0 || (size_t)w < n)
+        g_tx_dropped++; /* nobody drains the far side: a radio loses frames too */
+}
+
+int hal_battery_mV(uint16_t *mV)
+{
+    *mV = SUPPLY_MV;
+    return 1;
+}
+
+int hal_pose(float pose[3], float twist[3])
+{
+    unsigned i;
+    for (i = 0; i < 3; i++) {
+        pose[i] = g_sim.pose[i];
+        twist[i] = g_sim.twist[i];
+    }
+    return 1;
+}
+
+/* ---- the process --------------------------------------------------------- */
+static void on_signal(int sig) { g_stop = sig; }
+
+static int make_raw(int fd)
+{
+    struct termios t;
+    if (tcgetattr(fd, &t) != 0)
+        return -1;
+    t.c_iflag &= (tcflag_t) ~(IGNBRK | BRKINT | PARMRK | ISTRIP | INLCR | IGNCR | ICRNL | IXON);
+    t.c_oflag &= (tcflag_t)~OPOST;
+    t.c_lflag &= (tcflag_t) ~(ECHO | ECHONL | ICANON | ISIG | IEXTEN);
+    t.c_cflag &= (tcflag_t) ~(CSIZE | PARENB | CSTOPB);
+#ifdef CRTSCTS
+    t.c_cflag &= (tcflag_t)~CRTSCTS;
+#endif
+    t.c_cflag |= CS8 | CREAD | CLOCAL;
+    t.c_cc[VMIN] = 0;
+    t.c_cc[VTIME] = 0;
+    cfsetispeed(&t, B57600);
+    cfsetospeed(&t, B57600);
+    return tcsetattr(fd, TCSANOW, &t);
+}
+
+static void usage(void)
+{
+    fputs("usage: omnimpc-robot-host --port pty|DEVICE [--duration SECONDS] "
+          "[--watchdog-periods N]\n", stderr);
+}
+
+int main(int argc, char **argv)
+{
+    const char *port = NULL;
+    double duration = -1.0;
+    long wd = 3;
+    int i, slave = -1;
+    const char *path;
+    fw_config cfg;
+    struct sigaction sa;
+    for (i = 1; i < argc; i++) {
+        if (strcmp(argv[i], "--port") == 0 && i + 1 < argc) {
+            port = argv[++i];
+        } else if (strcmp(argv[i], "--duration") == 0 && i + 1 < argc) {
+            duration = atof(argv[++i]);
+        } else if (strcmp(argv[i], "--watchdog-periods") == 0 && i + 1 < argc) {
+            wd = strtol(argv[++i], NULL, 10);
+        } else {
+            usage();
+            return 2;
+        }
+    }
+    if (port == NULL || wd < 1 || wd > 255) {
+        usage();
+        return 2;
+    }
+    if (strcmp(port, "pty") == 0) {
+        g_fd = posix_openpt(O_RDWR | O_NOCTTY);
+        if (g_fd < 0 || grantpt(g_fd) != 0 || unlockpt(g_fd) != 0 || !(path = ptsname(g_fd))) {
+            fprintf(stderr, "omnimpc-robot-host: error: cannot create a pty: %s\n",
+                    strerror(errno));
+            return 3;
+        }
+        /* hold the slave open, raw, so the other program may open and close it
+         * at will without hanging the master up (as omnimpc.link.transport.open_pty) */
+        slave = open(path, O_RDWR | O_NOCTTY);
+        if (slave < 0 || make_raw(slave) != 0) {
+            fprintf(stderr, "omnimpc-robot-host: error: %s: %s\n", path, strerror(errno));
+            return 3;
+        }
+    } else {
+        path = port;
+        g_fd = open(port, O_RDWR | O_NOCTTY);
+        if (g_fd < 0 || make_raw(g_fd) != 0) {
+            fprintf(stderr, "omnimpc-robot-host: error: cannot open %s: %s\n", port,
+                    strerror(errno));
+            return 3;
+        }
+    }
+    fcntl(g_fd, F_SETFL, fcntl(g_fd, F_GETFL) | O_NONBLOCK);
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+
+    fw_config_default(&cfg);
+    cfg.watchdog_periods = (uint8_t)wd;
+    cfg.supply_mV = SUPPLY_MV;
+    cfg.pwm_top = PWM_TOP;
+    cfg.battery_comp = 1;
+    cfg.emulated = 1;
+    if (sim_robot_init(&g_sim, SUPPLY_MV, PWM_TOP) != 0)
+        return 2;
+    if (strcmp(port, "pty") == 0) {
+        printf("%s\n", path); /* the one line on stdout: where to connect */
+        fflush(stdout);
+    }
+    fprintf(stderr, "omnimpc-robot-host: on %s, period %u ms, watchdog %u ms, commands applied "
+            "at arrival\n", path, (unsigned)cfg.period_ms,
+            (unsigned)(cfg.period_ms * cfg.watchdog_periods));
+    fw_app_init(&cfg);
+    while (!g_stop) {
+        fw_app_poll();
+        if (duration >= 0.0 && (double)fw_app_timebase()->handled * cfg.period_ms * 1e-3
+                                   >= duration - 1e-9)
+            break;
+        hal_idle();
+    }
+    {
+        fw_robot *r = fw_app_robot();
+        fprintf(stderr, "omnimpc-robot-host: stopped; {\"ticks\": %lu, \"overruns\": %lu, "
+                "\"pings\": %lu, \"unexpected\": %lu, \"rx_frames\": %lu, \"rx_crc_errors\": %lu, "
+                "\"rx_framing_errors\": %lu, \"rx_lost\": %lu, \"tx_overflow\": %lu}\n",
+                (unsigned long)fw_app_timebase()->handled,
+                (unsigned long)fw_app_timebase()->overruns, (unsigned long)r->pings,
+                (unsigned long)r->unexpected, (unsigned long)r->dec.count.frames,
+                (unsigned long)r->dec.count.crc_errors,
+                (unsigned long)r->dec.count.framing_errors,
+                (unsigned long)r->dec.count.seq_lost, g_tx_dropped);
+        for (i = 0; i < 3; i++)
+            hal_pwm_set((unsigned)i, 0);
+    }
+    close(g_fd);
+    if (slave >= 0)
+        close(slave);
+    return g_stop ? 128 + (int)g_stop : 0;
+}

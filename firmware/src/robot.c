@@ -1,0 +1,187 @@
+/*
+ * robot.c - the robot's side of docs/protocol.md (robot.h).  Frames are
+ * encoded and decoded by core/src/link.c only.
+ */
+#include "omnimpc_fw/hal.h"
+#include "omnimpc_fw/robot.h"
+
+static void send_frame(fw_robot *r, oml_frame *f)
+{
+    uint8_t bytes[OML_FRAME_SIZE];
+    f->seq = r->tx_seq;
+    if (oml_frame_encode(f, bytes) != OML_OK)
+        return;
+    r->tx_seq = (uint16_t)(r->tx_seq + 1u); /* +1 per frame sent (sec. 2) */
+    hal_uart_write(bytes, OML_FRAME_SIZE);
+}
+
+static void motors_zero(fw_robot *r)
+{
+    unsigned i;
+    for (i = 0; i < 3; i++) {
+        hal_pwm_set(i, 0);
+        r->u_mV[i] = 0;
+    }
+}
+
+/* Drive u [mV]; 1 if a voltage was clipped. */
+static int motors_drive(fw_robot *r, const int16_t u[3])
+{
+    uint16_t battery = 0;
+    unsigned i;
+    int sat = 0;
+    if (r->cfg.battery_comp && !hal_battery_mV(&battery))
+        battery = 0;
+    for (i = 0; i < 3; i++) {
+        fw_hbridge_out o = fw_hbridge_map(u[i], &r->cfg, battery);
+        if (o.reverse != r->dir[i]) { /* never switch a bridge's direction under drive */
+            hal_pwm_set(i, 0);
+            hal_dir_set(i, o.reverse);
+            r->dir[i] = o.reverse;
+        }
+        hal_pwm_set(i, o.duty);
+        r->u_mV[i] = o.u_mV;
+        sat |= o.saturated;
+    }
+    return sat;
+}
+
+void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3])
+{
+    unsigned i;
+    r->cfg = *c;
+    oml_decoder_init(&r->dec);
+    for (i = 0; i < 3; i++) {
+        fw_enc_init(&r->enc[i], raw[i]);
+        r->dir[i] = 0;
+        hal_dir_set(i, 0);
+        r->wheel_speed[i] = 0.0f;
+    }
+    r->tick = 0;
+    r->tx_seq = 0;
+    r->state = FW_WATCHDOG; /* power-up: off until the supervisor enables (sec. 6) */
+    r->cmd_seq = 0;
+    r->cmd_saturated = 0;
+    r->fresh = 0;
+    r->saturated = 0;
+    r->missed = 0;
+    r->pings = 0;
+    r->unexpected = 0;
+    motors_zero(r);
+}
+
+static uint32_t robot_ms(const fw_robot *r)
+{
+    return r->tick * r->cfg.period_ms + hal_subtick_us() / 1000u;
+}
+
+static void on_command(fw_robot *r, const oml_frame *f)
+{
+    oml_command m;
+    if (oml_unpack_command(f, &m) != OML_OK)
+        return;
+    r->fresh = 1;
+    r->missed = 0;
+    r->cmd_seq = f->seq; /* echoed in STATUS.cmd_seq */
+    if (m.flags & OML_CMD_ENABLE) {
+        r->cmd_saturated = (uint8_t)motors_drive(r, m.u_mV);
+        r->saturated |= r->cmd_saturated;
+        r->state = FW_DRIVE;
+    } else {
+        motors_zero(r);
+        r->cmd_saturated = 0;
+        r->state = FW_OFF;
+    }
+}
+
+static void on_ping(fw_robot *r, const oml_frame *f)
+{
+    oml_ping ping;
+    oml_pong pong;
+    oml_frame out;
+    uint32_t wd = (uint32_t)r->cfg.watchdog_periods * r->cfg.period_ms;
+    if (oml_unpack_ping(f, &ping) != OML_OK)
+        return;
+    r->pings++;
+    pong.token = ping.token;
+    pong.t_ms = robot_ms(r);
+    pong.version = OML_PROTOCOL_VERSION;
+    pong.period_ms = r->cfg.period_ms;
+    pong.watchdog_ms = (uint16_t)(wd > 0xFFFFu ? 0xFFFFu : wd);
+    pong.counts_per_rev = r->cfg.counts_per_rev;
+    pong.rx_frames = (uint16_t)r->dec.count.frames;
+    pong.rx_crc_errors = (uint16_t)r->dec.count.crc_errors;
+    pong.rx_framing_errors = (uint16_t)r->dec.count.framing_errors;
+    pong.rx_lost = (uint16_t)r->dec.count.seq_lost;
+    if (oml_pack_pong(&pong, &out) == OML_OK)
+        send_frame(r, &out); /* at once (sec. 6) */
+}
+
+void fw_robot_rx_byte(fw_robot *r, uint8_t byte)
+{
+    oml_frame f;
+    if (!oml_decoder_push(&r->dec, byte, &f))
+        return;
+    switch (f.type) {
+    case OML_MSG_COMMAND:
+        on_command(r, &f);
+        break;
+    case OML_MSG_PING:
+        on_ping(r, &f);
+        break;
+    default: /* robot -> PC frames coming back: an echoing or crossed link */
+        r->unexpected++;
+        break;
+    }
+}
+
+void fw_robot_tick(fw_robot *r, uint32_t k, const uint16_t raw[3])
+{
+    oml_status st;
+    oml_frame f;
+    oml_pose pose;
+    unsigned i;
+    uint32_t elapsed = k - r->tick; /* periods since the last tick handled (1 normally) */
+    /* end of period k-1: the encoders at the tick */
+    for (i = 0; i < 3; i++) {
+        int32_t before = r->enc[i].count;
+        int32_t now = fw_enc_update(&r->enc[i], raw[i]);
+        st.counts[i] = now;
+        if (elapsed > 0u)
+            r->wheel_speed[i] = fw_enc_speed(fw_enc_delta(now, before), r->cfg.counts_per_rev,
+                                             (float)(elapsed * r->cfg.period_ms) * 1e-3f);
+        st.u_mV[i] = r->u_mV[i];
+    }
+    st.t_ms = k * r->cfg.period_ms;
+    st.cmd_seq = r->cmd_seq;
+    st.flags = 0;
+    if (r->cfg.emulated)
+        st.flags |= OML_ST_EMULATED;
+    if (r->state == FW_DRIVE)
+        st.flags |= OML_ST_ENABLED;
+    if (r->state == FW_WATCHDOG)
+        st.flags |= OML_ST_WATCHDOG;
+    if (k == 0u || !r->fresh)
+        st.flags |= OML_ST_STALE;
+    if (r->saturated)
+        st.flags |= OML_ST_SATURATED;
+    if (oml_pack_status(&st, &f) == OML_OK)
+        send_frame(r, &f);
+    if (hal_pose(pose.pose, pose.twist)) {
+        pose.tick = (uint8_t)(k & 0xFFu); /* (t_ms / period_ms) mod 256 */
+        if (oml_pack_pose(&pose, &f) == OML_OK) /* refuses non-finite values */
+            send_frame(r, &f);
+    }
+    /* start of period k: the watchdog (sec. 6) */
+    if (k > 0u && !r->fresh) {
+        uint32_t m = r->missed + elapsed;
+        r->missed = (uint8_t)(m > 255u ? 255u : m);
+    }
+    if (r->state != FW_WATCHDOG && r->missed >= r->cfg.watchdog_periods) {
+        motors_zero(r);
+        r->state = FW_WATCHDOG;
+    }
+    r->fresh = 0;
+    r->saturated = (uint8_t)(r->state == FW_DRIVE && r->cmd_saturated);
+    r->tick = k;
+}
