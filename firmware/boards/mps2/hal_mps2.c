@@ -1,0 +1,213 @@
+/*
+ * hal_mps2.c - hal.h for QEMU's mps2-an386 (Cortex-M4F) and mps2-an500
+ * (Cortex-M7): SysTick on the 25 MHz core clock as the time base, CMSDK APB
+ * UART0 at 0x40004000 (RX interrupt into a ring, TX polled), and the
+ * simulated robot (sim_robot.h) standing in for H-bridges, motors and
+ * encoders.  A real board replaces the sim_robot calls with its PWM timers,
+ * GPIOs, quadrature timers and ADC (README.md, "Bring-up").
+ */
+#include <stdint.h>
+
+#include "omnimpc_fw/hal.h"
+#include "omnimpc_fw/robot.h"
+#include "sim_robot.h"
+
+#define SYSCLK_HZ 25000000u
+#define SUPPLY_MV 12000u
+#define PWM_TOP 12000u
+
+/* ARMv7-M system registers (ARMv7-M ARM B3.3, B3.4) */
+#define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
+#define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
+#define SYST_CVR (*(volatile uint32_t *)0xE000E018u)
+#define SCB_ICSR (*(volatile uint32_t *)0xE000ED04u)
+#define SCB_SHPR3 (*(volatile uint32_t *)0xE000ED20u)
+#define NVIC_ISER0 (*(volatile uint32_t *)0xE000E100u)
+#define NVIC_IPR0 (*(volatile uint32_t *)0xE000E400u)
+#define ICSR_PENDSTSET (1u << 26)
+
+/* CMSDK APB UART (Arm Cortex-M System Design Kit TRM, APB UART) */
+#define UART0 0x40004000u
+#define UART_DATA (*(volatile uint32_t *)(UART0 + 0x000u))
+#define UART_STATE (*(volatile uint32_t *)(UART0 + 0x004u))
+#define UART_CTRL (*(volatile uint32_t *)(UART0 + 0x008u))
+#define UART_INTCLEAR (*(volatile uint32_t *)(UART0 + 0x00Cu))
+#define UART_BAUDDIV (*(volatile uint32_t *)(UART0 + 0x010u))
+#define STATE_TXFULL 0x1u
+#define STATE_RXFULL 0x2u
+#define CTRL_TXEN 0x1u
+#define CTRL_RXEN 0x2u
+#define CTRL_RXINTEN 0x8u
+#define INT_RX 0x2u
+
+static sim_robot g_sim;
+static uint32_t g_reload = SYSCLK_HZ / 20u - 1u, g_period_us = 50000u;
+static volatile uint8_t g_rx[256];
+static volatile uint8_t g_rx_head, g_rx_tail;
+static volatile uint32_t g_event, g_rx_overrun;
+
+static uint32_t irq_save(void)
+{
+    uint32_t primask;
+    __asm volatile("mrs %0, primask\n\tcpsid i" : "=r"(primask)::"memory");
+    return primask;
+}
+
+static void irq_restore(uint32_t primask)
+{
+    __asm volatile("msr primask, %0" ::"r"(primask) : "memory");
+}
+
+void hal_init(uint32_t baud)
+{
+    (void)sim_robot_init(&g_sim, SUPPLY_MV, PWM_TOP);
+    UART_BAUDDIV = SYSCLK_HZ / baud;
+    UART_CTRL = CTRL_TXEN | CTRL_RXEN | CTRL_RXINTEN;
+    NVIC_IPR0 = (NVIC_IPR0 & ~0xFFu) | 0x40u; /* UART below the tick */
+    NVIC_ISER0 = 1u << 0;                     /* UART0 RX: IRQ 0 */
+    __asm volatile("cpsie i" ::: "memory");
+}
+
+void hal_tick_start(uint32_t period_ms)
+{
+    g_period_us = period_ms * 1000u;
+    g_reload = SYSCLK_HZ / 1000u * period_ms - 1u; /* 1 249 999 < 2^24 at 50 ms */
+    SCB_SHPR3 = (SCB_SHPR3 & 0x00FFFFFFu);          /* SysTick: highest priority */
+    SYST_RVR = g_reload;
+    SYST_CVR = 0;
+    SYST_CSR = 0x7u; /* core clock, interrupt, enable */
+}
+
+/* Hardware time [us since start]; at most the next tick while it is pending. */
+static uint64_t hw_now_us(void)
+{
+    uint32_t s = irq_save();
+    uint64_t tick = (uint64_t)fw_app_timebase()->ticks;
+    uint32_t cvr = SYST_CVR;
+    uint64_t t;
+    if (SCB_ICSR & ICSR_PENDSTSET)
+        t = (tick + 1u) * g_period_us;
+    else
+        t = tick * g_period_us + (uint64_t)(g_reload - cvr) / (SYSCLK_HZ / 1000000u);
+    irq_restore(s);
+    return t;
+}
+
+uint32_t hal_subtick_us(void)
+{
+    uint64_t now = hw_now_us(), tick = (uint64_t)fw_app_timebase()->ticks * g_period_us;
+    return now > tick ? (uint32_t)(now - tick) : 0u;
+}
+
+void hal_idle(void)
+{
+    __asm volatile("cpsid i" ::: "memory");
+    if (!g_event)
+        __asm volatile("wfi"); /* a pending interrupt wakes it even masked */
+    g_event = 0;
+    __asm volatile("cpsie i" ::: "memory");
+}
+
+void SysTick_Handler(void)
+{
+    /* the simulated hardware reaches the tick, then the firmware's tick */
+    sim_robot_advance(&g_sim, ((uint64_t)fw_app_timebase()->ticks + 1u) * g_period_us);
+    sim_robot_latch(&g_sim);
+    fw_tick_isr();
+    g_event = 1;
+}
+
+/* Move the received bytes into the ring (interrupts masked or in the ISR). */
+static void rx_drain(void)
+{
+    while (UART_STATE & STATE_RXFULL) {
+        uint8_t b = (uint8_t)UART_DATA;
+        uint8_t next = (uint8_t)(g_rx_head + 1u);
+        if (next != g_rx_tail) {
+            g_rx[g_rx_head] = b;
+            g_rx_head = next;
+        } else {
+            g_rx_overrun++;
+        }
+    }
+}
+
+void UART0RX_Handler(void)
+{
+    /* clear first, then drain: a byte arriving after the drain raises it again */
+    UART_INTCLEAR = INT_RX;
+    rx_drain();
+    g_event = 1;
+}
+
+int hal_uart_getc(uint8_t *byte)
+{
+    if (g_rx_tail == g_rx_head) {
+        uint32_t s = irq_save();
+        rx_drain(); /* belt and braces: a byte whose interrupt was missed */
+        irq_restore(s);
+        if (g_rx_tail == g_rx_head)
+            return 0;
+    }
+    *byte = g_rx[g_rx_tail];
+    g_rx_tail = (uint8_t)(g_rx_tail + 1u);
+    return 1;
+}
+
+void hal_uart_write(const uint8_t *data, size_t n)
+{
+    size_t i;
+    for (i = 0; i < n; i++) {
+        while (UART_STATE & STATE_TXFULL) {
+        }
+        UART_DATA = data[i];
+    }
+}
+
+/* The simulated drive is shared with the tick interrupt: masked while it integrates. */
+void hal_pwm_set(unsigned ch, uint16_t duty)
+{
+    uint32_t s = irq_save();
+    sim_robot_pwm(&g_sim, ch, duty, hw_now_us());
+    irq_restore(s);
+}
+
+void hal_dir_set(unsigned ch, unsigned reverse)
+{
+    uint32_t s = irq_save();
+    sim_robot_dir(&g_sim, ch, reverse, hw_now_us());
+    irq_restore(s);
+}
+
+uint16_t hal_encoder_count(unsigned ch) { return sim_robot_encoder(&g_sim, ch); }
+
+int hal_battery_mV(uint16_t *mV)
+{
+    *mV = SUPPLY_MV;
+    return 1;
+}
+
+int hal_pose(float pose[3], float twist[3])
+{
+    unsigned i;
+    for (i = 0; i < 3; i++) {
+        pose[i] = g_sim.pose[i];
+        twist[i] = g_sim.twist[i];
+    }
+    return 1;
+}
+
+int main(void)
+{
+    fw_config cfg;
+    fw_config_default(&cfg);
+    cfg.supply_mV = SUPPLY_MV;
+    cfg.pwm_top = PWM_TOP;
+    cfg.battery_comp = 1;
+    cfg.emulated = 1;
+    fw_app_init(&cfg);
+    for (;;) {
+        fw_app_poll();
+        hal_idle();
+    }
+}
