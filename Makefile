@@ -10,6 +10,8 @@ C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src
 
 .PHONY: all demo test test-c test-py lint bench fuzz clean
 
+include firmware/firmware.mk
+
 all: $(STAMP)
 
 # The environment: venv + omnimpc (editable: Python edits take effect at
@@ -23,7 +25,7 @@ $(STAMP): pyproject.toml CMakeLists.txt core/CMakeLists.txt $(C_SOURCES)
 demo: $(STAMP)
 	$(VENV)/bin/omnimpc reproduce all --out results/
 
-test: test-c lint test-py
+test: test-c lint test-py firmware-test firmware-qemu
 
 test-c: $(STAMP)
 	cmake -S core -B $(CORE_BUILD) -DCMAKE_BUILD_TYPE=Release -DOMNIMPC_BUILD_TESTS=ON

@@ -1,0 +1,82 @@
+# firmware.mk - the robot firmware (firmware/README in README.md "Bring-up"),
+# included by the top-level Makefile.
+#
+#   make firmware                     host build: build/firmware/omnimpc-robot-host
+#   make firmware-test                C unit tests + the host firmware end to end
+#   make firmware-qemu                cross build + end to end on mps2-an386 and mps2-an500
+#   make firmware-qemu-run BOARD=B    the emulated board B, UART0 on a pty (path on stdout)
+#   make firmware-size                text/data/bss, worst stack depth, what libc is linked
+
+FW_OUT    := build/firmware
+FW_WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion
+FW_INC    := -Ifirmware/include -Icore/include -Ifirmware/sim
+FW_APP    := firmware/src/drive.c firmware/src/timebase.c firmware/src/robot.c firmware/src/app.c
+FW_SIM    := firmware/sim/omc_plant.c firmware/sim/sim_robot.c
+FW_LINK   := core/src/link.c
+FW_HDRS   := $(wildcard firmware/include/omnimpc_fw/*.h firmware/sim/*.h) core/include/omnimpc/link.h
+FW_HOST   := $(FW_OUT)/omnimpc-robot-host
+FW_CC     ?= cc
+# -ffp-contract=off: no fused multiply-adds, the plant's arithmetic is CPython's
+FW_CFLAGS := $(FW_WARN) -O2 -ffp-contract=off $(FW_INC)
+
+BOARD     ?= mps2-an386
+FW_BOARDS := mps2-an386 mps2-an500
+ARM_CC    := arm-none-eabi-gcc
+CPU_mps2-an386 := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
+CPU_mps2-an500 := -mcpu=cortex-m7 -mthumb -mfloat-abi=hard -mfpu=fpv5-d16
+ARM_CFLAGS = $(FW_WARN) -O2 -g -ffp-contract=off -ffunction-sections -fdata-sections \
+             -fstack-usage $(FW_INC)
+ARM_LDFLAGS := -nostartfiles --specs=nano.specs -Tfirmware/boards/mps2/mps2.ld -Wl,--gc-sections
+FW_MPS2   := firmware/boards/mps2/startup.c firmware/boards/mps2/hal_mps2.c
+FW_ELF     = $(FW_OUT)/$(1)/omnimpc-robot-$(1).elf
+FW_PKGS   := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
+
+.PHONY: firmware firmware-test firmware-qemu firmware-qemu-build firmware-qemu-run \
+        firmware-toolchain firmware-size
+
+firmware: $(FW_HOST)
+
+$(FW_HOST): $(FW_APP) $(FW_SIM) $(FW_LINK) firmware/boards/host/hal_host.c $(FW_HDRS)
+	@mkdir -p $(FW_OUT)
+	$(FW_CC) $(FW_CFLAGS) $(FW_APP) $(FW_SIM) $(FW_LINK) firmware/boards/host/hal_host.c -o $@ -lm
+
+$(FW_OUT)/test_fw: firmware/tests/test_fw.c firmware/tests/fake_hal.c firmware/tests/fake_hal.h \
+                   $(FW_APP) $(FW_LINK) $(FW_HDRS) core/tests/testkit.h
+	@mkdir -p $(FW_OUT)
+	$(FW_CC) $(FW_CFLAGS) -Ifirmware/tests firmware/tests/test_fw.c firmware/tests/fake_hal.c \
+	  $(FW_APP) $(FW_LINK) -o $@ -lm
+
+firmware-test: $(FW_OUT)/test_fw $(FW_HOST) $(STAMP)
+	./$(FW_OUT)/test_fw
+	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty
+
+# The cross toolchain and QEMU from Debian's packages, installed when missing.
+firmware-toolchain:
+	@if ! command -v $(ARM_CC) >/dev/null || ! command -v qemu-system-arm >/dev/null \
+	    || ! $(ARM_CC) --specs=nano.specs -print-file-name=libc_nano.a | grep -q /; then \
+	  echo "installing $(FW_PKGS)" >&2; \
+	  apt-get install -y $(FW_PKGS) >&2 || { apt-get update >&2 && apt-get install -y $(FW_PKGS) >&2; }; \
+	fi
+
+define FW_ELF_RULE
+$(call FW_ELF,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boards/mps2/mps2.ld $(FW_HDRS)
+	@mkdir -p $(FW_OUT)/$(1)
+	$(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS) $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) \
+	  $(ARM_LDFLAGS) -Wl,-Map=$(FW_OUT)/$(1)/omnimpc-robot-$(1).map -o $$@ -lm
+endef
+$(foreach b,$(FW_BOARDS),$(eval $(call FW_ELF_RULE,$(b))))
+
+firmware-qemu-build: firmware-toolchain
+	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b))) >&2
+
+# Everything but the pty path goes to stderr: the path is stdout's first line.
+firmware-qemu-run:
+	@$(MAKE) --no-print-directory -s firmware-toolchain $(call FW_ELF,$(BOARD)) >&2
+	@exec python3 firmware/tools/qemu_run.py --board $(BOARD) --kernel $(call FW_ELF,$(BOARD))
+
+firmware-qemu: firmware-qemu-build $(STAMP)
+	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b) --out $(FW_OUT)/e2e-$(b).json \
+	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_ELF,$(b)) &&) true
+
+firmware-size: firmware-qemu-build
+	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)))

@@ -1,0 +1,324 @@
+/*
+ * test_fw.c - unit tests of the firmware's application logic on a fake HAL:
+ * PWM mapping, encoder arithmetic, time base, framing (frames built and
+ * checked byte by byte from docs/protocol.md, CRC by its bitwise definition),
+ * watchdog (docs/protocol.md sec. 6).
+ */
+#include <math.h>
+#include <string.h>
+
+#include "../../core/tests/testkit.h"
+#include "fake_hal.h"
+#include "omnimpc_fw/hal.h"
+#include "omnimpc_fw/robot.h"
+
+/* CRC_EXTRA of each type, docs/protocol.md sec. 2 (table) */
+#define EXTRA_COMMAND 0xE8u
+#define EXTRA_PING 0x91u
+#define EXTRA_STATUS 0x6Bu
+#define EXTRA_PONG 0xE4u
+#define EXTRA_POSE 0x14u
+
+static unsigned rd16(const uint8_t *p) { return (unsigned)p[0] | (unsigned)p[1] << 8; }
+static unsigned long rd32(const uint8_t *p)
+{
+    return (unsigned long)p[0] | (unsigned long)p[1] << 8 | (unsigned long)p[2] << 16
+           | (unsigned long)p[3] << 24;
+}
+static void wr16(uint8_t *p, unsigned v)
+{
+    p[0] = (uint8_t)(v & 0xFFu);
+    p[1] = (uint8_t)((v >> 8) & 0xFFu);
+}
+
+/* A 32-byte frame from the doc's layout: markers, type, seq, payload, CRC. */
+static void make_frame(uint8_t f[32], unsigned type, unsigned seq, const uint8_t payload[25],
+                       unsigned extra)
+{
+    unsigned crc;
+    uint8_t e = (uint8_t)extra;
+    f[0] = 0xFD;
+    f[1] = 0x4F;
+    f[2] = (uint8_t)type;
+    wr16(f + 3, seq);
+    memcpy(f + 5, payload, 25);
+    crc = bitwise_crc(f + 2, 28, 0xFFFFu);
+    crc = bitwise_crc(&e, 1, crc);
+    wr16(f + 30, crc);
+}
+
+static int frame_ok(const uint8_t f[32], unsigned extra)
+{
+    uint8_t e = (uint8_t)extra;
+    unsigned crc = bitwise_crc(f + 2, 28, 0xFFFFu);
+    crc = bitwise_crc(&e, 1, crc);
+    return f[0] == 0xFD && f[1] == 0x4F && rd16(f + 30) == crc;
+}
+
+static void feed(fw_robot *r, const uint8_t *b, size_t n)
+{
+    size_t i;
+    for (i = 0; i < n; i++)
+        fw_robot_rx_byte(r, b[i]);
+}
+
+static void send_command(fw_robot *r, unsigned seq, int u1, int u2, int u3, unsigned flags)
+{
+    uint8_t p[25], f[32];
+    memset(p, 0, sizeof p);
+    wr16(p + 0, (unsigned)(u1 & 0xFFFF));
+    wr16(p + 2, (unsigned)(u2 & 0xFFFF));
+    wr16(p + 4, (unsigned)(u3 & 0xFFFF));
+    wr16(p + 6, 0);
+    p[8] = (uint8_t)flags;
+    make_frame(f, 0x3C, seq, p, EXTRA_COMMAND);
+    feed(r, f, 32);
+}
+
+static const uint8_t *last_status(void) /* the newest STATUS frame sent */
+{
+    size_t off;
+    const uint8_t *found = NULL;
+    for (off = 0; off + 32 <= fake_tx_n; off += 32)
+        if (fake_tx[off + 2] == 0xC3)
+            found = fake_tx + off;
+    return found;
+}
+
+static void test_hbridge(void)
+{
+    fw_config c;
+    fw_hbridge_out o;
+    fw_config_default(&c);
+    c.supply_mV = 12000;
+    c.pwm_top = 1000;
+    /* duty = |u| / supply x top: 3 V of 12 V is a quarter */
+    o = fw_hbridge_map(3000, &c, 0);
+    CHECK(o.duty == 250 && o.reverse == 0 && !o.saturated && o.u_mV == 3000);
+    o = fw_hbridge_map(-3000, &c, 0);
+    CHECK(o.duty == 250 && o.reverse == 1 && o.u_mV == -3000);
+    o = fw_hbridge_map(0, &c, 0);
+    CHECK(o.duty == 0 && o.reverse == 0);
+    /* rounding to the nearest step: 1 mV of 12 V at top 1000 is 0.083 -> 0; 6 mV is 0.5 -> 1 */
+    CHECK(fw_hbridge_map(1, &c, 0).duty == 0 && fw_hbridge_map(6, &c, 0).duty == 1);
+    /* clip at u_max (6 V): half the supply, SATURATED */
+    o = fw_hbridge_map(7500, &c, 0);
+    CHECK(o.duty == 500 && o.saturated && o.u_mV == 6000);
+    o = fw_hbridge_map(-32768, &c, 0);
+    CHECK(o.duty == 500 && o.saturated && o.u_mV == -6000 && o.reverse);
+    /* battery compensation: 3 V of a measured 10 V is 0.3 */
+    c.battery_comp = 1;
+    o = fw_hbridge_map(3000, &c, 10000);
+    CHECK(o.duty == 300 && !o.saturated);
+    /* a measurement of 0 (no ADC): the nominal supply */
+    CHECK(fw_hbridge_map(3000, &c, 0).duty == 250);
+    /* a flat battery (5 V) cannot give 6 V: full duty, saturated, 5 V reported */
+    o = fw_hbridge_map(6000, &c, 5000);
+    CHECK(o.duty == 1000 && o.saturated && o.u_mV == 5000);
+    /* 1 mV per step at top = supply in mV (the default) */
+    fw_config_default(&c);
+    CHECK(fw_hbridge_map(1234, &c, 0).duty == 1234);
+}
+
+static void test_encoder(void)
+{
+    fw_encoder e;
+    const double pi = 3.14159265358979323846;
+    float w;
+    fw_enc_init(&e, 65530);
+    CHECK(e.count == 0);
+    CHECK(fw_enc_update(&e, 5) == 11);        /* forward through the 16-bit wrap */
+    CHECK(fw_enc_update(&e, 65535) == 5);     /* backward through it: -6 */
+    CHECK(fw_enc_update(&e, 65535) == 5);
+    CHECK(fw_enc_update(&e, (uint16_t)(65535 + 32767)) == 5 + 32767); /* largest forward step */
+    /* 32-bit wrap of the cumulative count (docs/protocol.md: differences mod 2^32) */
+    CHECK(fw_enc_delta((int32_t)-2147483647 - 1, 2147483647) == 1);
+    CHECK(fw_enc_delta(-5, 10) == -15);
+    e.count = 2147483647;
+    e.last_raw = 0;
+    CHECK(fw_enc_update(&e, 3) == (int32_t)-2147483647 - 1 + 2);
+    /* mean speed: 1 revolution (38 912 counts) in 50 ms is 2 pi / 0.05 rad/s */
+    w = fw_enc_speed(38912, 38912, 0.05f);
+    CHECK(fabs(w - 2.0 * pi / 0.05) < 1e-4 * (2.0 * pi / 0.05));
+    w = fw_enc_speed(-1946, 38912, 0.05f); /* omnimpc.plant: dcounts q / T, q = 2 pi / cpr */
+    CHECK(fabs(w - (-1946.0 * (2.0 * pi / 38912.0) / 0.05)) < 1e-5);
+}
+
+static void test_timebase(void)
+{
+    fw_timebase tb;
+    uint16_t raw[3];
+    fake_reset();
+    fw_timebase_init(&tb);
+    CHECK(fw_timebase_take(&tb, raw) == 0);
+    fake_enc[0] = 10;
+    fake_enc[1] = 20;
+    fake_enc[2] = 30;
+    fw_timebase_isr(&tb);
+    fake_enc[0] = 11; /* moves after the tick: not in this sample */
+    CHECK(fw_timebase_take(&tb, raw) == 1 && tb.handled == 1);
+    CHECK(raw[0] == 10 && raw[1] == 20 && raw[2] == 30);
+    CHECK(fw_timebase_take(&tb, raw) == 0);
+    /* three ticks before the loop gets there: one sample (the latest), two overruns */
+    fw_timebase_isr(&tb);
+    fake_enc[0] = 12;
+    fw_timebase_isr(&tb);
+    fake_enc[0] = 13;
+    fw_timebase_isr(&tb);
+    CHECK(fw_timebase_take(&tb, raw) == 1 && tb.handled == 4 && tb.overruns == 2);
+    CHECK(raw[0] == 13);
+}
+
+static fw_robot g_r;
+
+static void start(fw_config *c)
+{
+    uint16_t raw[3] = {0, 0, 0};
+    fake_reset();
+    fw_config_default(c);
+    fw_robot_init(&g_r, c, raw);
+    fw_robot_tick(&g_r, 0, raw);
+}
+
+static void test_framing(void)
+{
+    fw_config c;
+    uint8_t p[25], f[32];
+    const uint8_t *st, *pong;
+    uint16_t raw[3] = {100, 65535, 7};
+    start(&c);
+    /* tick 0: STATUS t = 0, WATCHDOG (power-up) and STALE, seq 0 */
+    CHECK(fake_tx_n == 32);
+    st = fake_tx;
+    CHECK(frame_ok(st, EXTRA_STATUS) && st[2] == 0xC3 && rd16(st + 3) == 0);
+    CHECK(rd32(st + 5) == 0 && st[29] == (0x02 | 0x04));
+    /* PING token 0xDEADBEEF -> PONG at once with the robot's description */
+    memset(p, 0, sizeof p);
+    p[0] = 0xEF; p[1] = 0xBE; p[2] = 0xAD; p[3] = 0xDE;
+    make_frame(f, 0x5A, 7, p, EXTRA_PING);
+    fake_subtick_us = 12000;
+    feed(&g_r, f, 32);
+    CHECK(fake_tx_n == 64);
+    pong = fake_tx + 32;
+    CHECK(frame_ok(pong, EXTRA_PONG) && pong[2] == 0xA5 && rd16(pong + 3) == 1);
+    CHECK(rd32(pong + 5) == 0xDEADBEEFul);         /* token */
+    CHECK(rd32(pong + 9) == 12);                     /* t_ms: 0 x 50 + 12 ms into the period */
+    CHECK(pong[13] == 1);                            /* version */
+    CHECK(rd16(pong + 14) == 50 && rd16(pong + 16) == 150); /* period, watchdog 3 x 50 ms */
+    CHECK(rd32(pong + 18) == 38912ul);               /* counts per rev */
+    CHECK(rd16(pong + 22) == 1 && rd16(pong + 24) == 0 && rd16(pong + 26) == 0);
+    /* a frame with one flipped bit is a CRC error, and not answered */
+    f[12] ^= 0x10u;
+    feed(&g_r, f, 32);
+    CHECK(fake_tx_n == 64 && g_r.dec.count.crc_errors == 1);
+    /* a COMMAND with a non-zero reserved byte is invalid (sec. 4): ignored */
+    memset(p, 0, sizeof p);
+    wr16(p, 1000);
+    p[8] = 1;
+    p[20] = 1;
+    make_frame(f, 0x3C, 8, p, EXTRA_COMMAND);
+    feed(&g_r, f, 32);
+    CHECK(g_r.state == FW_WATCHDOG && fake_pwm[0] == 0);
+    /* a valid COMMAND (seq 9, 1.5 V, -0.25 V, 7 V clipped), then tick 1 with the counters */
+    send_command(&g_r, 9, 1500, -250, 7000, 1);
+    CHECK(fake_pwm[0] == 1500 && fake_pwm[1] == 250 && fake_dir[1] == 1 && fake_pwm[2] == 6000);
+    fake_has_pose = 1;
+    fw_robot_tick(&g_r, 1, raw);
+    st = last_status();
+    CHECK(st != NULL && frame_ok(st, EXTRA_STATUS));
+    CHECK(rd32(st + 5) == 50);                                   /* t_ms = 1 x 50 */
+    CHECK(rd32(st + 9) == 100 && rd32(st + 13) == 0xFFFFFFFFul && rd32(st + 17) == 7); /* -1 */
+    CHECK(rd16(st + 21) == 1500 && rd16(st + 23) == (unsigned)(65536 - 250)
+          && rd16(st + 25) == 6000);                             /* applied, after clipping */
+    CHECK(rd16(st + 27) == 9);                                   /* cmd_seq */
+    CHECK(st[29] == (0x01 | 0x08));                              /* ENABLED, SATURATED */
+    /* POSE right after, tick 1, floats as given by the board */
+    CHECK(frame_ok(st + 32, EXTRA_POSE) && st[32 + 2] == 0x96 && st[32 + 29] == 1);
+    {
+        float x;
+        memcpy(&x, st + 32 + 5, 4);
+        CHECK(x == 0.5f);
+    }
+    /* seq +1 per frame sent, any type: STATUS 0, PONG 1, STATUS 2, POSE 3 */
+    CHECK(rd16(st + 3) == 2 && rd16(st + 32 + 3) == 3);
+    /* robot -> PC frames coming back are counted, not obeyed */
+    feed(&g_r, st, 32);
+    CHECK(g_r.unexpected == 1);
+}
+
+static void test_watchdog(void)
+{
+    fw_config c;
+    uint16_t raw[3] = {0, 0, 0};
+    uint32_t k;
+    const uint8_t *st;
+    start(&c);
+    /* start-up: motors off, WATCHDOG in every STATUS until a command comes */
+    for (k = 1; k <= 5; k++) {
+        fw_robot_tick(&g_r, k, raw);
+        st = last_status();
+        CHECK(st[29] == (0x02 | 0x04) && fake_pwm[0] == 0 && fake_pwm[1] == 0);
+    }
+    /* a COMMAND during period 5 drives at once */
+    send_command(&g_r, 1, 2000, 2000, 2000, 1);
+    CHECK(fake_pwm[0] == 2000 && g_r.state == FW_DRIVE);
+    fw_robot_tick(&g_r, 6, raw);
+    CHECK(last_status()[29] == 0x01); /* ENABLED, fresh */
+    /* no more commands: held for watchdog_periods (3) periods, STALE ... */
+    for (k = 7; k <= 9; k++) {
+        CHECK(fake_pwm[0] == 2000);
+        fw_robot_tick(&g_r, k, raw);
+        st = last_status();
+        CHECK(st[29] == (0x01 | 0x04) && rd16(st + 21) == 2000);
+    }
+    /* ... and zeroed at the tick that ends the third: period 9 on is off */
+    CHECK(fake_pwm[0] == 0 && fake_pwm[1] == 0 && fake_pwm[2] == 0 && g_r.state == FW_WATCHDOG);
+    fw_robot_tick(&g_r, 10, raw);
+    st = last_status();
+    CHECK(st[29] == (0x02 | 0x04) && rd16(st + 21) == 0 && rd16(st + 27) == 1);
+    /* motors-off COMMAND: zero, not WATCHDOG; it resets the watchdog count */
+    send_command(&g_r, 2, 1000, 1000, 1000, 1);
+    fw_robot_tick(&g_r, 11, raw);
+    send_command(&g_r, 3, 1000, 1000, 1000, 0);
+    CHECK(fake_pwm[0] == 0 && g_r.state == FW_OFF);
+    fw_robot_tick(&g_r, 12, raw);
+    CHECK(last_status()[29] == 0x00);
+    /* a direction change goes through duty 0 first */
+    send_command(&g_r, 4, 1000, 1000, 1000, 1);
+    fake_n_events = 0;
+    send_command(&g_r, 5, -1000, 1000, 1000, 1);
+    CHECK(fake_n_events >= 3 && fake_events[0].ch == 0 && fake_events[0].what == 'p'
+          && fake_events[0].value == 0 && fake_events[1].what == 'd' && fake_events[1].value == 1
+          && fake_events[2].what == 'p' && fake_events[2].value == 1000);
+    /* watchdog of 1 period: zero after one period without a command */
+    start(&c);
+    g_r.cfg.watchdog_periods = 1;
+    send_command(&g_r, 1, 500, 500, 500, 1);
+    fw_robot_tick(&g_r, 1, raw);
+    CHECK(fake_pwm[0] == 500);
+    fw_robot_tick(&g_r, 2, raw);
+    CHECK(fake_pwm[0] == 0 && g_r.state == FW_WATCHDOG);
+}
+
+static void test_battery_in_robot(void)
+{
+    fw_config c;
+    start(&c);
+    g_r.cfg.battery_comp = 1;
+    fake_has_battery = 1;
+    fake_battery_mV = 8000; /* 3 V of 8 V at top 12 000: 4500 */
+    send_command(&g_r, 1, 3000, 0, 0, 1);
+    CHECK(fake_pwm[0] == 4500);
+}
+
+int main(void)
+{
+    test_hbridge();
+    test_encoder();
+    test_timebase();
+    test_framing();
+    test_watchdog();
+    test_battery_in_robot();
+    printf("test_fw: %d checks, %d failed\n", n_checks, n_failed);
+    return n_failed != 0;
+}
