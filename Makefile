@@ -33,7 +33,7 @@ test-c: $(STAMP)
 	ctest --test-dir $(CORE_BUILD) --output-on-failure
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests $(wildcard benchmarks)
+	$(VENV)/bin/ruff check src tests firmware/tools $(wildcard benchmarks)
 
 test-py: $(STAMP)
 	$(PY) -m pytest -q

@@ -152,7 +152,7 @@ def measured_watchdog(port):
         last_cmd, n = None, 0
         end = time.monotonic() + 2.0
         while n < 20 and time.monotonic() < end:  # 20 periods driven, one COMMAND per STATUS
-            for t, m in read_frames(fd, 0.06, dec):
+            for _t, m in read_frames(fd, 0.06, dec):
                 if isinstance(m, codec.Status):
                     os.write(fd, codec.encode_command(seq, (0.0, 1.0, -1.0), m.seq))
                     last_cmd, seq, n = time.monotonic(), seq + 1, n + 1
@@ -183,8 +183,9 @@ def main():
         try:
             code, s, err = run_square(robot.port, tmp)
             arrivals = s.get("arrivals", [])
+            starts = [0.0, *arrivals[:-1]]
             res = {"name": args.name, "port": robot.port, "exit": code, "arrivals": arrivals,
-                   "goal_times": [round(b - a, 2) for a, b in zip([0.0, *arrivals], arrivals)],
+                   "goal_times": [round(b - a, 2) for a, b in zip(starts, arrivals, strict=True)],
                    "timeouts": s.get("timeouts"), "deadline_misses": s.get("deadline_misses"),
                    "robot_stale": s.get("robot_stale"), "link": s.get("link")}
             ok = code == 0 and len(arrivals) == 4
