@@ -88,6 +88,7 @@ def read_frames(fd, seconds, dec):
 
 def run_square(port, tmp):
     summary = tmp / "run.json"
+    summary.unlink(missing_ok=True)
     p = subprocess.run([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
                         "--link-loss", "20", "--summary", str(summary),
                         "--log", str(tmp / "run.csv")],
@@ -99,6 +100,7 @@ def run_square(port, tmp):
 def kill_supervisor_check(port, tmp, period_ms, watchdog_ms):
     """Kill ``omnimpc run`` mid-square; read what the robot does after (robot time)."""
     log = tmp / "kill.csv"
+    log.unlink(missing_ok=True)  # a previous run's log would end the wait at once
     sup = subprocess.Popen([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
                             "--link-loss", "20", "--log", str(log)],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
