@@ -29,6 +29,7 @@ import select
 import signal
 import subprocess
 import sys
+import termios
 import time
 import tty
 from pathlib import Path
@@ -67,7 +68,7 @@ class Robot:
 
 def open_raw(port):
     fd = os.open(port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-    tty.setraw(fd)
+    tty.setraw(fd, termios.TCSANOW)  # not TCSAFLUSH: keep what the robot sent already
     return fd
 
 
@@ -120,7 +121,7 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms):
     fresh = [m for m in st if not m.flags & StatusFlag.STALE]
     wd = [m for m in st if m.flags & StatusFlag.WATCHDOG]
     ok = bool(fresh) and bool(wd)
-    res = {"ok": False}
+    res = {"ok": False, "statuses": len(st), "fresh": len(fresh), "watchdog": len(wd)}
     if ok:
         t_last = fresh[-1].t_ms          # end of the last period with a COMMAND
         t_zero = wd[0].t_ms - period_ms  # start of the first zeroed period
