@@ -1,5 +1,6 @@
 # omnimpc: `make demo` and `make test` do all the set-up on a fresh machine
-# (Python >= 3.11, a C compiler and CMake are all they need).
+# (Python >= 3.11, a C compiler and CMake are all they need; `make test` also
+# installs the ARM cross compiler and QEMU with apt-get when missing, firmware/firmware.mk).
 
 PYTHON ?= python3
 VENV   := .venv
