@@ -1,5 +1,6 @@
 # omnimpc: `make demo` and `make test` do all the set-up on a fresh machine
-# (Python >= 3.11, a C compiler and CMake are all they need).
+# (Python >= 3.11, a C compiler and CMake are all they need; `make test` also
+# installs the ARM cross compiler and QEMU with apt-get when missing, firmware/firmware.mk).
 
 PYTHON ?= python3
 VENV   := .venv
@@ -24,6 +25,8 @@ _ := $(shell mkdir -p build && find src -name '*.py' | sort > $(PY_FILES_LIST).n
 
 .PHONY: all demo test test-c test-c-asan fuzz-short cortex-m test-py lint bench fuzz clean
 
+include firmware/firmware.mk
+
 all: $(STAMP)
 
 # The environment: venv + omnimpc (editable: Python edits take effect at
@@ -37,7 +40,7 @@ $(STAMP): pyproject.toml CMakeLists.txt core/CMakeLists.txt $(C_SOURCES) $(PY_FI
 demo: $(STAMP)
 	$(VENV)/bin/omnimpc reproduce all --out results/
 
-test: test-c test-c-asan fuzz-short cortex-m lint test-py
+test: test-c test-c-asan fuzz-short cortex-m lint test-py firmware-test firmware-qemu
 
 test-c: $(STAMP)
 	cmake -S core -B $(CORE_BUILD) -DCMAKE_BUILD_TYPE=Release -DOMNIMPC_BUILD_TESTS=ON
@@ -53,22 +56,19 @@ test-c-asan:
 	$(SAN_ENV) ctest --test-dir $(ASAN_BUILD) --output-on-failure
 
 # The core must stay firmware C: compile every core/src file for a Cortex-M4
-# (no OS, no libc beyond math/string) when arm-none-eabi-gcc is installed.
-ARM_CC ?= arm-none-eabi-gcc
-cortex-m:
-	@if command -v $(ARM_CC) >/dev/null 2>&1; then \
-	  mkdir -p build/cortex-m && for f in core/src/*.c; do \
-	    $(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -std=c99 -O2 \
-	      -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion \
-	      -Icore/include -c $$f -o build/cortex-m/$$(basename $$f .c).o || exit 1; \
-	  done && echo "cortex-m: core/src/*.c compiled for cortex-m4"; \
-	else echo "cortex-m: $(ARM_CC) not found, skipped"; fi
+# (no OS, no libc beyond math/string); the toolchain comes from firmware-toolchain.
+cortex-m: firmware-toolchain
+	mkdir -p build/cortex-m && for f in core/src/*.c; do \
+	  $(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -std=c99 -O2 \
+	    -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion \
+	    -Icore/include -c $$f -o build/cortex-m/$$(basename $$f .c).o || exit 1; \
+	done
 
 fuzz-short: build/fuzz_link
 	$(SAN_ENV) ./build/fuzz_link $(FUZZ_SHORT)
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests $(wildcard benchmarks)
+	$(VENV)/bin/ruff check src tests firmware/tools $(wildcard benchmarks)
 
 test-py: $(STAMP)
 	$(PY) -m pytest -q
