@@ -122,6 +122,20 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms):
     wd = [m for m in st if m.flags & StatusFlag.WATCHDOG]
     ok = bool(fresh) and bool(wd)
     res = {"ok": False, "statuses": len(st), "fresh": len(fresh), "watchdog": len(wd)}
+    if not fresh and wd:
+        # The statuses sent between the kill and the reopen were lost (QEMU's pty drops
+        # output while no one holds the port; a loaded machine reopens late).  The
+        # supervisor's log names the STATUS its last logged command answered: that command
+        # drove the period after it, and at most one more command can have followed.
+        rows = [r for r in log.read_text().splitlines()[1:] if r.strip()]
+        header = log.read_text().splitlines()[0].split(",")
+        last_ms = round(float(rows[-1].split(",")[header.index("robot_t_s")]) * 1000.0)
+        t_zero = wd[0].t_ms - period_ms
+        res.update({"t_last_logged_status_ms": last_ms, "t_zero_ms": t_zero,
+                    "source": "supervisor log (statuses before the reopen lost)"})
+        res["ok"] = (t_zero - (last_ms + period_ms) in (watchdog_ms, watchdog_ms + period_ms)
+                     and wd[0].u == (0.0, 0.0, 0.0) and not wd[0].flags & StatusFlag.ENABLED)
+        return res
     if ok:
         t_last = fresh[-1].t_ms          # end of the last period with a COMMAND
         t_zero = wd[0].t_ms - period_ms  # start of the first zeroed period

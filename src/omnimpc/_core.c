@@ -349,7 +349,7 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
         return -1;
     }
     mem = PyMem_Malloc(size);
-    x = PyMem_Malloc((size_t)(3 + 3 * c.hp + 3 * c.hu) * sizeof(double));
+    x = PyMem_Calloc((size_t)(3 + 3 * c.hp + 3 * c.hu), sizeof(double));
     if (!mem || !x) {
         PyErr_NoMemory();
         goto fail;
@@ -406,21 +406,36 @@ static int ready(ControllerObject *self)
     return 1;
 }
 
-static int parse_step(ControllerObject *self, PyObject *const *args, Py_ssize_t nargs, int extra)
+/* The inputs of one step, read into the caller's own memory: reading may run
+ * Python code (a __float__, a buffer export) that lets another thread in, so
+ * nothing is written into the controller before the step itself, which then
+ * runs without releasing the GIL; threads sharing a controller get their own
+ * answers (the step is a unit). */
+typedef struct {
+    double x[3];
+    double xbar[3 * OMC_HP_MAX];
+    double ubar[3 * OMC_HU_MAX];
+    const double *ubar_used;
+} step_inputs;
+
+static int parse_step(ControllerObject *self, PyObject *const *args, Py_ssize_t nargs,
+                      step_inputs *in)
 {
-    if (nargs < 2 + extra || nargs > 3 + extra) {
+    if (nargs < 2 || nargs > 3) {
         PyErr_SetString(PyExc_TypeError, "step(x, xbar[, ubar])");
         return -1;
     }
-    if (read_doubles(args[0], self->x, 3, "x") < 0) return -1;
-    if (read_doubles(args[1], self->xbar, 3 * self->cfg.hp, "xbar") < 0) return -1;
-    if (nargs == 3 + extra && args[2 + extra] != Py_None) {
+    if (read_doubles(args[0], in->x, 3, "x") < 0) return -1;
+    if (read_doubles(args[1], in->xbar, 3 * self->cfg.hp, "xbar") < 0) return -1;
+    in->ubar_used = self->ubar; /* zeros: ubar is only read in the 'given' mode */
+    if (nargs == 3 && args[2] != Py_None) {
         if (self->cfg.ubar_mode != OMC_UBAR_GIVEN) {
             PyErr_SetString(PyExc_ValueError, "ubar given but the controller's ubar mode is "
                                               "not 'given'");
             return -1;
         }
-        if (read_doubles(args[2 + extra], self->ubar, 3 * self->cfg.hu, "ubar") < 0) return -1;
+        if (read_doubles(args[2], in->ubar, 3 * self->cfg.hu, "ubar") < 0) return -1;
+        in->ubar_used = in->ubar;
     } else if (self->cfg.ubar_mode == OMC_UBAR_GIVEN) {
         PyErr_SetString(PyExc_ValueError, "ubar required by the controller's ubar mode");
         return -1;
@@ -432,11 +447,12 @@ static PyObject *Controller_step(ControllerObject *self, PyObject *const *args,
                                  Py_ssize_t nargs)
 {
     omc_result r;
+    step_inputs in;
     double t0, t1;
-    if (!ready(self) || parse_step(self, args, nargs, 0) < 0) return NULL;
+    if (!ready(self) || parse_step(self, args, nargs, &in) < 0) return NULL;
     CLEAR_UPPER_STATE();
     t0 = now_s();
-    omc_step(self->ctrl, self->x, self->xbar, self->ubar, &r);
+    omc_step(self->ctrl, in.x, in.xbar, in.ubar_used, &r);
     t1 = now_s();
     return new_result(&r, t1 - t0);
 }
@@ -447,6 +463,7 @@ static PyObject *Controller_step_into(ControllerObject *self, PyObject *const *a
                                       Py_ssize_t nargs)
 {
     omc_result r;
+    step_inputs in;
     Py_buffer out;
     PyObject *shifted[3];
     Py_ssize_t i;
@@ -456,7 +473,11 @@ static PyObject *Controller_step_into(ControllerObject *self, PyObject *const *a
         return NULL;
     }
     for (i = 1; i < nargs && i < 4; ++i) shifted[i - 1] = args[i];
-    if (parse_step(self, shifted, nargs - 1, 0) < 0) return NULL;
+    if (nargs > 4) {
+        PyErr_SetString(PyExc_TypeError, "step_into(out, x, xbar[, ubar])");
+        return NULL;
+    }
+    if (parse_step(self, shifted, nargs - 1, &in) < 0) return NULL;
     if (PyObject_GetBuffer(args[0], &out, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) < 0) return NULL;
     if (out.len != 3 * (Py_ssize_t)sizeof(double) || out.itemsize != 8) {
         PyBuffer_Release(&out);
@@ -464,7 +485,7 @@ static PyObject *Controller_step_into(ControllerObject *self, PyObject *const *a
         return NULL;
     }
     CLEAR_UPPER_STATE();
-    omc_step(self->ctrl, self->x, self->xbar, self->ubar, &r);
+    omc_step(self->ctrl, in.x, in.xbar, in.ubar_used, &r);
     memcpy(out.buf, r.u, 3 * sizeof(double));
     PyBuffer_Release(&out);
     return PyLong_FromLong(r.status);

@@ -181,10 +181,54 @@ class CsvLog:
 
 
 def read_log(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a CSV log back as column name -> float array (empty cells -> NaN)."""
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        header = next(reader)
-        rows = [[float(v) if v not in ("", "nan") else math.nan for v in r] for r in reader if r]
+    """Read a CSV log back as column name -> float array (empty cells -> NaN).
+
+    A row with the wrong number of values, or a value that is not a number, is an
+    :class:`~omnimpc.errors.InputError` naming the file, the line and the column -- except
+    a last line cut short without its newline (a log whose writer was stopped mid-row),
+    which is left out with a warning: every row before it is good."""
+    import warnings
+
+    from .errors import InputError
+
+    path = Path(path)
+    with open(path, "rb") as fh:
+        raw = fh.read()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise InputError(f"{path}:{line}: not UTF-8 text (byte 0x{raw[exc.start]:02x})") from None
+    lines = text.splitlines()
+    cut_short = bool(text) and not text.endswith(("\n", "\r"))
+    rows_text = list(csv.reader(lines))
+    if not rows_text:
+        raise InputError(f"{path}: empty file (a log starts with a header line)")
+    header = rows_text[0]
+    rows = []
+    for lineno, r in enumerate(rows_text[1:], start=2):
+        if not r:
+            continue
+        if len(r) != len(header):
+            if lineno == len(rows_text) and cut_short:
+                warnings.warn(f"{path}:{lineno}: last line cut short ({len(r)} of "
+                              f"{len(header)} values), left out", stacklevel=2)
+                continue
+            raise InputError(f"{path}:{lineno}: {len(r)} values, expected {len(header)} "
+                             f"(the header's columns)")
+        try:
+            rows.append([float(v) if v not in ("", "nan") else math.nan for v in r])
+        except ValueError:
+            col = next(i for i, v in enumerate(r) if not _is_number(v))
+            raise InputError(f"{path}:{lineno}: {header[col]} = {r[col][:40]!r}: not a number"
+                             ) from None
     a = np.array(rows, dtype=float) if rows else np.zeros((0, len(header)))
     return {name: a[:, i] for i, name in enumerate(header)}
+
+
+def _is_number(v: str) -> bool:
+    try:
+        float(v)
+    except ValueError:
+        return v == ""
+    return True

@@ -178,6 +178,26 @@ def _c_array(a):
     return None if a is None else np.ascontiguousarray(a, dtype=float)
 
 
+def _as_float64(**arrays) -> list:
+    """Each array as C-ordered native float64 (converted once), or a TypeError naming it.
+
+    The C step reads float64 buffers and sequences of numbers directly; this is the way in
+    for every other real numpy dtype, byte order and layout."""
+    out = []
+    for name, value in arrays.items():
+        if value is None:
+            out.append(None)
+            continue
+        try:
+            a = np.asarray(value)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"{name}: expected real numbers ({exc})") from None
+        if a.dtype.kind not in "biuf":
+            raise TypeError(f"{name}: expected real numbers, got dtype {a.dtype}")
+        out.append(np.ascontiguousarray(a, dtype=np.float64))
+    return out
+
+
 class MPCComp:
     """The friction-compensated MPC of the paper (MPC-COMP), built once per robot.
 
@@ -207,7 +227,15 @@ class MPCComp:
     Notes
     -----
     :meth:`step` is one C call (``omc_step`` in ``core/src/mpc.c``);
-    :meth:`step_into` is the same step without a result object.
+    :meth:`step_into` is the same step without a result object.  Inputs may
+    be any real numpy dtype, byte order or layout, or nested sequences of
+    numbers (converted once); anything else is a ``TypeError`` naming the
+    argument.
+
+    Thread safety: a step reads its inputs into its own memory first and then
+    runs without releasing the GIL, so threads may share a controller and each
+    gets the answer to its own inputs.  The steps then run one after another,
+    and the stored plan (the fallback) is the last step's, whoever made it.
     """
 
     def __init__(
@@ -329,7 +357,10 @@ class MPCComp:
         step and clipped to +-u_max (zero once the plan is used up) and
         ``fallback`` is True; ``u`` is always finite and within +-u_max.
         """
-        return self._step(x, xbar, ubar)
+        try:
+            return self._step(x, xbar, ubar)
+        except TypeError:  # not float64 in C order: numpy arrays of other kinds, layouts
+            return self._step(*_as_float64(x=x, xbar=xbar, ubar=ubar))
 
     def step_into(self, out, x, xbar, ubar=None) -> int:
         """The step of :meth:`step` writing u(k) into ``out``; returns the status.
@@ -347,7 +378,10 @@ class MPCComp:
             The status (:class:`Status` names it).  No object is created:
             the fast path for loops and benchmarks.
         """
-        return self._step_into(out, x, xbar, ubar)
+        try:
+            return self._step_into(out, x, xbar, ubar)
+        except TypeError:
+            return self._step_into(out, *_as_float64(x=x, xbar=xbar, ubar=ubar))
 
     def reset(self) -> None:
         """Forget the stored plan (the fallback starts from zero volts)."""

@@ -44,6 +44,21 @@ _FIELDS: tuple[tuple[str, str, str], ...] = (
     ("T_s", "s", "control sample time (the robot's 50 ms time base)"),
 )
 
+# What a real kiwi-drive robot can be (SI): values outside make the model, its
+# discretisation or the simulation ill-posed (a 1e-300 kg robot, a 1e6 s period), so
+# they are refused with the range in the message.  Wide on purpose: from a 10 g toy to
+# a 1 t platform, 1 ms to 1 s control periods (the paper's is 50 ms).
+RANGES: dict[str, tuple[float, float]] = {
+    "M": (1e-2, 1e3), "I_n": (1e-6, 1e3), "b": (1e-2, 5.0), "r": (1e-3, 1.0),
+    "delta": (-1.5, 1.5), "l": (0.1, 1e4), "L_a": (0.0, 1.0), "R_a": (1e-3, 1e3),
+    "K_v": (1e-5, 10.0), "K_t": (1e-5, 10.0),
+    "B_v": (0.0, 1e4), "B_vn": (0.0, 1e4), "B_w": (0.0, 1e3),
+    "C_v": (0.0, 1e4), "C_vn": (0.0, 1e4), "C_w": (0.0, 1e3),
+    "Cs_v": (0.0, 1e4), "Cs_vn": (0.0, 1e4), "Cs_w": (0.0, 1e3),
+    "u_max": (0.1, 1e3), "T_s": (1e-3, 1.0),
+}
+
+_UNITS = {name: unit for name, unit, _ in _FIELDS}
 _POSITIVE = ("M", "I_n", "b", "r", "l", "R_a", "K_v", "K_t", "u_max", "T_s")
 _NON_NEGATIVE = ("L_a", "B_v", "B_vn", "B_w", "C_v", "C_vn", "C_w", "Cs_v", "Cs_vn", "Cs_w")
 
@@ -131,6 +146,12 @@ class RobotParams:
         for name in _NON_NEGATIVE:
             if getattr(self, name) < 0.0:
                 raise ParameterError(name, getattr(self, name), "must be >= 0")
+        for name, (lo, hi) in RANGES.items():
+            value = getattr(self, name)
+            if not lo <= value <= hi:
+                unit = _UNITS.get(name, "")
+                raise ParameterError(name, value, f"must be in [{lo:g}, {hi:g}] {unit}".rstrip()
+                                     + " (outside, the model is not a robot's)")
         for axis in ("v", "vn", "w"):
             c, cs = getattr(self, f"C_{axis}"), getattr(self, f"Cs_{axis}")
             if cs < c:
@@ -227,6 +248,11 @@ def load_params(source: str | Path | None) -> RobotParams:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ParameterError("params", str(path), f"cannot read file: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        line = exc.object[:exc.start].count(b"\n") + 1
+        byte = exc.object[exc.start]
+        raise ParameterError("params", str(path),
+                             f"not UTF-8 text: byte 0x{byte:02x} on line {line}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -32,7 +32,7 @@ import numpy as np
 from .contracts import Measurement
 from .encoder import Encoders
 from .errors import InputError, ParameterError
-from .model import body_twist, integrate_pose
+from .model import body_twist, continuous_model, integrate_pose
 from .motor import Motors
 from .params import TABLE_I, RobotParams, wheel_matrix
 
@@ -69,8 +69,8 @@ class PlantConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.dt) and self.dt > 0.0):
-            raise ParameterError("dt", self.dt, "must be a finite step > 0 s")
+        if not (math.isfinite(self.dt) and self.dt >= 1e-5):
+            raise ParameterError("dt", self.dt, "must be a finite step >= 1e-5 s")
         if self.encoder_cpr is not None and (
             not isinstance(self.encoder_cpr, int) or self.encoder_cpr < 1
         ):
@@ -107,6 +107,10 @@ class Plant:
         if self.config.dt > params.T_s:
             raise ParameterError("dt", self.config.dt,
                                  f"must be <= RobotParams.T_s = {params.T_s!r} s (the sample)")
+        tau = 1.0 / float(np.max(np.abs(np.linalg.eigvals(continuous_model(params).A))))
+        if self.config.dt > tau:  # Heun's method diverges beyond dt = 2 tau
+            raise ParameterError("dt", self.config.dt, f"must be <= the robot's fastest time "
+                                 f"constant {tau:.3g} s (the integration would diverge)")
         G = wheel_matrix(params.b, params.delta)
         self._G = [[float(v) for v in row] for row in G]
         self.motors = Motors(params, self.config.electrical)

@@ -16,6 +16,7 @@ from ._common import (
     StopFlag,
     add_params,
     dumps,
+    error,
     nonneg_float,
     positive_float,
     positive_int,
@@ -145,7 +146,11 @@ def _cmd_run(args) -> int:
     write_json(args.summary, summary)
     if result.reason == "interrupted":
         return stop.exit_code
-    if result.reason in ("link-lost", "link-error"):
+    if result.reason == "link-error":
+        error(f"the link failed: {result.summary.get('link_error')}")
+        return EXIT_LINK
+    if result.reason == "link-lost":
+        error(f"the robot stopped answering: no STATUS for {args.link_loss} periods in a row")
         return EXIT_LINK
     return EXIT_OK if result.completed else EXIT_FAILED
 

@@ -7,7 +7,7 @@ import sys
 
 from ..errors import InputError
 from ..params import dump_params, load_params
-from ._common import EXIT_FAILED, EXIT_OK, add_params, add_tuning, dumps, error
+from ._common import EXIT_FAILED, EXIT_OK, add_params, add_tuning, dumps, error, shorten
 
 __all__ = ["add_parsers"]
 
@@ -53,27 +53,59 @@ def controller_from_args(args, params, ubar: str = "zero"):
                    compensation=not args.no_compensation)
 
 
-def _solve_line(ctrl, text: str):
+MAX_LINE = 1 << 20  # bytes of one request; H_p = 64 needs about 5 kB
+
+
+def _requests(fh):
+    """(line number, bytes or None, error or None) per line of the binary stream ``fh``;
+    a line longer than MAX_LINE is skipped in bounded pieces (memory stays bounded)."""
+    lineno = 0
+    while True:
+        chunk = fh.readline(MAX_LINE + 1)
+        if not chunk:
+            return
+        lineno += 1
+        if len(chunk) > MAX_LINE and not chunk.endswith(b"\n"):
+            while True:
+                rest = fh.readline(MAX_LINE)
+                if not rest or rest.endswith(b"\n"):
+                    break
+            yield lineno, None, f"line longer than {MAX_LINE} bytes"
+            continue
+        yield lineno, chunk, None
+
+
+def _solve_line(ctrl, raw: bytes):
     """Parse one JSONL request; returns (x, ref, ubar) or raises InputError."""
     import numpy as np
 
     try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8: byte 0x{raw[exc.start]:02x} at column {exc.start + 1}"
+                         ) from None
+    try:
         obj = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise InputError(f"not JSON: {exc.msg} at column {exc.colno}") from exc
+        raise InputError(f"not JSON: {exc.msg} at column {exc.colno}") from None
+    except ValueError as exc:  # e.g. an integer literal of more than 4300 digits
+        raise InputError(f"not JSON: {shorten(str(exc))}") from None
+    except RecursionError:
+        raise InputError("not JSON: nested too deeply") from None
     if not isinstance(obj, dict):
         raise InputError("expected a JSON object with keys x and ref")
     unknown = set(obj) - {"x", "ref", "ubar"}
     if unknown:
-        raise InputError(f"unknown key(s) {sorted(unknown)}; allowed: x, ref, ubar")
+        raise InputError(f"unknown key(s) {shorten(sorted(unknown))}; allowed: x, ref, ubar")
 
     def array(key, shape):
         if key not in obj:
             raise InputError(f"missing key {key!r}")
         try:
             a = np.array(obj[key], dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"{key} = {obj[key]!r}: not numbers") from exc
+        except (TypeError, ValueError, OverflowError, RecursionError) as exc:
+            raise InputError(f"{key} = {shorten(repr(obj[key]))}: not numbers "
+                             f"({shorten(str(exc), 60)})") from None
         if a.shape != shape:
             raise InputError(f"{key}: shape {list(a.shape)}, expected {list(shape)}")
         return a
@@ -90,19 +122,23 @@ def _cmd_solve(args) -> int:
     params = load_params(args.params)
     # ubar "given" with zeros is ubar = 0; lines may carry their own ubar
     ctrl = controller_from_args(args, params, ubar="given")
-    source = sys.stdin if args.input == "-" else open(args.input, encoding="utf-8")  # noqa: SIM115
+    source = sys.stdin.buffer if args.input == "-" else open(args.input, "rb")  # noqa: SIM115
     failures = 0
     with source:
-        for lineno, text in enumerate(source, start=1):
-            if not text.strip():
+        for lineno, raw, problem in _requests(source):
+            if raw is not None and not raw.strip():
                 continue
             try:
-                x, ref, ubar = _solve_line(ctrl, text)
+                if problem is not None:
+                    raise InputError(problem)
+                x, ref, ubar = _solve_line(ctrl, raw)
             except InputError as exc:
                 failures += 1
                 error(f"{args.input}:{lineno}: {exc}")
                 print(dumps({"line": lineno, "error": str(exc)}), flush=True)
                 continue
+            if not args.sequence:  # each line on its own: no plan carried from the last
+                ctrl.reset()
             r = ctrl.step(x, ref, ubar)
             out = {
                 "u": list(r.u),
@@ -130,6 +166,9 @@ def add_parsers(sub) -> None:
 
     p = sub.add_parser("solve", help="MPC-COMP steps for JSON lines {x, ref[, ubar]}")
     p.add_argument("--input", required=True, metavar="FILE.jsonl", help="requests ('-': stdin)")
+    p.add_argument("--sequence", action="store_true",
+                   help="the lines are consecutive steps of one closed loop: a failed solve "
+                        "falls back on the previous line's plan (default: each line alone)")
     add_params(p)
     add_tuning(p)
     p.set_defaults(func=_cmd_solve)

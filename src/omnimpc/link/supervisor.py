@@ -136,6 +136,7 @@ class Supervisor:
         self.log_path, self.on_period, self.should_stop = log_path, on_period, should_stop
         self.connect_timeout, self.start_pose, self.sleep = connect_timeout, start_pose, sleep
         self.robot = None  # the PONG: the robot's description
+        self.link_error = None  # what the link said when it failed
         self._origin = None  # the robot's own pose at the origin status
 
     # -- start ---------------------------------------------------------
@@ -243,8 +244,8 @@ class Supervisor:
                 self._absorb(s.receive_until(
                     listen,
                     lambda m, w=want: isinstance(m, codec.Status) and self._periods_of(m) >= w))
-            except LinkError:
-                reason = "link-error"
+            except LinkError as exc:
+                reason, self.link_error = "link-error", str(exc)
                 break
             fresh = self.odo.periods >= want
             if fresh:
@@ -276,8 +277,8 @@ class Supervisor:
             p = cascade.step(t, pose, x, truth_twist)
             try:
                 s.send_command(p.u, self._status.seq)
-            except LinkError:
-                reason = "link-error"
+            except LinkError as exc:
+                reason, self.link_error = "link-error", str(exc)
                 break
             sent = clock()
             compute = sent - ready
@@ -328,6 +329,7 @@ class Supervisor:
         return {
             "periods": k + 1, "deadline_misses": misses, "timeouts": timeouts,
             "nonfinite_commands": nonfinite, "robot_stale": self._robot_stale,
+            "link_error": self.link_error,
             "robot_watchdog": self._robot_watchdog, "link": c,
             # errors between the origin status and the last valid frame, for exact accounting
             "link_at_last_frame": self.session.decoder.counters(at_last_frame=True),
