@@ -11,7 +11,19 @@ Python_add_library(_core MODULE WITH_SOABI src/omnimpc/_core.c)
 target_link_libraries(_core PRIVATE omnimpc_core)
 install(TARGETS _core DESTINATION omnimpc)
 
-# Robot-link framing (core/src/link.c) for Python.
-Python_add_library(_link MODULE WITH_SOABI src/omnimpc/_link.c)
-target_link_libraries(_link PRIVATE omnimpc_core)
-install(TARGETS _link DESTINATION omnimpc)
+# Robot-link framing and signing (core/src/link.c, sha256.c) for Python: a
+# plain shared library with the core's warnings as errors, loaded by cffi in
+# ABI mode with the declarations of its installed headers
+# (src/omnimpc/link/_ffi.py says why).
+get_directory_property(OMNIMPC_WARNINGS DIRECTORY core DEFINITION OMNIMPC_WARNINGS)
+add_library(omnimpc_link SHARED core/src/link.c core/src/sha256.c)
+target_include_directories(omnimpc_link PRIVATE core/include)
+target_compile_options(omnimpc_link PRIVATE ${OMNIMPC_WARNINGS})
+set_target_properties(omnimpc_link PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON
+                      C_EXTENSIONS OFF PREFIX "lib" SUFFIX ".so")
+if(OMNIMPC_LIBM)
+  target_link_libraries(omnimpc_link PRIVATE ${OMNIMPC_LIBM})
+endif()
+install(TARGETS omnimpc_link LIBRARY DESTINATION omnimpc RUNTIME DESTINATION omnimpc)
+install(FILES core/include/omnimpc/link.h core/include/omnimpc/sha256.h
+        DESTINATION omnimpc/_cdef)

@@ -8,7 +8,7 @@ STAMP  := $(VENV)/.omnimpc-installed
 CORE_BUILD := build/core
 C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src/omnimpc/*.c)
 
-.PHONY: all demo test test-c test-py lint bench fuzz clean
+.PHONY: all demo test test-c test-py lint bench bench-link fuzz clean
 
 all: $(STAMP)
 
@@ -44,9 +44,16 @@ bench: $(STAMP)
 	cmake --build $(CORE_BUILD) -j2 --target omnimpc_bench
 	$(VENV)/bin/omnimpc bench --c-bench $(CORE_BUILD)/omnimpc_bench --json results/bench.json
 
+# ns per frame to encode, sign and verify in C (docs/protocol.md section 8)
+bench-link:
+	mkdir -p build
+	$(CC) -O2 -std=c99 -Wall -Wextra -Werror -pedantic -Icore/include core/bench/bench_link.c \
+	  core/src/link.c core/src/sha256.c -lm -o build/bench_link
+	./build/bench_link
+
 # 10^6 frames per class (random, detectable, arbitrary corruption) through the C decoder
 fuzz:
 	mkdir -p build
 	$(CC) -O2 -std=c99 -Wall -Wextra -Werror -pedantic -fsanitize=address,undefined \
-	  -Icore/include core/tests/fuzz_link.c core/src/link.c -o build/fuzz_link
+	  -Icore/include core/tests/fuzz_link.c core/src/link.c core/src/sha256.c -lm -o build/fuzz_link
 	./build/fuzz_link 1000000

@@ -89,9 +89,9 @@ def samples():
         (codec.encode_pong(1, 42, 999, 50, 150, 38912,
                            {"frames": 70000, "crc_errors": 3, "framing_errors": 2,
                             "seq_lost": 1}),
-         ref_frame(c.PONG, 1, struct.pack("<IIBHHIHHHH", 42, 999, 1, 50, 150, 38912,
+         ref_frame(c.PONG, 1, struct.pack("<IIBHHIHHHH", 42, 999, 2, 50, 150, 38912,
                                            70000 % 65536, 3, 2, 1)),
-         {"seq": 1, "token": 42, "t_ms": 999, "version": 1, "period_ms": 50,
+         {"seq": 1, "token": 42, "t_ms": 999, "version": 2, "period_ms": 50,
           "watchdog_ms": 150, "counts_per_rev": 38912, "rx_frames": 70000 % 65536,
           "rx_crc_errors": 3, "rx_framing_errors": 2, "rx_lost": 1}),
         (codec.encode_pose(2, [1.0, -0.25, 2 * math.pi], [0.5, 0.0, -1.5], 300),
@@ -99,6 +99,12 @@ def samples():
                                           300 % 256)),
          {"seq": 2, "pose": (1.0, -0.25, float(np.float32(2 * math.pi))),
           "twist": (0.5, 0.0, -1.5), "tick": 300 % 256}),
+        (codec.encode_session(3, 0xCAFEBABE, bytes(range(1, 9)),
+                              {"bad_signature": 70001, "stale": 2, "unsigned_rejected": 3}),
+         ref_frame(c.SESSION, 3, struct.pack("<I8sHHH7x", 0xCAFEBABE, bytes(range(1, 9)),
+                                             70001 % 65536, 2, 3)),
+         {"seq": 3, "token": 0xCAFEBABE, "nonce": bytes(range(1, 9)),
+          "rx_bad_signature": 70001 % 65536, "rx_stale": 2, "rx_unsigned": 3}),
     ]
     return out
 
@@ -332,8 +338,10 @@ def test_nan_inf_and_out_of_range_are_never_encoded():
         codec.encode_command(0, [40.0, 0.0, 0.0])
     with pytest.raises(ValueError, match=r"pose\[1\]"):
         codec.encode_pose(0, [0.0, math.nan, 0.0], [0.0, 0.0, 0.0], 0)
-    with pytest.raises(ValueError, match=r"seq = 70000"):
-        codec._link.encode_ping(70000, 0)
+    with pytest.raises(ValueError, match=r"token = 4294967296"):
+        codec.encode_pong(0, 2**32, 0, 50, 150, 1000)
+    with pytest.raises(ValueError, match=r"flags = 32: reserved"):
+        codec.encode_status(0, 0, [0, 0, 0], [0.0, 0.0, 0.0], 0, 0x20)
     with pytest.raises(InputError, match="3 motor voltages"):
         codec.encode_command(0, [1.0, 2.0])
     assert codec.volts_to_mV(0.0015) == 2 and codec.volts_to_mV(-0.0025) == -3  # half away

@@ -402,7 +402,7 @@ def test_link_test_reports_latency_and_no_errors(stops):
     assert lt.returncode == 0, lt.stderr
     rep = json.loads(lt.stdout)
     assert rep["answered"] == rep["pings"] == 20 and rep["lost"] == 0
-    assert rep["robot"] == {"version": 1, "period_ms": 50, "watchdog_ms": 150,
+    assert rep["robot"] == {"version": 2, "period_ms": 50, "watchdog_ms": 150,
                             "counts_per_rev": 38912}
     assert rep["pc_decoder"]["crc_errors"] == 0 and rep["robot_decoder"]["crc_errors"] == 0
     assert 0 < rep["rtt_s"]["median"] <= rep["rtt_s"]["max"]

@@ -48,6 +48,9 @@ static const type_info TYPES[] = {
      "uint16 rx_framing_errors uint16 rx_lost"},
     {OML_MSG_POSE, 0x14, "POSE",
      "omnimpc-link/1 POSE float32 pose[3] float32 twist[3] uint8 tick"},
+    {OML_MSG_SESSION, 0xD0, "SESSION",
+     "omnimpc-link/1 SESSION uint32 token uint8 nonce[8] uint16 rx_bad_signature "
+     "uint16 rx_stale uint16 rx_unsigned zero[7]"},
 };
 
 #define N_TYPES (sizeof(TYPES) / sizeof(TYPES[0]))
@@ -90,6 +93,11 @@ const char *oml_error_string(int error)
     case OML_ERR_RESERVED: return "reserved bit or byte not zero";
     case OML_ERR_FRAMING: return "bad start marker or type";
     case OML_ERR_CRC: return "CRC mismatch";
+    case OML_ERR_VERSION: return "signed frame of another protocol version";
+    case OML_ERR_SIGNATURE: return "bad signature";
+    case OML_ERR_STALE: return "stale timestamp (replay)";
+    case OML_ERR_UNSIGNED: return "unsigned frame (a key is configured)";
+    case OML_ERR_SESSION: return "session message before the session nonce is known";
     default: return "unknown error";
     }
 }
@@ -156,12 +164,12 @@ static int zero_from(const uint8_t *payload, size_t from)
 
 /* ---- frames --------------------------------------------------------- */
 
-static uint16_t frame_crc(const uint8_t *bytes, uint8_t extra)
+static uint16_t frame_crc(const uint8_t *bytes, size_t crc_offset, uint8_t extra)
 {
-    /* bytes 2..29 (type, seq, payload), then the CRC_EXTRA of the type */
+    /* bytes 2..crc_offset-1 (type, seq, payload[, signature]), then the CRC_EXTRA of the type */
     uint16_t crc = OML_CRC_INIT;
     size_t i;
-    for (i = 2; i < OML_CRC_OFFSET; ++i) crc = oml_crc16_accumulate(crc, bytes[i]);
+    for (i = 2; i < crc_offset; ++i) crc = oml_crc16_accumulate(crc, bytes[i]);
     return oml_crc16_accumulate(crc, extra);
 }
 
@@ -176,7 +184,7 @@ int oml_frame_encode(const oml_frame *f, uint8_t out[OML_FRAME_SIZE])
     out[2] = f->type;
     put_u16(out + 3, f->seq);
     memcpy(out + OML_HEADER_SIZE, f->payload, OML_PAYLOAD_SIZE);
-    put_u16(out + OML_CRC_OFFSET, frame_crc(out, t->extra));
+    put_u16(out + OML_CRC_OFFSET, frame_crc(out, OML_CRC_OFFSET, t->extra));
     return OML_OK;
 }
 
@@ -187,10 +195,54 @@ int oml_frame_decode(const uint8_t in[OML_FRAME_SIZE], oml_frame *f)
     if (in[0] != OML_STX0 || in[1] != OML_STX1) return OML_ERR_FRAMING;
     t = find_type(in[2]);
     if (!t) return OML_ERR_FRAMING;
-    if (frame_crc(in, t->extra) != get_u16(in + OML_CRC_OFFSET)) return OML_ERR_CRC;
+    if (frame_crc(in, OML_CRC_OFFSET, t->extra) != get_u16(in + OML_CRC_OFFSET)) return OML_ERR_CRC;
     f->type = in[2];
     f->seq = get_u16(in + 3);
     memcpy(f->payload, in + OML_HEADER_SIZE, OML_PAYLOAD_SIZE);
+    f->auth = OML_AUTH_NONE;
+    f->link_id = 0;
+    f->timestamp = 0;
+    memset(f->tag, 0, sizeof f->tag);
+    return OML_OK;
+}
+
+int oml_frame_size(uint8_t stx1)
+{
+    if (stx1 == OML_STX1) return OML_FRAME_SIZE;
+    if (stx1 == OML_STX1_SIGNED) return OML_SIGNED_FRAME_SIZE;
+    return 0;
+}
+
+static uint64_t get_u48(const uint8_t *p)
+{
+    return (uint64_t)get_u32(p) | ((uint64_t)get_u16(p + 4) << 32);
+}
+
+static void put_u48(uint8_t *p, uint64_t v)
+{
+    put_u32(p, (uint32_t)(v & 0xFFFFFFFFu));
+    put_u16(p + 4, (uint16_t)((v >> 32) & 0xFFFFu));
+}
+
+int oml_frame_decode_n(const uint8_t *in, size_t n, oml_frame *f)
+{
+    const type_info *t;
+    if (!in || !f) return OML_ERR_NULL;
+    if (n == OML_FRAME_SIZE) return oml_frame_decode(in, f);
+    if (n != OML_SIGNED_FRAME_SIZE || in[0] != OML_STX0 || in[1] != OML_STX1_SIGNED)
+        return OML_ERR_FRAMING;
+    t = find_type(in[2]);
+    if (!t) return OML_ERR_FRAMING;
+    if (frame_crc(in, OML_SIGNED_CRC_OFFSET, t->extra) != get_u16(in + OML_SIGNED_CRC_OFFSET))
+        return OML_ERR_CRC;
+    if (in[OML_SIG_VERSION_OFFSET] != OML_PROTOCOL_VERSION) return OML_ERR_VERSION;
+    f->type = in[2];
+    f->seq = get_u16(in + 3);
+    memcpy(f->payload, in + OML_HEADER_SIZE, OML_PAYLOAD_SIZE);
+    f->auth = OML_AUTH_UNVERIFIED;
+    f->link_id = in[OML_SIG_LINK_OFFSET];
+    f->timestamp = get_u48(in + OML_SIG_TIME_OFFSET);
+    memcpy(f->tag, in + OML_SIG_TAG_OFFSET, OML_SIG_TAG_SIZE);
     return OML_OK;
 }
 
@@ -216,6 +268,8 @@ int oml_frame_validate(const oml_frame *f)
             if (!isfinite(v)) return OML_ERR_RANGE;
         }
         return OML_OK;
+    case OML_MSG_SESSION:
+        return zero_from(p, 18) ? OML_OK : OML_ERR_RESERVED;
     default:
         return OML_ERR_TYPE;
     }
@@ -354,6 +408,141 @@ int oml_unpack_pose(const oml_frame *f, oml_pose *m)
     return OML_OK;
 }
 
+int oml_pack_session(const oml_session *m, oml_frame *f)
+{
+    uint8_t *p;
+    if (!m || begin(f, OML_MSG_SESSION)) return OML_ERR_NULL;
+    p = f->payload;
+    put_u32(p, m->token);
+    memcpy(p + 4, m->nonce, OML_NONCE_SIZE);
+    put_u16(p + 12, m->rx_bad_signature);
+    put_u16(p + 14, m->rx_stale);
+    put_u16(p + 16, m->rx_unsigned);
+    return OML_OK;
+}
+
+int oml_unpack_session(const oml_frame *f, oml_session *m)
+{
+    const uint8_t *p;
+    int err = check_unpack(f, m, OML_MSG_SESSION);
+    if (err) return err;
+    p = f->payload;
+    m->token = get_u32(p);
+    memcpy(m->nonce, p + 4, OML_NONCE_SIZE);
+    m->rx_bad_signature = get_u16(p + 12);
+    m->rx_stale = get_u16(p + 14);
+    m->rx_unsigned = get_u16(p + 16);
+    return OML_OK;
+}
+
+/* ---- signing -------------------------------------------------------- */
+
+int oml_type_in_session(int type)
+{
+    return type == OML_MSG_COMMAND || type == OML_MSG_STATUS || type == OML_MSG_POSE;
+}
+
+int oml_auth_init(oml_auth *a, const uint8_t *key, size_t key_len, uint8_t link_id)
+{
+    if (!a || !key) return OML_ERR_NULL;
+    memset(a, 0, sizeof *a);
+    if (key_len != OML_KEY_SIZE) return OML_ERR_RANGE;
+    oml_hmac_sha256_key(&a->key, key, key_len);
+    a->link_id = link_id;
+    return OML_OK;
+}
+
+void oml_auth_set_nonce(oml_auth *a, const uint8_t nonce[OML_NONCE_SIZE])
+{
+    if (!a || !nonce) return;
+    memcpy(a->nonce, nonce, OML_NONCE_SIZE);
+    a->have_nonce = 1;
+    memset(a->rx, 0, sizeof a->rx);
+}
+
+void oml_auth_clear(oml_auth *a)
+{
+    if (a) oml_wipe(a, sizeof *a);
+}
+
+/* Bytes 0..37 of the signed frame of f with link id and timestamp. */
+static void signed_head(const oml_frame *f, uint8_t link_id, uint64_t ts, uint8_t out[38])
+{
+    out[0] = (uint8_t)OML_STX0;
+    out[1] = (uint8_t)OML_STX1_SIGNED;
+    out[2] = f->type;
+    put_u16(out + 3, f->seq);
+    memcpy(out + OML_HEADER_SIZE, f->payload, OML_PAYLOAD_SIZE);
+    out[OML_SIG_VERSION_OFFSET] = (uint8_t)OML_PROTOCOL_VERSION;
+    out[OML_SIG_LINK_OFFSET] = link_id;
+    put_u48(out + OML_SIG_TIME_OFFSET, ts);
+}
+
+/* tag = the first 8 bytes of HMAC-SHA256(key, nonce || head); the nonce is
+ * zero for handshake messages. */
+static void frame_tag(const oml_auth *a, int type, const uint8_t head[38],
+                      uint8_t tag[OML_SIG_TAG_SIZE])
+{
+    uint8_t msg[OML_NONCE_SIZE + OML_SIG_TAG_OFFSET], mac[OML_SHA256_DIGEST];
+    if (oml_type_in_session(type))
+        memcpy(msg, a->nonce, OML_NONCE_SIZE);
+    else
+        memset(msg, 0, OML_NONCE_SIZE);
+    memcpy(msg + OML_NONCE_SIZE, head, OML_SIG_TAG_OFFSET);
+    oml_hmac_sha256_msg(&a->key, msg, sizeof msg, mac);
+    memcpy(tag, mac, OML_SIG_TAG_SIZE);
+    oml_wipe(mac, sizeof mac);
+}
+
+int oml_frame_sign(oml_auth *a, const oml_frame *f, uint64_t now, uint8_t out[OML_SIGNED_FRAME_SIZE])
+{
+    const type_info *t;
+    uint64_t ts;
+    if (!a || !f || !out) return OML_ERR_NULL;
+    t = find_type(f->type);
+    if (!t) return OML_ERR_TYPE;
+    if (oml_type_in_session(f->type) && !a->have_nonce) return OML_ERR_SESSION;
+    if (a->tx_timestamp >= OML_TIMESTAMP_MAX) return OML_ERR_RANGE;
+    ts = now & OML_TIMESTAMP_MAX;
+    if (ts <= a->tx_timestamp) ts = a->tx_timestamp + 1u;
+    signed_head(f, a->link_id, ts, out);
+    frame_tag(a, f->type, out, out + OML_SIG_TAG_OFFSET);
+    put_u16(out + OML_SIGNED_CRC_OFFSET, frame_crc(out, OML_SIGNED_CRC_OFFSET, t->extra));
+    a->tx_timestamp = ts;
+    return OML_OK;
+}
+
+int oml_auth_verify(oml_auth *a, oml_frame *f)
+{
+    uint8_t head[OML_SIG_TAG_OFFSET], tag[OML_SIG_TAG_SIZE];
+    oml_auth_stream *s = NULL;
+    int i, session, ok;
+    if (!a || !f) return OML_ERR_NULL;
+    if (f->auth == OML_AUTH_NONE) return OML_ERR_UNSIGNED;
+    session = oml_type_in_session(f->type);
+    if (session && !a->have_nonce) return OML_ERR_SESSION;
+    signed_head(f, f->link_id, f->timestamp, head);
+    frame_tag(a, f->type, head, tag);
+    ok = oml_ct_equal(tag, f->tag, OML_SIG_TAG_SIZE);
+    if (!ok) return OML_ERR_SIGNATURE;
+    if (session) {
+        /* freshness: strictly newer than the last accepted on this link */
+        for (i = 0; i < OML_AUTH_LINKS; ++i)
+            if (a->rx[i].used && a->rx[i].link_id == f->link_id) s = &a->rx[i];
+        if (s && f->timestamp <= s->timestamp) return OML_ERR_STALE;
+        if (!s) {
+            for (i = 0; i < OML_AUTH_LINKS && !s; ++i)
+                if (!a->rx[i].used) s = &a->rx[i];
+            if (!s) return OML_ERR_STALE; /* more links than tracked: freshness unknown */
+            s->used = 1;
+            s->link_id = f->link_id;
+        }
+        s->timestamp = f->timestamp;
+    }
+    f->auth = OML_AUTH_VERIFIED;
+    return OML_OK;
+}
+
 int oml_volts_to_mV(double volts, int16_t *mV)
 {
     double x, r;
@@ -373,6 +562,13 @@ void oml_decoder_init(oml_decoder *d)
 {
     if (!d) return;
     memset(d, 0, sizeof *d);
+    d->unit = OML_FRAME_SIZE;
+    d->auth = NULL;
+}
+
+void oml_decoder_set_auth(oml_decoder *d, oml_auth *a)
+{
+    if (d) d->auth = a;
 }
 
 void oml_decoder_clear_counters(oml_decoder *d)
@@ -385,13 +581,13 @@ void oml_decoder_clear_counters(oml_decoder *d)
 static int prefix_ok(const uint8_t *p, size_t n)
 {
     if (n >= 1 && p[0] != OML_STX0) return 0;
-    if (n >= 2 && p[1] != OML_STX1) return 0;
+    if (n >= 2 && p[1] != OML_STX1 && p[1] != OML_STX1_SIGNED) return 0;
     if (n >= 3 && !oml_type_known(p[2])) return 0;
     return 1;
 }
 
-/* Frame-sized chunks in a run of n unframeable bytes: ceil(n / 32). */
-static uint32_t chunks(uint32_t n) { return n / OML_FRAME_SIZE + (n % OML_FRAME_SIZE != 0); }
+/* Frame-sized chunks in a run of n unframeable bytes: ceil(n / unit). */
+static uint32_t chunks(uint32_t n, uint32_t unit) { return n / unit + (n % unit != 0); }
 
 /* Drop bytes from the front until what is left could start a frame.  Bytes
  * that belonged to a failed candidate are already accounted for by its CRC
@@ -411,7 +607,7 @@ static void resync(oml_decoder *d)
         }
         before = d->run_len;
         d->run_len += fresh;
-        d->count.framing_errors += chunks(d->run_len) - chunks(before);
+        d->count.framing_errors += chunks(d->run_len, d->unit) - chunks(before, d->unit);
     }
     d->covered = (uint8_t)(d->covered > i ? d->covered - i : 0);
     memmove(d->buf, d->buf + i, (size_t)(d->n - i));
@@ -433,39 +629,68 @@ static void track_seq(oml_decoder *d, uint16_t seq)
     d->next_seq = (uint16_t)(seq + 1u);
 }
 
-int oml_decoder_push(oml_decoder *d, uint8_t byte, oml_frame *out)
+/* The candidate of `size` bytes at the front is rejected: its bytes are
+ * rescanned (from the second one) like a failed CRC; its seq is not trusted. */
+static int reject(oml_decoder *d, uint32_t *counter, uint8_t size)
+{
+    ++*counter;
+    d->in_run = 0;
+    d->covered = size;
+    resync(d);
+    return 0;
+}
+
+/* Check the complete candidate of `size` bytes at the front of buf: 1 and *out
+ * if it is delivered (the bytes after it stay held), 0 if rejected. */
+static int candidate(oml_decoder *d, uint8_t size, oml_frame *out)
 {
     oml_frame f;
-    int err;
-    if (!d) return 0;
-    d->buf[d->n++] = byte;
-    if (!prefix_ok(d->buf, d->n)) {
-        resync(d);
-        return 0;
+    int err = oml_frame_decode_n(d->buf, size, &f);
+    /* the prefix was checked: only the CRC or a signed frame's version can fail here */
+    if (err == OML_ERR_VERSION) return reject(d, &d->count.invalid, size);
+    if (err != OML_OK) return reject(d, &d->count.crc_errors, size);
+    /* a good CRC on a bad payload: a sender bug, or a chance match in garbage */
+    if (oml_frame_validate(&f) != OML_OK) return reject(d, &d->count.invalid, size);
+    if (d->auth) {
+        err = oml_auth_verify(d->auth, &f);
+        if (err == OML_ERR_UNSIGNED) return reject(d, &d->count.unsigned_rejected, size);
+        if (err == OML_ERR_STALE) return reject(d, &d->count.stale, size);
+        if (err != OML_OK) return reject(d, &d->count.bad_signature, size);
     }
-    if (d->n < OML_FRAME_SIZE) return 0;
-    err = oml_frame_decode(d->buf, &f);
-    if (err != OML_OK) { /* only the CRC can fail here: the prefix was checked */
-        ++d->count.crc_errors;
-        d->in_run = 0;
-        d->covered = OML_FRAME_SIZE;
-        resync(d);
-        return 0;
-    }
-    if (oml_frame_validate(&f) != OML_OK) {
-        /* a good CRC on a bad payload: a sender bug, or a chance match in garbage; either
-         * way its seq is not trusted and its bytes are rescanned like a failed candidate */
-        ++d->count.invalid;
-        d->in_run = 0;
-        d->covered = OML_FRAME_SIZE;
-        resync(d);
-        return 0;
-    }
-    d->n = 0;
+    memmove(d->buf, d->buf + size, (size_t)(d->n - size));
+    d->n = (uint8_t)(d->n - size);
+    d->unit = size;
     d->covered = 0;
     d->in_run = 0;
     track_seq(d, f.seq);
     ++d->count.frames;
     if (out) *out = f;
     return 1;
+}
+
+int oml_decoder_push(oml_decoder *d, uint8_t byte, oml_frame *out)
+{
+    if (!d) return 0;
+    if (d->n >= OML_MAX_FRAME_SIZE) resync(d); /* not reached: a full buffer is checked */
+    d->buf[d->n++] = byte;
+    /* A rejected 48-byte candidate can leave a complete 32-byte frame after the
+     * rescan, so check until what is held is shorter than the frame it starts. */
+    for (;;) {
+        int size;
+        if (!prefix_ok(d->buf, d->n)) resync(d);
+        if (d->n < 2) return 0;
+        size = oml_frame_size(d->buf[1]);
+        if (d->n < size) return 0;
+        if (candidate(d, (uint8_t)size, out)) return 1;
+    }
+}
+
+size_t oml_decoder_feed(oml_decoder *d, const uint8_t *data, size_t n, oml_frame *out, int *got)
+{
+    size_t i = 0;
+    int g = 0;
+    if (d && data)
+        while (i < n && !g) g = oml_decoder_push(d, data[i++], out);
+    if (got) *got = g;
+    return i;
 }

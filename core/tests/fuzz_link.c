@@ -5,7 +5,7 @@
  * preferably with the sanitizers:
  *
  *   cc -std=c99 -O1 -g -fsanitize=address,undefined -Icore/include \
- *      core/tests/fuzz_link.c core/src/link.c -lm -o /tmp/fuzz_link
+ *      core/tests/fuzz_link.c core/src/link.c core/src/sha256.c -lm -o /tmp/fuzz_link
  *   /tmp/fuzz_link [frames_per_class=1000000] [seed=1]
  *
  * Classes, each followed on the wire by a valid frame that must decode:
@@ -20,9 +20,17 @@
  *      insertions, splices of two frames.  No 16-bit check can reject all of
  *      these; the expected residue is ~2^-16 per candidate, and the run fails
  *      if the acceptance rate is far above that.
+ *   D  signed frames into a keyed decoder (docs/protocol.md "Signed frames"),
+ *      each followed by a genuine signed frame: genuine ones (must all be
+ *      delivered and verified), signed with a wrong key, signed in another
+ *      session (nonce), replays of an earlier genuine frame, unsigned frames,
+ *      1..3 flipped bits, and arbitrary corruption (byte overwrites,
+ *      truncations, splices).  Apart from the genuine frames, must accept none:
+ *      a forged frame passes with probability 2^-64 per candidate.
  * Exit status 0 when: no sanitizer report, class B accepted nothing, every
- * delivered frame in A and C is valid by the spec, C is within its bound, and
- * every trailing valid frame was decoded.
+ * delivered frame in A and C is valid by the spec, C is within its bound, D
+ * accepted no forged, replayed, unsigned or corrupted frame, and every
+ * trailing valid frame was decoded.
  */
 #include "omnimpc/link.h"
 
@@ -127,6 +135,160 @@ static void run_case(oml_decoder *d, const uint8_t *m, size_t len, const uint8_t
 }
 
 static void flip(uint8_t *p, unsigned bit) { p[bit / 8] = (uint8_t)(p[bit / 8] ^ (1u << (bit % 8))); }
+
+/* ---- class D: signed frames ------------------------------------------ */
+
+#define N_D_KINDS 7
+static const char *D_KIND[N_D_KINDS] = {"genuine", "wrong key", "other session", "replay",
+                                        "unsigned", "bit flips", "arbitrary"};
+
+typedef struct {
+    unsigned long long sent[N_D_KINDS], accepted[N_D_KINDS];
+    unsigned long long missed_next, unverified;
+} tally_d;
+
+/* A random valid frame signed by a. */
+static void random_signed(oml_auth *a, uint16_t seq, uint64_t now, uint8_t out[OML_SIGNED_FRAME_SIZE])
+{
+    uint8_t plain[OML_FRAME_SIZE];
+    oml_frame f;
+    random_frame(seq, plain);
+    oml_frame_decode(plain, &f);
+    oml_frame_sign(a, &f, now, out);
+}
+
+static int push_all(oml_decoder *d, const uint8_t *m, size_t len, oml_frame *last)
+{
+    size_t i;
+    int got = 0;
+    for (i = 0; i < len; ++i)
+        if (oml_decoder_push(d, m[i], last)) ++got;
+    return got;
+}
+
+static int run_signed(unsigned long long n, tally_d *t)
+{
+    static const uint8_t nonce[OML_NONCE_SIZE] = {1, 2, 3, 4, 5, 6, 7, 8};
+    static const uint8_t nonce2[OML_NONCE_SIZE] = {1, 2, 3, 4, 5, 6, 7, 9};
+    uint8_t key[OML_KEY_SIZE], wrong[OML_KEY_SIZE], m[2 * OML_SIGNED_FRAME_SIZE];
+    uint8_t next[OML_SIGNED_FRAME_SIZE], history[64][OML_SIGNED_FRAME_SIZE];
+    oml_auth tx, rx, evil, other;
+    oml_decoder d;
+    oml_frame f;
+    unsigned long long k;
+    uint64_t clock = 1;
+    uint16_t seq = 0;
+    unsigned j, n_hist = 0;
+    for (j = 0; j < OML_KEY_SIZE; ++j) key[j] = (uint8_t)rnd();
+    memcpy(wrong, key, sizeof wrong);
+    wrong[below(OML_KEY_SIZE)] ^= (uint8_t)(1u << below(8)); /* one bit off */
+    oml_auth_init(&tx, key, sizeof key, 0);
+    oml_auth_init(&rx, key, sizeof key, 1);
+    oml_auth_init(&evil, wrong, sizeof wrong, 0);
+    oml_auth_init(&other, key, sizeof key, 0);
+    oml_auth_set_nonce(&tx, nonce);
+    oml_auth_set_nonce(&rx, nonce);
+    oml_auth_set_nonce(&evil, nonce);
+    oml_auth_set_nonce(&other, nonce2);
+    oml_decoder_init(&d);
+    oml_decoder_set_auth(&d, &rx);
+    for (k = 0; k < n; ++k) {
+        unsigned kind = below(N_D_KINDS);
+        size_t len = OML_SIGNED_FRAME_SIZE;
+        int got;
+        clock += 1 + below(5000); /* 10 us units */
+        if (kind == 0) {
+            random_signed(&tx, seq++, clock, m);
+        } else if (kind == 1) {
+            random_signed(&evil, seq++, clock + 1000000u, m); /* even from the future */
+        } else if (kind == 2) {
+            random_signed(&other, seq++, clock + 1000000u, m);
+            /* handshake messages carry no nonce: they are valid in any session */
+            if (!oml_type_in_session(m[2])) kind = 0xFF;
+        } else if (kind == 3) {
+            if (!n_hist) {
+                random_signed(&tx, seq++, clock, history[0]);
+                n_hist = 1;
+                push_all(&d, history[0], OML_SIGNED_FRAME_SIZE, &f);
+            }
+            memcpy(m, history[below(n_hist)], OML_SIGNED_FRAME_SIZE);
+            /* a replayed handshake message (PING, PONG, SESSION) is delivered by
+             * design (its freshness is the token): replay session messages only */
+            if (!oml_type_in_session(m[2])) kind = 0xFF;
+        } else if (kind == 4) {
+            random_frame(seq++, m);
+            len = OML_FRAME_SIZE;
+        } else {
+            random_signed(&tx, seq++, clock, m);
+            if (kind == 5) {
+                unsigned bits[3], nb = 1 + below(3), i, a;
+                for (i = 0; i < nb; ++i) {
+                    int again;
+                    do {
+                        bits[i] = below(8 * OML_SIGNED_FRAME_SIZE);
+                        for (again = 0, a = 0; a < i; ++a) again |= bits[a] == bits[i];
+                    } while (again);
+                    flip(m, bits[i]);
+                }
+            } else {
+                unsigned how = below(3);
+                if (how == 0) { /* overwrite 1..8 bytes after the header, fix up the CRC */
+                    unsigned nb = 1 + below(8);
+                    unsigned crc;
+                    unsigned char extra;
+                    for (j = 0; j < nb; ++j) m[3 + below(OML_SIGNED_CRC_OFFSET - 3)] = (uint8_t)rnd();
+                    if (oml_type_known(m[2])) { /* a forger recomputes the CRC */
+                        extra = oml_crc_extra(m[2]);
+                        crc = bitwise_crc(m + 2, OML_SIGNED_CRC_OFFSET - 2, 0xFFFFu);
+                        crc = bitwise_crc(&extra, 1, crc);
+                        m[46] = (uint8_t)(crc & 0xFFu);
+                        m[47] = (uint8_t)(crc >> 8);
+                    }
+                } else if (how == 1) { /* truncate */
+                    len = 1 + below(OML_SIGNED_FRAME_SIZE - 1);
+                } else { /* splice with another genuine frame's tail */
+                    uint8_t b[OML_SIGNED_FRAME_SIZE];
+                    unsigned cut = 5 + below(OML_SIGNED_FRAME_SIZE - 6);
+                    random_signed(&tx, (uint16_t)(seq + 7u), clock, b);
+                    memcpy(m + cut, b + cut, OML_SIGNED_FRAME_SIZE - cut);
+                }
+            }
+        }
+        if (kind == 0xFF) continue;
+        ++t->sent[kind];
+        got = push_all(&d, m, len, &f);
+        if (got) {
+            t->accepted[kind] += (unsigned long long)got;
+            if (f.auth != OML_AUTH_VERIFIED) ++t->unverified;
+        }
+        if (kind == 0 && got == 1 && oml_type_in_session(m[2])) {
+            memcpy(history[n_hist < 64 ? n_hist : below(64)], m, OML_SIGNED_FRAME_SIZE);
+            if (n_hist < 64) ++n_hist;
+        }
+        clock += 1;
+        random_signed(&tx, seq++, clock, next);
+        if (push_all(&d, next, OML_SIGNED_FRAME_SIZE, &f) != 1 || f.auth != OML_AUTH_VERIFIED)
+            ++t->missed_next;
+        else if (oml_type_in_session(next[2])) {
+            memcpy(history[n_hist < 64 ? n_hist : below(64)], next, OML_SIGNED_FRAME_SIZE);
+            if (n_hist < 64) ++n_hist;
+        }
+    }
+    printf("D signed, keyed decoder: %llu cases; decoder bad_signature %u, stale %u, unsigned %u, "
+           "crc_errors %u, framing_errors %u\n",
+           n, (unsigned)d.count.bad_signature, (unsigned)d.count.stale,
+           (unsigned)d.count.unsigned_rejected, (unsigned)d.count.crc_errors,
+           (unsigned)d.count.framing_errors);
+    for (j = 0; j < N_D_KINDS; ++j)
+        printf("  %-14s %llu sent, %llu accepted\n", D_KIND[j], t->sent[j], t->accepted[j]);
+    printf("  %llu genuine frames missed after a case, %llu delivered unverified\n",
+           t->missed_next, t->unverified);
+    {
+        int fail = t->accepted[0] != t->sent[0] || t->missed_next != 0 || t->unverified != 0;
+        for (j = 1; j < N_D_KINDS; ++j) fail |= t->accepted[j] != 0;
+        return fail;
+    }
+}
 
 int main(int argc, char **argv)
 {
@@ -248,7 +410,12 @@ int main(int argc, char **argv)
     fail |= A.invalid_by_spec != 0 || A.missed_next > A.bad_accepted; /* only a chance frame may hide one */
     fail |= B.bad_accepted != 0 || B.missed_next != 0;
     fail |= C.invalid_by_spec != 0 || !rate_ok;
-    printf("fuzz_link: %llu frames in total: %s\n", A.frames + B.frames + C.frames,
+    {
+        tally_d D;
+        memset(&D, 0, sizeof D);
+        fail |= run_signed(n, &D);
+    }
+    printf("fuzz_link: %llu frames in total: %s\n", A.frames + B.frames + C.frames + n,
            fail ? "FAILED" : "ok");
     return fail;
 }

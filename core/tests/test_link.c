@@ -15,8 +15,8 @@
 
 /* ---------------------------------------------------------------- helpers */
 static const int TYPES[] = {OML_MSG_COMMAND, OML_MSG_PING, OML_MSG_STATUS, OML_MSG_PONG,
-                            OML_MSG_POSE};
-#define N_TYPES 5
+                            OML_MSG_POSE, OML_MSG_SESSION};
+#define N_TYPES 6
 
 /* Is this 32-byte frame valid by the document (independent of link.c's CRC)? */
 static int frame_ok_by_spec(const unsigned char *b)
@@ -51,6 +51,9 @@ static void sample_frame(int type, uint16_t seq, uint8_t out[OML_FRAME_SIZE])
     } else if (type == OML_MSG_POSE) {
         oml_pose m = {{1.0f, -0.5f, 6.2831855f}, {0.2f, 0.0f, -1.5f}, (uint8_t)seq};
         err = oml_pack_pose(&m, &f);
+    } else if (type == OML_MSG_SESSION) {
+        oml_session m = {0xC0FFEEu ^ seq, {1, 2, 3, 4, 5, 6, 7, (uint8_t)seq}, 1, 2, seq};
+        err = oml_pack_session(&m, &f);
     }
     CHECK(err == OML_OK);
     CHECK(oml_frame_encode(&f, out) == OML_OK);
@@ -107,7 +110,7 @@ static void test_types(void)
     CHECK(!oml_type_known(0x00) && !oml_type_known(0xFF) && !oml_type_known(OML_STX0));
     CHECK(oml_schema(0x11) == NULL && oml_crc_extra(0x11) == 0);
     CHECK(strcmp(oml_type_string(0x11), "UNKNOWN") == 0);
-    for (i = 0; i <= OML_ERR_CRC + 1; ++i) CHECK(oml_error_string(i) != NULL);
+    for (i = 0; i <= OML_ERR_SESSION + 1; ++i) CHECK(oml_error_string(i) != NULL);
 }
 
 /* Byte layout of a STATUS written out by hand from docs/protocol.md. */
@@ -233,7 +236,7 @@ static void test_bit_flips(void)
         sample_frame(TYPES[t], 101, next);
         for (bit = 0; bit < 8 * OML_FRAME_SIZE; ++bit) {
             oml_decoder d;
-            oml_frame last = {0, 0, {0}};
+            oml_frame last = {0, 0, {0}, 0, 0, 0, {0}};
             int got;
             memcpy(bad, good, sizeof bad);
             bad[bit / 8] = (uint8_t)(bad[bit / 8] ^ (1u << (bit % 8)));
@@ -286,7 +289,7 @@ static void test_truncation(void)
         sample_frame(TYPES[(t + 1) % N_TYPES], 8, b);
         for (k = 0; k < OML_FRAME_SIZE; ++k) {
             oml_decoder d;
-            oml_frame last = {0, 0, {0}};
+            oml_frame last = {0, 0, {0}, 0, 0, 0, {0}};
             oml_decoder_init(&d);
             CHECK(feed(&d, a, k, NULL) == 0);
             CHECK(feed(&d, b, sizeof b, &last) == 1);
@@ -400,7 +403,7 @@ static void test_mini_fuzz(void)
     oml_decoder_init(&d);
     for (i = 0; i < 20000; ++i) {
         uint8_t a[OML_FRAME_SIZE], b[OML_FRAME_SIZE];
-        oml_frame last = {0, 0, {0}};
+        oml_frame last = {0, 0, {0}, 0, 0, 0, {0}};
         int flips = 1 + (int)below(3), k, got;
         sample_frame(TYPES[below(N_TYPES)], (uint16_t)(2 * i), a);
         sample_frame(TYPES[below(N_TYPES)], (uint16_t)(2 * i + 1), b);
@@ -421,6 +424,246 @@ static void test_mini_fuzz(void)
     CHECK(missed_next == 0);
 }
 
+/* ---------------------------------------------------------------- signed frames */
+static const uint8_t KEY[OML_KEY_SIZE] = {
+    0x00, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08, 0x09, 0x0a, 0x0b, 0x0c, 0x0d, 0x0e, 0x0f,
+    0x10, 0x11, 0x12, 0x13, 0x14, 0x15, 0x16, 0x17, 0x18, 0x19, 0x1a, 0x1b, 0x1c, 0x1d, 0x1e, 0x1f};
+static const uint8_t NONCE[OML_NONCE_SIZE] = {0xA1, 0xA2, 0xA3, 0xA4, 0xA5, 0xA6, 0xA7, 0xA8};
+
+/* Sender and receiver of one link, keyed and in the session of NONCE. */
+static void keyed_pair(oml_auth *tx, oml_auth *rx, const uint8_t *key, uint8_t tx_link)
+{
+    CHECK(oml_auth_init(tx, key, OML_KEY_SIZE, tx_link) == OML_OK);
+    CHECK(oml_auth_init(rx, KEY, OML_KEY_SIZE, 9) == OML_OK);
+    oml_auth_set_nonce(tx, NONCE);
+    oml_auth_set_nonce(rx, NONCE);
+}
+
+static void signed_sample(oml_auth *a, int type, uint16_t seq, uint64_t now,
+                          uint8_t out[OML_SIGNED_FRAME_SIZE])
+{
+    uint8_t plain[OML_FRAME_SIZE];
+    oml_frame f;
+    sample_frame(type, seq, plain);
+    CHECK(oml_frame_decode(plain, &f) == OML_OK);
+    CHECK(oml_frame_sign(a, &f, now, out) == OML_OK);
+}
+
+/* A signed STATUS laid out by hand from docs/protocol.md ("Signed frames"); the
+ * tag recomputed with the HMAC checked against RFC 4231 in test_sha256. */
+static void test_signed_layout_by_hand(void)
+{
+    oml_auth a;
+    uint8_t plain[OML_FRAME_SIZE], b[OML_SIGNED_FRAME_SIZE], want[OML_SIGNED_FRAME_SIZE];
+    uint8_t msg[8 + 38], mac[32];
+    oml_frame f;
+    unsigned crc;
+    unsigned char extra = oml_crc_extra(OML_MSG_STATUS);
+    uint64_t ts = 0x0000123456789ABCull;
+    int i;
+    CHECK(oml_auth_init(&a, KEY, sizeof KEY, 7) == OML_OK);
+    oml_auth_set_nonce(&a, NONCE);
+    sample_frame(OML_MSG_STATUS, 0x0A0B, plain);
+    CHECK(oml_frame_decode(plain, &f) == OML_OK);
+    CHECK(oml_frame_sign(&a, &f, ts, b) == OML_OK);
+    memcpy(want, plain, 30);
+    want[1] = 0xB0;
+    want[30] = 2;    /* version */
+    want[31] = 7;    /* link id */
+    for (i = 0; i < 6; ++i) want[32 + i] = (uint8_t)(ts >> (8 * i));
+    memcpy(msg, NONCE, 8);
+    memcpy(msg + 8, want, 38);
+    oml_hmac_sha256(KEY, sizeof KEY, msg, sizeof msg, mac);
+    memcpy(want + 38, mac, 8);
+    crc = bitwise_crc(want + 2, 44, 0xFFFFu);
+    crc = bitwise_crc(&extra, 1, crc);
+    want[46] = (uint8_t)(crc & 0xFFu);
+    want[47] = (uint8_t)(crc >> 8);
+    CHECK(memcmp(b, want, sizeof want) == 0);
+    /* a handshake message: the nonce in the tag's input is zero */
+    sample_frame(OML_MSG_PING, 5, plain);
+    CHECK(oml_frame_decode(plain, &f) == OML_OK);
+    CHECK(oml_frame_sign(&a, &f, 0, b) == OML_OK);
+    memcpy(want, plain, 30);
+    want[1] = 0xB0;
+    want[30] = 2;
+    want[31] = 7;
+    for (i = 0; i < 6; ++i) want[32 + i] = (uint8_t)((ts + 1u) >> (8 * i)); /* last + 1 */
+    memset(msg, 0, 8);
+    memcpy(msg + 8, want, 38);
+    oml_hmac_sha256(KEY, sizeof KEY, msg, sizeof msg, mac);
+    CHECK(memcmp(b + 38, mac, 8) == 0);
+    CHECK(memcmp(b, want, 38) == 0);
+}
+
+static int feed_n(oml_decoder *d, const uint8_t *p, size_t n, oml_frame *last)
+{
+    return feed(d, p, n, last);
+}
+
+static void test_signed_round_trip_and_rejections(void)
+{
+    oml_auth tx, rx, evil;
+    oml_decoder d;
+    oml_frame f;
+    uint8_t b[OML_SIGNED_FRAME_SIZE], old[OML_SIGNED_FRAME_SIZE], plain[OML_FRAME_SIZE];
+    uint8_t wrong_key[OML_KEY_SIZE];
+    int t;
+    keyed_pair(&tx, &rx, KEY, 3);
+    oml_decoder_init(&d);
+    oml_decoder_set_auth(&d, &rx);
+    for (t = 0; t < N_TYPES; ++t) { /* every type, delivered and verified */
+        memset(&f, 0, sizeof f);
+        signed_sample(&tx, TYPES[t], (uint16_t)t, 1000u + (uint64_t)t, b);
+        CHECK(feed_n(&d, b, sizeof b, &f) == 1);
+        CHECK(f.type == TYPES[t] && f.seq == t && f.auth == OML_AUTH_VERIFIED);
+        CHECK(f.link_id == 3 && f.timestamp == 1000u + (uint64_t)t);
+    }
+    CHECK(d.count.frames == N_TYPES);
+    memcpy(old, b, sizeof b); /* a SESSION, a handshake message */
+    /* replay of a session message: stale; the next fresh one goes through */
+    signed_sample(&tx, OML_MSG_COMMAND, 10, 2000u, b);
+    CHECK(feed_n(&d, b, sizeof b, &f) == 1);
+    CHECK(feed_n(&d, b, sizeof b, &f) == 0 && d.count.stale == 1);
+    {
+        /* equal timestamp from another sender state with the same key: stale too */
+        oml_auth twin;
+        CHECK(oml_auth_init(&twin, KEY, sizeof KEY, 3) == OML_OK);
+        oml_auth_set_nonce(&twin, NONCE);
+        signed_sample(&twin, OML_MSG_COMMAND, 11, 2000u, b);
+        CHECK(feed_n(&d, b, sizeof b, &f) == 0 && d.count.stale == 2);
+        /* another link id has its own timestamps */
+        twin.link_id = 4;
+        signed_sample(&twin, OML_MSG_COMMAND, 12, 5u, b);
+        CHECK(feed_n(&d, b, sizeof b, &f) == 1 && f.link_id == 4);
+    }
+    /* handshake messages carry their freshness in the token, not the timestamp */
+    CHECK(feed_n(&d, old, sizeof old, &f) == 1 && f.type == OML_MSG_SESSION);
+    /* wrong key */
+    memcpy(wrong_key, KEY, sizeof wrong_key);
+    wrong_key[31] ^= 0x01;
+    CHECK(oml_auth_init(&evil, wrong_key, sizeof wrong_key, 3) == OML_OK);
+    oml_auth_set_nonce(&evil, NONCE);
+    signed_sample(&evil, OML_MSG_COMMAND, 13, 900000u, b);
+    CHECK(feed_n(&d, b, sizeof b, &f) == 0 && d.count.bad_signature == 1);
+    signed_sample(&evil, OML_MSG_PING, 14, 0, b);
+    CHECK(feed_n(&d, b, sizeof b, &f) == 0 && d.count.bad_signature == 2);
+    /* right key, another session (a robot restarted since the capture) */
+    {
+        oml_auth other;
+        uint8_t nonce2[OML_NONCE_SIZE] = {0xA1, 0xA2, 0xA3, 0xA4, 0xA5, 0xA6, 0xA7, 0xA9};
+        CHECK(oml_auth_init(&other, KEY, sizeof KEY, 3) == OML_OK);
+        oml_auth_set_nonce(&other, nonce2);
+        signed_sample(&other, OML_MSG_COMMAND, 15, 900001u, b);
+        CHECK(feed_n(&d, b, sizeof b, &f) == 0 && d.count.bad_signature == 3);
+    }
+    /* unsigned */
+    sample_frame(OML_MSG_COMMAND, 16, plain);
+    CHECK(feed_n(&d, plain, sizeof plain, &f) == 0 && d.count.unsigned_rejected == 1);
+    CHECK(d.count.crc_errors == 0 && d.count.framing_errors == 0 && d.count.invalid == 0);
+    /* and the link goes on */
+    signed_sample(&tx, OML_MSG_COMMAND, 17, 0, b);
+    CHECK(feed_n(&d, b, sizeof b, &f) == 1 && f.seq == 17);
+    /* a new session forgets the timestamps: the same clock values are fresh again */
+    oml_auth_set_nonce(&rx, NONCE);
+    CHECK(feed_n(&d, b, sizeof b, &f) == 1);
+    /* without a key, signed frames are accepted as they come (version 1 behaviour) */
+    oml_decoder_init(&d);
+    CHECK(feed_n(&d, b, sizeof b, &f) == 1 && f.auth == OML_AUTH_UNVERIFIED);
+    CHECK(feed_n(&d, plain, sizeof plain, &f) == 1 && f.auth == OML_AUTH_NONE);
+}
+
+static void test_signing_rules(void)
+{
+    oml_auth a, r;
+    oml_frame f;
+    uint8_t b[OML_SIGNED_FRAME_SIZE], plain[OML_FRAME_SIZE];
+    CHECK(oml_auth_init(&a, KEY, 16, 0) == OML_ERR_RANGE); /* a key is 32 bytes */
+    CHECK(oml_auth_init(&a, NULL, 32, 0) == OML_ERR_NULL);
+    CHECK(oml_auth_init(&a, KEY, sizeof KEY, 0) == OML_OK);
+    sample_frame(OML_MSG_COMMAND, 1, plain);
+    CHECK(oml_frame_decode(plain, &f) == OML_OK);
+    CHECK(oml_frame_sign(&a, &f, 100, b) == OML_ERR_SESSION); /* no handshake yet */
+    CHECK(oml_auth_init(&r, KEY, sizeof KEY, 1) == OML_OK);
+    f.auth = OML_AUTH_UNVERIFIED;
+    CHECK(oml_auth_verify(&r, &f) == OML_ERR_SESSION);
+    oml_auth_set_nonce(&a, NONCE);
+    CHECK(oml_frame_sign(&a, &f, 100, b) == OML_OK && a.tx_timestamp == 100u);
+    CHECK(oml_frame_sign(&a, &f, 50, b) == OML_OK && a.tx_timestamp == 101u); /* never back */
+    CHECK(oml_frame_sign(&a, &f, 101, b) == OML_OK && a.tx_timestamp == 102u); /* nor equal */
+    a.tx_timestamp = OML_TIMESTAMP_MAX - 1u;
+    CHECK(oml_frame_sign(&a, &f, 0, b) == OML_OK && a.tx_timestamp == OML_TIMESTAMP_MAX);
+    CHECK(oml_frame_sign(&a, &f, 0, b) == OML_ERR_RANGE); /* 48 bits exhausted */
+    f.type = 0x11;
+    CHECK(oml_frame_sign(&a, &f, 0, b) == OML_ERR_TYPE);
+    CHECK(oml_frame_size(0x4F) == 32 && oml_frame_size(0xB0) == 48 && oml_frame_size(0) == 0);
+    CHECK(popcount8(OML_STX1 ^ OML_STX1_SIGNED) == 8);
+    CHECK(oml_type_in_session(OML_MSG_COMMAND) && oml_type_in_session(OML_MSG_STATUS) &&
+          oml_type_in_session(OML_MSG_POSE) && !oml_type_in_session(OML_MSG_PING) &&
+          !oml_type_in_session(OML_MSG_PONG) && !oml_type_in_session(OML_MSG_SESSION));
+    oml_auth_clear(&a);
+    CHECK(a.have_nonce == 0 && a.key.inner.h[0] == 0);
+}
+
+static void test_signed_bit_flips_and_version(void)
+{
+    /* every single flipped bit of a signed frame is a CRC or framing error
+     * (counted once), never a signature failure, and never accepted */
+    oml_auth tx, rx;
+    uint8_t good[OML_SIGNED_FRAME_SIZE], nxt[OML_SIGNED_FRAME_SIZE];
+    int t, bit;
+    keyed_pair(&tx, &rx, KEY, 3);
+    for (t = 0; t < N_TYPES; ++t) {
+        for (bit = 0; bit < 8 * OML_SIGNED_FRAME_SIZE; ++bit) {
+            uint8_t bad[OML_SIGNED_FRAME_SIZE];
+            oml_decoder d;
+            oml_frame last = {0, 0, {0}, 0, 0, 0, {0}};
+            signed_sample(&tx, OML_MSG_PING, 99, 0, nxt);
+            signed_sample(&tx, TYPES[t], 100, 0, good);
+            memcpy(bad, good, sizeof bad);
+            bad[bit / 8] = (uint8_t)(bad[bit / 8] ^ (1u << (bit % 8)));
+            oml_decoder_init(&d);
+            oml_decoder_set_auth(&d, &rx);
+            CHECK(feed(&d, nxt, sizeof nxt, NULL) == 1); /* a signed link: 48-byte unit */
+            oml_decoder_clear_counters(&d);
+            signed_sample(&tx, OML_MSG_PING, 101, 0, nxt);
+            CHECK(feed(&d, bad, sizeof bad, NULL) == 0);
+            CHECK(feed(&d, nxt, sizeof nxt, &last) == 1 && last.seq == 101);
+            CHECK(d.count.crc_errors + d.count.framing_errors == 1);
+            CHECK(d.count.bad_signature == 0 && d.count.stale == 0);
+        }
+    }
+    {
+        /* a good CRC over another version byte: invalid, not delivered */
+        oml_decoder d;
+        unsigned crc;
+        unsigned char extra = oml_crc_extra(OML_MSG_PING);
+        signed_sample(&tx, OML_MSG_PING, 7, 0, good);
+        good[30] = 3;
+        crc = bitwise_crc(good + 2, 44, 0xFFFFu);
+        crc = bitwise_crc(&extra, 1, crc);
+        good[46] = (uint8_t)(crc & 0xFFu);
+        good[47] = (uint8_t)(crc >> 8);
+        oml_decoder_init(&d);
+        CHECK(feed(&d, good, sizeof good, NULL) == 0 && d.count.invalid == 1);
+    }
+}
+
+static void test_session_message(void)
+{
+    oml_session m = {0x01020304u, {9, 8, 7, 6, 5, 4, 3, 2}, 0x1111, 0x2222, 0x3333}, back;
+    oml_frame f;
+    static const uint8_t payload[25] = {0x04, 0x03, 0x02, 0x01, 9, 8, 7, 6, 5, 4, 3, 2,
+                                        0x11, 0x11, 0x22, 0x22, 0x33, 0x33, 0, 0, 0, 0, 0, 0, 0};
+    CHECK(oml_pack_session(&m, &f) == OML_OK);
+    CHECK(memcmp(f.payload, payload, 25) == 0);
+    CHECK(oml_unpack_session(&f, &back) == OML_OK);
+    CHECK(back.token == m.token && memcmp(back.nonce, m.nonce, 8) == 0);
+    CHECK(back.rx_bad_signature == 0x1111 && back.rx_stale == 0x2222 && back.rx_unsigned == 0x3333);
+    f.payload[24] = 1;
+    CHECK(oml_frame_validate(&f) == OML_ERR_RESERVED);
+}
+
 int main(void)
 {
     test_crc();
@@ -437,6 +680,11 @@ int main(void)
     test_invalid_payload();
     test_random_stream();
     test_mini_fuzz();
+    test_signed_layout_by_hand();
+    test_signed_round_trip_and_rejections();
+    test_signing_rules();
+    test_signed_bit_flips_and_version();
+    test_session_message();
     printf("test_link: %d checks, %d failed\n", n_checks, n_failed);
     return n_failed != 0;
 }

@@ -2,7 +2,7 @@
  * link.h - framing of the robot link (docs/protocol.md), shared by the PC
  * (through the Python binding omnimpc._link) and the robot's firmware.
  *
- * Every frame is 32 bytes (the original XBee packet size):
+ * An unsigned frame is 32 bytes (the original XBee packet size):
  *
  *     0     STX0 0xFD       start marker, first byte
  *     1     STX1 0x4F       start marker, second byte ('O')
@@ -11,6 +11,15 @@
  *     5-29  payload         25 bytes, layout per type (oml_* structs below)
  *     30-31 crc             uint16 LE, CRC-16/MCRF4XX of bytes 2..29 then
  *                           the type's CRC_EXTRA byte (as MAVLink v2)
+ *
+ * A signed frame (protocol version 2, docs/protocol.md "Signed frames") is
+ * 48 bytes: the same header and payload, STX1 = 0xB0, then
+ *
+ *     30    version         OML_PROTOCOL_VERSION
+ *     31    link_id         the sender's link
+ *     32-37 timestamp       uint48 LE, 10 us units, strictly increasing per link
+ *     38-45 tag             first 8 bytes of HMAC-SHA256(key, nonce || bytes 0..37)
+ *     46-47 crc             CRC-16/MCRF4XX of bytes 2..45 then CRC_EXTRA
  *
  * Multi-byte fields are little endian; floats are IEEE-754 binary32.
  * The message structs hold wire units (mV, ms, counts): no hidden scaling;
@@ -27,11 +36,13 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "omnimpc/sha256.h"
+
 #ifdef __cplusplus
 extern "C" {
 #endif
 
-#define OML_PROTOCOL_VERSION 1
+#define OML_PROTOCOL_VERSION 2
 #define OML_FRAME_SIZE 32
 #define OML_HEADER_SIZE 5
 #define OML_PAYLOAD_SIZE 25
@@ -39,6 +50,21 @@ extern "C" {
 #define OML_STX0 0xFDu
 #define OML_STX1 0x4Fu
 #define OML_CRC_INIT 0xFFFFu
+
+/* signed frames */
+#define OML_STX1_SIGNED 0xB0u     /* ~STX1: 8 bits from the unsigned marker */
+#define OML_SIGNED_FRAME_SIZE 48
+#define OML_MAX_FRAME_SIZE 48
+#define OML_SIG_VERSION_OFFSET 30
+#define OML_SIG_LINK_OFFSET 31
+#define OML_SIG_TIME_OFFSET 32
+#define OML_SIG_TAG_OFFSET 38
+#define OML_SIG_TAG_SIZE 8
+#define OML_SIGNED_CRC_OFFSET 46
+#define OML_KEY_SIZE 32
+#define OML_NONCE_SIZE 8
+#define OML_AUTH_LINKS 4          /* links whose timestamps a receiver tracks */
+#define OML_TIMESTAMP_MAX 281474976710655ull /* 2^48 - 1 */
 
 /* Message types.  The codes are pairwise >= 4 bits apart (a first-order
  * Reed-Muller code), so up to three flipped bits never turn one valid type
@@ -48,7 +74,9 @@ typedef enum {
     OML_MSG_PING = 0x5A,    /* PC -> robot: echo request */
     OML_MSG_STATUS = 0xC3,  /* robot -> PC: time, encoders, applied voltages, flags */
     OML_MSG_PONG = 0xA5,    /* robot -> PC: echo reply + robot description + rx counters */
-    OML_MSG_POSE = 0x96     /* robot -> PC: the robot's pose and twist estimate */
+    OML_MSG_POSE = 0x96,    /* robot -> PC: the robot's pose and twist estimate */
+    OML_MSG_SESSION = 0x69  /* robot -> PC: after each PONG when signing: session nonce,
+                               reject counters */
 } oml_msg_type;
 
 /* COMMAND.flags */
@@ -72,14 +100,29 @@ typedef enum {
     OML_ERR_RANGE = 3,     /* value not representable: NaN, inf, out of the field's range */
     OML_ERR_RESERVED = 4,  /* a reserved bit or byte is not zero */
     OML_ERR_FRAMING = 5,   /* start marker or type byte wrong */
-    OML_ERR_CRC = 6        /* CRC mismatch */
+    OML_ERR_CRC = 6,       /* CRC mismatch */
+    OML_ERR_VERSION = 7,   /* a signed frame of another protocol version */
+    OML_ERR_SIGNATURE = 8, /* signed, but the tag is wrong (another key, another session) */
+    OML_ERR_STALE = 9,     /* signed, but the timestamp is not newer than the link's last */
+    OML_ERR_UNSIGNED = 10, /* unsigned frame where a key is configured */
+    OML_ERR_SESSION = 11   /* session message without a session nonce (no handshake yet) */
 } oml_error;
 
-/* A frame without its marker and CRC: what the decoder delivers. */
+/* oml_frame.auth */
+#define OML_AUTH_NONE 0u        /* an unsigned frame */
+#define OML_AUTH_UNVERIFIED 1u  /* a signed frame, its tag not checked (no key) */
+#define OML_AUTH_VERIFIED 2u    /* a signed frame whose tag and timestamp were checked */
+
+/* A frame without its marker and CRC: what the decoder delivers.  The last
+ * four fields are about signing; oml_frame_encode() ignores them. */
 typedef struct {
     uint8_t type;
     uint16_t seq;
     uint8_t payload[OML_PAYLOAD_SIZE];
+    uint8_t auth;           /* OML_AUTH_* */
+    uint8_t link_id;        /* signed frames: the sender's link */
+    uint64_t timestamp;     /* signed frames: 10 us units, 48 bits */
+    uint8_t tag[OML_SIG_TAG_SIZE]; /* signed frames: the truncated HMAC */
 } oml_frame;
 
 /* ---- messages (wire units) ------------------------------------------ */
@@ -123,6 +166,15 @@ typedef struct {
     uint8_t tick;           /* (t_ms / period_ms) mod 256 of the STATUS it goes with */
 } oml_pose;                 /* payload: 0 pose[3], 12 twist[3], 24 tick */
 
+typedef struct {
+    uint32_t token;         /* the PING's token */
+    uint8_t nonce[OML_NONCE_SIZE]; /* the robot's session nonce */
+    uint16_t rx_bad_signature; /* the robot decoder's reject counters, mod 2^16 */
+    uint16_t rx_stale;
+    uint16_t rx_unsigned;
+} oml_session;              /* payload: 0 token, 4 nonce[8], 12 rx_bad_signature, 14 rx_stale,
+                               16 rx_unsigned, 18..24 zero */
+
 /* ---- CRC ------------------------------------------------------------ */
 
 /* CRC-16/MCRF4XX (MAVLink's x25 CRC): reflected poly 0x1021 (0x8408),
@@ -150,6 +202,56 @@ int oml_frame_encode(const oml_frame *f, uint8_t out[OML_FRAME_SIZE]);
 int oml_frame_decode(const uint8_t in[OML_FRAME_SIZE], oml_frame *f);
 /* Validate f's payload for its type (reserved bits and bytes zero, floats finite). */
 int oml_frame_validate(const oml_frame *f);
+/* Wire size of a frame whose second byte is stx1: 32, 48, or 0 (not a marker). */
+int oml_frame_size(uint8_t stx1);
+/* Like oml_frame_decode() for n = 32 (unsigned) or 48 (signed) bytes; a signed
+ * frame also needs its version byte right (OML_ERR_VERSION) and comes out
+ * with auth = OML_AUTH_UNVERIFIED, its link id, timestamp and tag. */
+int oml_frame_decode_n(const uint8_t *in, size_t n, oml_frame *f);
+
+/* ---- signing (docs/protocol.md, "Signed frames") --------------------- */
+
+/* Is type a session message (COMMAND, STATUS, POSE: its tag covers the
+ * session nonce and its timestamp must increase) rather than a handshake
+ * message (PING, PONG, SESSION: no nonce, freshness from the PING token)? */
+int oml_type_in_session(int type);
+
+typedef struct {
+    uint8_t used;
+    uint8_t link_id;
+    uint64_t timestamp;     /* the last accepted on this link */
+} oml_auth_stream;
+
+/* One end's signing state: the key (as precomputed HMAC states), its own
+ * link id and last timestamp sent, the session nonce, and the last timestamp
+ * accepted from each peer link. */
+typedef struct {
+    oml_hmac_key key;
+    uint8_t link_id;
+    uint8_t have_nonce;
+    uint8_t nonce[OML_NONCE_SIZE];
+    uint64_t tx_timestamp;  /* the last timestamp sent (0: none yet) */
+    oml_auth_stream rx[OML_AUTH_LINKS];
+} oml_auth;
+
+/* Key a (key_len must be OML_KEY_SIZE: OML_ERR_RANGE otherwise), no nonce. */
+int oml_auth_init(oml_auth *a, const uint8_t *key, size_t key_len, uint8_t link_id);
+/* Start a session: the robot at power-up with a fresh random nonce (its
+ * firmware's entropy source), the PC with the nonce of a SESSION reply.
+ * Forgets the timestamps accepted so far (the robot's clock restarts with it). */
+void oml_auth_set_nonce(oml_auth *a, const uint8_t nonce[OML_NONCE_SIZE]);
+/* Wipe the key. */
+void oml_auth_clear(oml_auth *a);
+/* The 48 wire bytes of f, signed with timestamp max(now, last sent + 1)
+ * (now in 10 us units); f's auth fields are ignored.  OML_ERR_TYPE,
+ * OML_ERR_SESSION (a session message before the nonce is known),
+ * OML_ERR_RANGE (the 48-bit timestamp would overflow). */
+int oml_frame_sign(oml_auth *a, const oml_frame *f, uint64_t now, uint8_t out[OML_SIGNED_FRAME_SIZE]);
+/* Check a decoded frame: OML_ERR_UNSIGNED (auth NONE), OML_ERR_SESSION,
+ * OML_ERR_SIGNATURE (tag compared in constant time), OML_ERR_STALE (session
+ * message not newer than its link's last); on OML_OK the link's timestamp is
+ * updated and f->auth becomes OML_AUTH_VERIFIED. */
+int oml_auth_verify(oml_auth *a, oml_frame *f);
 
 /* pack: message -> f->type and f->payload (f->seq untouched); the same checks
  * as oml_frame_validate.  unpack: f -> message, OML_ERR_TYPE if f is another type. */
@@ -163,6 +265,8 @@ int oml_pack_pong(const oml_pong *m, oml_frame *f);
 int oml_unpack_pong(const oml_frame *f, oml_pong *m);
 int oml_pack_pose(const oml_pose *m, oml_frame *f);
 int oml_unpack_pose(const oml_frame *f, oml_pose *m);
+int oml_pack_session(const oml_session *m, oml_frame *f);
+int oml_unpack_session(const oml_frame *f, oml_session *m);
 
 /* volts -> mV, rounded half away from zero; OML_ERR_RANGE (and *mV = 0) for
  * NaN, inf or |volts| > 32.767 V.  mV -> volts is mV / 1000.0. */
@@ -174,32 +278,46 @@ typedef struct {
     uint32_t frames;          /* valid frames delivered */
     uint32_t crc_errors;      /* complete 32-byte candidates whose CRC failed */
     uint32_t framing_errors;  /* bytes that could not start a frame (bad marker or type),
-                                 outside any failed candidate: ceil(n / 32) for a run of n */
+                                 outside any failed candidate: ceil(n / unit) for a run of n,
+                                 unit the size of the last frame delivered (32 or 48) */
     uint32_t bytes_discarded; /* bytes that were not part of a delivered frame */
     uint32_t invalid;         /* good CRC but invalid payload (a sender bug, or a chance
                                  match): rescanned like a CRC failure, its seq ignored */
     uint32_t seq_lost;        /* frames missing according to the sequence numbers */
     uint32_t seq_gaps;        /* jumps forward in the sequence (each loses >= 1 frame) */
     uint32_t seq_backwards;   /* repeated or older seq (duplicate, sender restart): not lost */
+    /* with a key (oml_decoder_set_auth): good CRC and payload, rejected because */
+    uint32_t bad_signature;   /* its tag is wrong, or a session message came before the nonce */
+    uint32_t stale;           /* its timestamp is not newer than the link's last (a replay) */
+    uint32_t unsigned_rejected; /* it is not signed */
 } oml_counters;
 
 typedef struct {
-    uint8_t buf[OML_FRAME_SIZE];
+    uint8_t buf[OML_MAX_FRAME_SIZE];
     uint8_t n;                /* bytes held in buf */
     uint8_t covered;          /* leading bytes of buf that were part of a failed candidate */
     uint8_t in_run;           /* a run of unframeable bytes is being counted */
     uint8_t have_seq;         /* next_seq is known */
+    uint8_t unit;             /* size of the last frame delivered (32 before the first): a run
+                                 of unframeable bytes counts one framing error per unit */
     uint16_t next_seq;
     uint32_t run_len;         /* length of that run [bytes] */
     oml_counters count;
+    oml_auth *auth;           /* NULL: no key, signed and unsigned frames are accepted */
 } oml_decoder;
 
 void oml_decoder_init(oml_decoder *d);
+/* With a: only signed frames that oml_auth_verify() accepts are delivered
+ * (the others counted by reason); NULL: no key (the default). */
+void oml_decoder_set_auth(oml_decoder *d, oml_auth *a);
 /* Zero the counters; keep the state (bytes held, expected seq). */
 void oml_decoder_clear_counters(oml_decoder *d);
 /* Feed one byte.  Returns 1 and fills *out when it completes a valid frame,
  * else 0 (never more than one frame per byte). */
 int oml_decoder_push(oml_decoder *d, uint8_t byte, oml_frame *out);
+/* Push data[0..n) up to and including the first byte that completes a frame;
+ * returns the bytes consumed, *got = 1 with *out filled if a frame came. */
+size_t oml_decoder_feed(oml_decoder *d, const uint8_t *data, size_t n, oml_frame *out, int *got);
 
 #ifdef __cplusplus
 }
