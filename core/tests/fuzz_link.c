@@ -236,7 +236,8 @@ static int run_signed(unsigned long long n, tally_d *t)
                     unsigned nb = 1 + below(8);
                     unsigned crc;
                     unsigned char extra;
-                    for (j = 0; j < nb; ++j) m[3 + below(OML_SIGNED_CRC_OFFSET - 3)] = (uint8_t)rnd();
+                    for (j = 0; j < nb; ++j) /* a nonzero xor: each byte really changes */
+                        m[3 + below(OML_SIGNED_CRC_OFFSET - 3)] ^= (uint8_t)(1u + below(255));
                     if (oml_type_known(m[2])) { /* a forger recomputes the CRC */
                         extra = oml_crc_extra(m[2]);
                         crc = bitwise_crc(m + 2, OML_SIGNED_CRC_OFFSET - 2, 0xFFFFu);
@@ -318,7 +319,8 @@ int main(int argc, char **argv)
         run_case(&d, m, OML_FRAME_SIZE, NULL, next, &A);
     }
     printf("A random bytes:        %llu frames (%llu bytes), %llu delivered besides the valid "
-           "frames, %llu invalid by spec, %llu valid frames missed; decoder crc_errors %u, "
+           "frames, %llu invalid by spec, %llu valid frames missed (a valid frame held behind "
+           "a false start and delivered late counts in both); decoder crc_errors %u, "
            "framing_errors %u\n",
            A.frames, A.frames * 2 * OML_FRAME_SIZE, A.bad_accepted, A.invalid_by_spec,
            A.missed_next, (unsigned)d.count.crc_errors, (unsigned)d.count.framing_errors);

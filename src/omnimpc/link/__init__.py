@@ -2,7 +2,8 @@
 
 Modules, one job each:
 
-* :mod:`.codec` - frames over the C implementation (omnimpc._link, core/src/link.c);
+* :mod:`.codec` - frames and signing over the C implementation (core/src/link.c via cffi);
+* :mod:`.keys` - link key files (32 bytes, mode 0600);
 * :mod:`.transport` - serial device (pyserial) or pseudo-terminal, select-based;
 * :mod:`.session` - the PC's end: numbered frames out, time-stamped messages in;
 * :mod:`.odometry` - body twist and pose from cumulative encoder counts;
