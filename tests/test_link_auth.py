@@ -205,6 +205,25 @@ def test_handshake_gives_the_pc_the_robot_nonce():
     assert robot_rx.counters()["bad_signature"] == 1
 
 
+def test_session_reply_starts_the_session_within_the_same_read():
+    robot = Auth(KEY, link_id=1)
+    nonce = robot.new_session()
+    pc = Auth(KEY, link_id=0)
+    d = Decoder(pc)
+    d.expect_session(77)
+    chunk = (codec.encode_status(0, 0, [0, 0, 0], [0.0, 0.0, 0.0], 0, 0, auth=robot)  # too early
+             + codec.encode_session(1, 76, bytes(8), auth=robot)  # another PING's: ignored
+             + codec.encode_pong(2, 77, 0, 50, 150, 1000, auth=robot)
+             + codec.encode_session(3, 77, nonce, auth=robot)
+             + codec.encode_status(4, 50, [0, 0, 0], [0.0, 0.0, 0.0], 0, 0, auth=robot))
+    msgs = d.feed(chunk)
+    assert [type(m).__name__ for m in msgs] == ["Session", "Pong", "Session", "Status"]
+    assert pc.nonce == nonce and msgs[-1].sig.verified
+    assert d.counters()["bad_signature"] == 1  # the STATUS before the session
+    d.feed(codec.encode_session(5, 77, bytes(8), auth=robot))  # a replayed/forged reply later
+    assert pc.nonce == nonce  # no longer expected: the session stays
+
+
 def test_auth_checks_its_arguments():
     with pytest.raises(ValueError, match="32"):
         Auth(b"short")

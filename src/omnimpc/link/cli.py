@@ -1,4 +1,4 @@
-"""CLI commands of the robot link: ``robot-sim``, ``run``, ``link-test``.
+"""CLI commands of the robot link: ``robot-sim``, ``run``, ``link-test``, ``keygen``.
 
 Exit status: 0 success; 1 finished without completing (a goal not reached
 in time, replies lost in link-test); 2 bad arguments or parameters; 3 the
@@ -42,6 +42,17 @@ def _error(msg: str) -> None:
     print(f"omnimpc: error: {msg}", file=sys.stderr)
 
 
+def _key(args, command: str) -> bytes | None:
+    """The key of ``--key FILE``, or None after saying once that the link is unauthenticated."""
+    if args.key is None:
+        print(f"omnimpc {command}: no --key: the link is unauthenticated, anyone on the radio "
+              "channel can command the robot (docs/protocol.md section 9)", file=sys.stderr)
+        return None
+    from .keys import load_key
+
+    return load_key(args.key)
+
+
 def _write_json(path, obj) -> None:
     if path:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
@@ -58,6 +69,7 @@ def _cmd_robot_sim(args) -> int:
     params = load_params(args.params)
     faults = FaultConfig(drop=args.drop, corrupt=args.corrupt, delay=args.delay,
                          delay_jitter=args.delay_jitter, drop_rx=args.drop_rx, seed=args.seed)
+    key = _key(args, "robot-sim")
     try:
         transport = open_transport(args.port, args.baud)
     except LinkError as exc:
@@ -65,7 +77,8 @@ def _cmd_robot_sim(args) -> int:
         return EXIT_LINK
     stop = _StopFlag()
     emu = RobotEmulator(transport, params, watchdog=args.watchdog, apply=args.apply,
-                        faults=faults, log_path=args.log, fault_log_path=args.fault_log)
+                        faults=faults, log_path=args.log, fault_log_path=args.fault_log,
+                        key=key)
     if args.port == "pty":
         print(transport.port, flush=True)  # the one line on stdout: where to connect
     print(f"omnimpc robot-sim: on {transport.port}, period {emu.period_ms} ms, watchdog "
@@ -155,6 +168,7 @@ def _cmd_run(args) -> int:
     else:
         controller = make_controller(args.controller, params)
         guidance, default_duration = _guidance(args, params)
+    key = _key(args, "run")
     try:
         transport = SerialTransport(args.port, args.baud)
     except LinkError as exc:
@@ -162,7 +176,7 @@ def _cmd_run(args) -> int:
         return EXIT_LINK
     stop = _StopFlag()
     live = _LiveLine(args.quiet)
-    sup = Supervisor(LinkSession(transport), controller, guidance, params,
+    sup = Supervisor(LinkSession(transport, key=key), controller, guidance, params,
                      duration=args.duration or default_duration, settle_time=args.settle,
                      pose_source=args.pose, link_loss=args.link_loss, window=args.window,
                      log_path=args.log, on_period=live, should_stop=stop,
@@ -193,13 +207,14 @@ def _cmd_link_test(args) -> int:
     from .session import HandshakeError, LinkSession
     from .transport import LinkError, SerialTransport
 
+    key = _key(args, "link-test")
     try:
         transport = SerialTransport(args.port, args.baud)
     except LinkError as exc:
         _error(str(exc))
         return EXIT_LINK
     try:
-        rep = link_test(LinkSession(transport), count=args.count, interval=args.interval,
+        rep = link_test(LinkSession(transport, key=key), count=args.count, interval=args.interval,
                         timeout=args.timeout)
     except (HandshakeError, LinkError) as exc:
         _error(str(exc))
@@ -226,10 +241,29 @@ def _cmd_link_test(args) -> int:
     return EXIT_OK if errors == 0 else EXIT_INCOMPLETE
 
 
+# ---- keygen --------------------------------------------------------------
+def _cmd_keygen(args) -> int:
+    from .keys import generate_key_file
+
+    path = generate_key_file(args.out, overwrite=args.force)
+    print(f"omnimpc keygen: wrote a new 32-byte link key to {path} (mode 0600); copy it to "
+          "the robot over a trusted channel, never over the radio", file=sys.stderr)
+    return EXIT_OK
+
+
+_KEY_HELP = ("link key file (omnimpc keygen): sign every frame, accept only the peer's signed, "
+             "fresh frames (docs/protocol.md section 8)")
+
+
 # ---- parsers -------------------------------------------------------------
 def add_parsers(sub) -> None:
     """Add the link's subcommands to the ``omnimpc`` parser's ``sub``."""
     from .transport import DEFAULT_BAUD
+
+    p = sub.add_parser("keygen", help="make a link key file (32 random bytes, mode 0600)")
+    p.add_argument("--out", required=True, metavar="FILE")
+    p.add_argument("--force", action="store_true", help="replace an existing key file")
+    p.set_defaults(func=_cmd_keygen)
 
     p = sub.add_parser("robot-sim", help="robot emulator: the simulated plant behind the link "
                                          "protocol, on its own time base")
@@ -237,6 +271,7 @@ def add_parsers(sub) -> None:
                    help="serial device, or 'pty' to create a pseudo-terminal (its path is "
                         "printed on stdout)")
     p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    p.add_argument("--key", metavar="FILE", help=_KEY_HELP)
     p.add_argument("--params", metavar="FILE.toml", help="plant parameters (default Table I)")
     p.add_argument("--watchdog", type=float, default=None, metavar="SECONDS",
                    help="zero the motors when no valid command came for this long "
@@ -267,6 +302,7 @@ def add_parsers(sub) -> None:
                                    "link at T_s")
     p.add_argument("--port", required=True, metavar="DEVICE")
     p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    p.add_argument("--key", metavar="FILE", help=_KEY_HELP)
     # not choices=CONTROLLERS: importing the controllers here would slow every command;
     # make_controller() rejects an unknown name with the list of known ones
     p.add_argument("--controller", default="MPC-COMP", metavar="NAME",
@@ -298,6 +334,7 @@ def add_parsers(sub) -> None:
     p = sub.add_parser("link-test", help="bring-up: round-trip latency and error counts")
     p.add_argument("--port", required=True, metavar="DEVICE")
     p.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    p.add_argument("--key", metavar="FILE", help=_KEY_HELP)
     p.add_argument("--count", type=int, default=50, help="pings (default 50)")
     p.add_argument("--interval", type=float, default=0.02, metavar="SECONDS")
     p.add_argument("--timeout", type=float, default=0.5, metavar="SECONDS",

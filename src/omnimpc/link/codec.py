@@ -283,8 +283,9 @@ class Auth:
     ``key``: the 32-byte shared secret (see :mod:`.keys`).  ``link_id``: this
     end's link (docs/protocol.md: 0 for the PC, 1 for the robot).  ``nonce``:
     the session nonce, 8 bytes: the robot draws one with :meth:`new_session`
-    at start-up, the PC takes the one of the robot's SESSION reply with
-    :meth:`set_nonce`.  ``clock``: seconds since 1970 for the timestamps
+    at start-up, the PC takes the one of the robot's SESSION reply
+    (:meth:`Decoder.expect_session` does it as the frame arrives, or
+    :meth:`set_nonce`).  ``clock``: seconds since 1970 for the timestamps
     (``time.time``); the C code keeps them strictly increasing whatever it says.
     """
 
@@ -539,7 +540,14 @@ class Decoder:
         self._got = ffi.new("int *")
         self._at = ffi.new("oml_counters *")  # the counters when the last frame came
         self.auth = auth
+        self._session_token: int | None = None
         self.reset()
+
+    def expect_session(self, token: int | None) -> None:
+        """The PC's side of the handshake: the next verified SESSION frame carrying ``token``
+        (the PING's) starts the session with its nonce, at once, so the robot's frames that
+        follow it in the same read already verify.  None: no longer."""
+        self._session_token = None if token is None else int(token) & 0xFFFFFFFF
 
     def reset(self) -> None:
         """Forget everything (a new link); keep the key."""
@@ -557,7 +565,12 @@ class Decoder:
             pos += lib.oml_decoder_feed(d, buf + pos, n - pos, f, got)
             if got[0]:
                 self._at[0] = d.count
-                out.append(_message(f))
+                msg = _message(f)
+                if (self._session_token is not None and f.type == lib.OML_MSG_SESSION
+                        and f.auth == lib.OML_AUTH_VERIFIED and msg.token == self._session_token):
+                    self.auth.set_nonce(msg.nonce)
+                    self._session_token = None
+                out.append(msg)
         return out
 
     def counters(self, at_last_frame: bool = False) -> dict:

@@ -101,12 +101,17 @@ class RobotEmulator:
         Per-period CSV log; one CSV row per injected fault.
     clock : callable
         Monotonic clock [s].
+    key : bytes or None
+        The link key (32 bytes, :func:`omnimpc.link.keys.load_key`): then only
+        signed, fresh commands of its holder are applied, every frame sent is
+        signed, a new session nonce is drawn at start-up and a SESSION follows
+        each PONG (docs/protocol.md section 8).  None: unauthenticated.
     """
 
     def __init__(self, transport, params: RobotParams = TABLE_I,
                  plant_config: PlantConfig = ROBOT, *, watchdog: float | None = None,
                  apply: str = "tick", faults: FaultConfig | None = None, log_path=None,
-                 fault_log_path=None, clock=time.monotonic) -> None:
+                 fault_log_path=None, clock=time.monotonic, key: bytes | None = None) -> None:
         self.T = params.T_s
         self.period_ms = round(self.T * 1000.0)
         if self.period_ms < 1 or abs(self.period_ms / 1000.0 - self.T) > 1e-12:
@@ -130,7 +135,11 @@ class RobotEmulator:
         self._q = 2.0 * math.pi / self.cpr
         self.clock = clock
         self.faults = FaultInjector(faults or FaultConfig(), fault_log_path)
-        self.decoder = codec.Decoder()
+        self.auth = None
+        if key is not None:
+            self.auth = codec.Auth(key, link_id=1)
+            self.auth.new_session()  # a robot (re)start is a new session
+        self.decoder = codec.Decoder(self.auth)
         self._seq = codec.SeqCounter()
         self._outq: deque[tuple[float, bytes]] = deque()
         self._arrivals: list[_Arrival] = []
@@ -218,7 +227,11 @@ class RobotEmulator:
                 self._send(codec.encode_pong(
                     self._seq.next(), msg.token, round(t * 1000.0) & 0xFFFFFFFF, self.period_ms,
                     min(round(self.watchdog * 1000.0), 0xFFFF), self.cpr,
-                    self.decoder.counters()), now)
+                    self.decoder.counters(), auth=self.auth), now)
+                if self.auth is not None:
+                    self._send(codec.encode_session(self._seq.next(), msg.token,
+                                                    self.auth.nonce, self.decoder.counters(),
+                                                    auth=self.auth), now)
             else:  # robot -> PC frames coming back: an echoing or crossed link
                 self.stats["unexpected"] += 1
 
@@ -298,9 +311,10 @@ class RobotEmulator:
         cmd_seq = self._cmd.seq if self._cmd else 0
         self._send(codec.encode_status(self._status_seq, (k * self.period_ms) & 0xFFFFFFFF,
                                        [((c + 2**31) % 2**32) - 2**31 for c in counts],
-                                       self._applied(), cmd_seq, int(flags)), now)
-        self._send(codec.encode_pose(self._seq.next(), self.plant.pose, self.plant.state, k),
+                                       self._applied(), cmd_seq, int(flags), auth=self.auth),
                    now)
+        self._send(codec.encode_pose(self._seq.next(), self.plant.pose, self.plant.state, k,
+                                     auth=self.auth), now)
 
     # -- sending -------------------------------------------------------
     def _send(self, frame: bytes, now: float) -> None:

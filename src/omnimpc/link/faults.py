@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ParameterError
-from .codec import FRAME_SIZE, MsgType
+from .codec import MsgType
 
 __all__ = ["FaultConfig", "FaultInjector"]
 
@@ -87,7 +87,7 @@ class FaultInjector:
         frame_type = frame[2]
         # always draw the same numbers per frame, whatever the probabilities
         r_drop, r_corrupt = self._tx.random(), self._tx.random()
-        bit = self._tx.randrange(8 * FRAME_SIZE)
+        bit = self._tx.randrange(8 * len(frame))  # 32 bytes, or 48 signed
         jitter = self._tx.random() * c.delay_jitter
         self.counts["tx_frames"] += 1
         if r_drop < c.drop:

@@ -19,12 +19,18 @@ class HandshakeError(LinkError):
 
 
 class LinkSession:
-    """Send COMMAND/PING frames and receive the robot's frames over ``transport``."""
+    """Send COMMAND/PING frames and receive the robot's frames over ``transport``.
 
-    def __init__(self, transport, clock=time.monotonic) -> None:
+    ``key``: the link key (32 bytes): every frame sent is signed, only the robot's
+    signed, fresh frames are received, and :meth:`handshake` takes the robot's
+    session nonce from its SESSION reply (docs/protocol.md section 8).
+    """
+
+    def __init__(self, transport, clock=time.monotonic, key: bytes | None = None) -> None:
         self.transport = transport
         self.clock = clock
-        self.decoder = codec.Decoder()
+        self.auth = codec.Auth(key, link_id=0) if key is not None else None
+        self.decoder = codec.Decoder(self.auth)
         self.seq = codec.SeqCounter()
         self.tx_frames = 0
 
@@ -36,18 +42,18 @@ class LinkSession:
     def send_command(self, u, status_seq: int, enable: bool = True) -> int:
         """COMMAND with voltages ``u`` [V] (checked finite); returns its seq."""
         seq = self.seq.next()
-        self.send(codec.encode_command(seq, u, status_seq, enable))
+        self.send(codec.encode_command(seq, u, status_seq, enable, auth=self.auth))
         return seq
 
     def send_stop(self, status_seq: int = 0) -> int:
         """COMMAND with the motors off; returns its seq."""
         seq = self.seq.next()
-        self.send(codec.encode_stop(seq, status_seq))
+        self.send(codec.encode_stop(seq, status_seq, auth=self.auth))
         return seq
 
     def send_ping(self, token: int) -> int:
         seq = self.seq.next()
-        self.send(codec.encode_ping(seq, token))
+        self.send(codec.encode_ping(seq, token, auth=self.auth))
         return seq
 
     # -- receiving -----------------------------------------------------
@@ -82,23 +88,40 @@ class LinkSession:
         """PING until a PONG answers (every ``interval`` [s], for up to ``timeout`` [s]).
 
         Returns ``(pong, other)``: the PONG and the other messages received
-        meanwhile.  Raises :class:`HandshakeError` if nothing answers or the
-        robot speaks another protocol version.
+        meanwhile.  With a key, the SESSION with the same token must come too,
+        and its nonce starts the session.  Raises :class:`HandshakeError` if
+        nothing answers or the robot speaks another protocol version.
         """
         end = self.clock() + timeout
         other: list[tuple[float, object]] = []
         token = 0x0C0FFEE0
+        pong = session = None
+
+        def answered(m) -> bool:
+            return isinstance(m, codec.Session if self.auth is not None and pong is not None
+                              else codec.Pong)
+
         while self.clock() < end:
-            token = (token + 1) & 0xFFFFFFFF
-            self.send_ping(token)
-            for t, m in self.receive_until(min(end, self.clock() + interval),
-                                           lambda m: isinstance(m, codec.Pong)):
-                if isinstance(m, codec.Pong) and m.token == token:
+            if pong is None:
+                token = (token + 1) & 0xFFFFFFFF
+                if self.auth is not None:  # its SESSION reply sets the nonce (codec.Decoder)
+                    self.decoder.expect_session(token)
+                self.send_ping(token)
+            for t, m in self.receive_until(min(end, self.clock() + interval), answered):
+                if isinstance(m, codec.Pong) and m.token == token and pong is None:
                     if m.version != codec.PROTOCOL_VERSION:
                         raise HandshakeError(
                             f"robot speaks protocol version {m.version}, "
                             f"this program {codec.PROTOCOL_VERSION}")
-                    return m, other
-                other.append((t, m))
+                    pong = m
+                elif isinstance(m, codec.Session) and m.token == token and self.auth is not None:
+                    session = m
+                else:
+                    other.append((t, m))
+            if pong is not None and (self.auth is None or session is not None):
+                self.decoder.expect_session(None)
+                return pong, other
+        hint = (" with a key: does the robot have the same key?" if self.auth is not None
+                else " is the robot on and the port right?")
         raise HandshakeError(f"no PONG from {getattr(self.transport, 'port', '?')} within "
-                             f"{timeout:g} s (is the robot on and the port right?)")
+                             f"{timeout:g} s ({hint.strip()})")

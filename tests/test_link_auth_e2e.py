@@ -1,0 +1,191 @@
+"""Signing end to end: the emulator with a key against an attacker, and the tools with --key.
+
+The scripted-clock test feeds the emulator, in every period, its supervisor's
+signed command plus an attacker's: an unsigned command, one signed with a
+wrong key, a bit-flipped copy, and replays of the supervisor's own commands;
+the emulator's per-period log says what it applied.  The process tests run
+``robot-sim --key`` with ``link-test --key`` and ``run --key`` over a pty.
+"""
+
+import csv
+import json
+import os
+import random
+import select
+import subprocess
+import sys
+
+import numpy as np
+
+from omnimpc import TABLE_I
+from omnimpc.link import codec, keys
+from omnimpc.link.emulator import RobotEmulator
+
+T = TABLE_I.T_s
+
+
+class ScriptedLink:
+    """A transport whose clock moves only while the emulator waits; bytes arrive on schedule
+    (as in test_link_e2e.py)."""
+
+    def __init__(self, inbox):
+        self.now = 0.0
+        self.inbox = sorted(inbox)
+        self.sent = []
+
+    def clock(self):
+        return self.now
+
+    def read(self, timeout):
+        end = self.now + timeout
+        if self.inbox and self.inbox[0][0] <= end:
+            t, data = self.inbox.pop(0)
+            self.now = max(self.now, t)
+            return data
+        self.now = end
+        return b""
+
+    def write(self, data):
+        self.sent.append((self.now, data))
+
+
+def read_rows(path):
+    """Rows of a CSV log as floats."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+PY = [sys.executable, "-m", "omnimpc.cli"]
+KEY = bytes(range(100, 132))
+EVIL = (6.0, 6.0, 6.0)
+
+
+def attack_inbox(pc, evil, us, rng):
+    """Per period k: the supervisor's command k, then the attacker's frames."""
+    inbox, genuine = [], []
+    for k, u in enumerate(us):
+        good = codec.encode_command(k, u, status_seq=2 * k, auth=pc)
+        genuine.append(good)
+        flipped = bytearray(good)
+        bit = rng.randrange(8 * len(good))
+        flipped[bit // 8] ^= 1 << (bit % 8)
+        inbox += [(k * T + 0.005, good),
+                  (k * T + 0.010, codec.encode_command(1000 + k, EVIL)),  # unsigned
+                  (k * T + 0.012, codec.encode_command(2000 + k, EVIL, auth=evil)),  # wrong key
+                  (k * T + 0.014, bytes(flipped)),
+                  (k * T + 0.016, good)]  # replayed at once
+        if k:
+            inbox.append((k * T + 0.018, genuine[k - 1]))  # and the previous one
+    return inbox
+
+
+def test_keyed_robot_applies_only_its_supervisor_commands(tmp_path):
+    rng = random.Random(14)
+    us = [tuple(rng.uniform(-2, 2) for _ in range(3)) for _ in range(30)]
+    link = ScriptedLink([])
+    emu = RobotEmulator(link, log_path=tmp_path / "emu.csv", clock=link.clock, key=KEY)
+    pc = codec.Auth(KEY, link_id=0, nonce=emu.auth.nonce)  # as after the handshake
+    wrong = bytearray(KEY)
+    wrong[5] ^= 0x10
+    evil = codec.Auth(bytes(wrong), link_id=0, nonce=emu.auth.nonce)
+    link.inbox = sorted(attack_inbox(pc, evil, us, rng))
+    emu.run(duration=len(us) * T)
+    rows = read_rows(tmp_path / "emu.csv")
+    assert len(rows) >= len(us)
+    for r in rows[:len(us)]:
+        k = int(r["tick"])
+        assert (r["u1"], r["u2"], r["u3"]) == codec.quantize_voltages(us[k]), k
+        assert r["cmd_seq"] == k and r["fresh"] == 1
+    c = emu.decoder.counters()
+    n = len(us)
+    assert c["frames"] == n  # the supervisor's commands, nothing else
+    assert (c["unsigned_rejected"], c["bad_signature"], c["stale"]) == (n, n, 2 * n - 1)
+    assert c["crc_errors"] + c["framing_errors"] == n  # the bit flips
+    # everything the robot sent is signed in its session and verifies at the PC
+    pc_rx = codec.Decoder(codec.Auth(KEY, link_id=0, nonce=emu.auth.nonce))
+    sent = b"".join(d for _, d in link.sent)
+    msgs = pc_rx.feed(sent)
+    assert msgs and all(m.sig is not None and m.sig.verified for m in msgs)
+    assert pc_rx.counters()["frames"] == len(msgs) and len(sent) == 48 * len(msgs)
+
+
+def test_unkeyed_robot_obeys_the_attacker(tmp_path):
+    """The same attack without a key: the newest command of each period is the attacker's."""
+    rng = random.Random(14)
+    us = [tuple(rng.uniform(-2, 2) for _ in range(3)) for _ in range(10)]
+    inbox = [(k * T + 0.005, codec.encode_command(k, u, status_seq=2 * k))
+             for k, u in enumerate(us)]
+    inbox += [(k * T + 0.010, codec.encode_command(1000 + k, EVIL)) for k in range(len(us))]
+    link = ScriptedLink(inbox)
+    emu = RobotEmulator(link, log_path=tmp_path / "emu.csv", clock=link.clock)
+    emu.run(duration=len(us) * T)
+    rows = read_rows(tmp_path / "emu.csv")[:len(us)]
+    assert all((r["u1"], r["u2"], r["u3"]) == EVIL and r["cmd_seq"] >= 1000 for r in rows)
+
+
+def test_new_emulator_is_a_new_session():
+    a = RobotEmulator(ScriptedLink([]), key=KEY)
+    b = RobotEmulator(ScriptedLink([]), key=KEY)
+    assert a.auth.nonce != b.auth.nonce and len(a.auth.nonce) == 8
+
+
+# ---- processes over a pty -------------------------------------------------------------------
+def start_robot(tmp_path, *args):
+    err = open(tmp_path / "emu.err", "w")  # noqa: SIM115
+    emu = subprocess.Popen([*PY, "robot-sim", "--port", "pty", "--duration", "60",
+                            "--log", str(tmp_path / "emu.csv"), *args],
+                           stdout=subprocess.PIPE, stderr=err, text=True)
+    ready, _, _ = select.select([emu.stdout], [], [], 30)
+    assert ready, "robot-sim printed no pty path"
+    return emu, emu.stdout.readline().strip(), err
+
+
+def stop(emu, err):
+    if emu.poll() is None:
+        emu.terminate()
+        emu.wait(20)
+    emu.stdout.close()
+    err.close()
+
+
+def test_tools_with_a_key_over_a_pty(tmp_path):
+    key = tmp_path / "robot.key"
+    out = subprocess.run([*PY, "keygen", "--out", str(key)], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert os.stat(key).st_mode & 0o777 == 0o600 and len(keys.load_key(key)) == 32
+    emu, port, err = start_robot(tmp_path, "--key", str(key))
+    try:
+        lt = subprocess.run([*PY, "link-test", "--port", port, "--count", "10", "--json",
+                             "--key", str(key)], capture_output=True, text=True, timeout=60)
+        assert lt.returncode == 0, lt.stderr
+        assert "unauthenticated" not in lt.stderr
+        rep = json.loads(lt.stdout)
+        assert rep["answered"] == rep["pings"] == 10 and rep["lost"] == 0
+        pc = rep["pc_decoder"]
+        assert pc["crc_errors"] == pc["framing_errors"] == pc["unsigned_rejected"] == 0
+        # without the key the keyed robot does not answer: no PONG it would accept
+        bare = subprocess.run([*PY, "link-test", "--port", port, "--count", "3", "--timeout",
+                               "0.2"], capture_output=True, text=True, timeout=60)
+        assert bare.returncode == 3 and "unauthenticated" in bare.stderr
+        # the supervisor drives it with signed commands for 2 s
+        run = subprocess.run([*PY, "run", "--port", port, "--key", str(key), "--duration", "2",
+                              "--quiet", "--summary", str(tmp_path / "run.json")],
+                             capture_output=True, text=True, timeout=90)
+        assert run.returncode in (0, 1), run.stderr  # 1: the square is not done in 2 s
+        summary = json.loads((tmp_path / "run.json").read_text())
+        assert summary["link"]["bad_signature"] == 0 and summary["link"]["stale"] == 0
+    finally:
+        stop(emu, err)
+    rows = read_rows(tmp_path / "emu.csv")
+    driven = [r for r in rows if r["enabled"] == 1 and r["fresh"] == 1]
+    assert len(driven) >= 20 and np.all([abs(r["u1"]) + abs(r["u2"]) > 0 for r in driven[5:]])
+
+
+def test_a_key_file_others_can_read_is_refused(tmp_path):
+    key = keys.generate_key_file(tmp_path / "k")
+    os.chmod(key, 0o644)
+    out = subprocess.run([*PY, "link-test", "--port", "/dev/null", "--key", str(key)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "chmod 600" in out.stderr
+    assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
