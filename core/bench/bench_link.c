@@ -72,6 +72,8 @@ static void op_decode_signed(void)
     sink += (unsigned)got;
 }
 
+static double best; /* the fastest batch of the last time_op(): the least disturbed */
+
 static double time_op(void (*op)(void))
 {
     double t[REPEATS];
@@ -82,6 +84,7 @@ static double time_op(void (*op)(void))
         t[r] = (now_ns() - t0) / BATCH;
     }
     qsort(t, REPEATS, sizeof t[0], cmp);
+    best = t[0];
     return t[REPEATS / 2];
 }
 
@@ -92,7 +95,7 @@ int main(void)
                                               30, 31, 32};
     static const uint8_t nonce[OML_NONCE_SIZE] = {1, 2, 3, 4, 5, 6, 7, 8};
     oml_status m = {1000u, {1, -2, 3}, {6000, -6000, 0}, 7, 0x01};
-    double enc, sign, verify, dec;
+    double enc, sign, verify, dec, b_enc, b_sign, b_verify, b_dec;
     oml_auth_init(&tx, key, sizeof key, 0);
     oml_auth_init(&rx, key, sizeof key, 1);
     oml_auth_set_nonce(&tx, nonce);
@@ -100,15 +103,20 @@ int main(void)
     frame.seq = 1;
     oml_pack_status(&m, &frame);
     enc = time_op(op_encode);
+    b_enc = best;
     sign = time_op(op_sign);
+    b_sign = best;
     verify = time_op(op_verify);
+    b_verify = best;
     oml_frame_sign(&tx, &frame, ++clock_10us, wire);
     dec = time_op(op_decode_signed);
-    printf("bench_link: STATUS frame, median of %d batches of %d\n", REPEATS, BATCH);
-    printf("  encode unsigned (32 B)          %8.1f ns\n", enc);
-    printf("  sign (HMAC-SHA256, 48 B)        %8.1f ns\n", sign);
-    printf("  verify tag                      %8.1f ns\n", verify);
-    printf("  decode + verify, 48 bytes fed   %8.1f ns\n", dec);
+    b_dec = best;
+    printf("bench_link: STATUS frame, %d batches of %d: median (fastest) batch, ns per frame\n",
+           REPEATS, BATCH);
+    printf("  encode unsigned (32 B)          %8.1f (%7.1f) ns\n", enc, b_enc);
+    printf("  sign (HMAC-SHA256, 48 B)        %8.1f (%7.1f) ns\n", sign, b_sign);
+    printf("  verify tag                      %8.1f (%7.1f) ns\n", verify, b_verify);
+    printf("  decode + verify, 48 bytes fed   %8.1f (%7.1f) ns\n", dec, b_dec);
     printf("  wire: %d B unsigned, %d B signed (+%d B, +%.1f ms at 57600 b/s 8N1)\n",
            OML_FRAME_SIZE, OML_SIGNED_FRAME_SIZE, OML_SIGNED_FRAME_SIZE - OML_FRAME_SIZE,
            (OML_SIGNED_FRAME_SIZE - OML_FRAME_SIZE) * 10.0 / 57.6);

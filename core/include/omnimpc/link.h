@@ -1,6 +1,7 @@
 /*
- * link.h - framing of the robot link (docs/protocol.md), shared by the PC
- * (through the Python binding omnimpc._link) and the robot's firmware.
+ * link.h - framing and signing of the robot link (docs/protocol.md), shared
+ * by the PC (a shared library called through cffi: omnimpc/link/_ffi.py reads
+ * these declarations) and the robot's firmware.
  *
  * An unsigned frame is 32 bytes (the original XBee packet size):
  *

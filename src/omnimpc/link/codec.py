@@ -205,16 +205,14 @@ def _floats32(values, name: str) -> tuple:
     return tuple(out)
 
 
-_mv = ffi.new("int16_t *")
-
-
 def volts_to_mV(u) -> int:
     """The wire value [mV] of a voltage [V] (half away from zero); ValueError if not sendable."""
     v = float(u)
-    if lib.oml_volts_to_mV(v, _mv) != lib.OML_OK:
+    mv = ffi.new("int16_t *")
+    if lib.oml_volts_to_mV(v, mv) != lib.OML_OK:
         why = "outside +-32.767 V (int16 mV on the wire)" if math.isfinite(v) else "not finite"
         raise InputError(f"u = {u!r} V: {why}")
-    return _mv[0]
+    return mv[0]
 
 
 def check_voltages(u, name: str = "u") -> tuple[float, float, float]:
@@ -232,11 +230,11 @@ def check_voltages(u, name: str = "u") -> tuple[float, float, float]:
 
 
 def _mV3(u, name: str = "u") -> list[int]:
-    out = []
+    out, mv = [], ffi.new("int16_t *")
     for i, v in enumerate(check_voltages(u, name)):
-        if lib.oml_volts_to_mV(v, _mv) != lib.OML_OK:
+        if lib.oml_volts_to_mV(v, mv) != lib.OML_OK:
             raise InputError(f"{name}[{i}] = {v!r} V: outside +-32.767 V (int16 mV on the wire)")
-        out.append(_mv[0])
+        out.append(mv[0])
     return out
 
 
@@ -459,10 +457,6 @@ def encode_session(seq: int, token: int, nonce: bytes, rx: dict | None = None,
 
 
 # ---- decoding ----------------------------------------------------------------------
-_u = {name: ffi.new(f"oml_{name} *") for name in
-      ("command", "ping", "status", "pong", "pose", "session")}
-
-
 def _sig(f) -> Signature | None:
     if f.auth == lib.OML_AUTH_NONE:
         return None
@@ -470,34 +464,34 @@ def _sig(f) -> Signature | None:
 
 
 def _message(f):
-    """The named tuple of a decoded, validated frame."""
+    """The named tuple of a decoded, validated frame (scratch structs per call: thread-safe)."""
     t = f.type
     if t == lib.OML_MSG_COMMAND:
-        m = _u["command"]
+        m = ffi.new("oml_command *")
         lib.oml_unpack_command(f, m)
         mv = tuple(m.u_mV)
         return Command(f.seq, tuple(v / 1000.0 for v in mv), mv, m.status_seq, m.flags, _sig(f))
     if t == lib.OML_MSG_STATUS:
-        m = _u["status"]
+        m = ffi.new("oml_status *")
         lib.oml_unpack_status(f, m)
         mv = tuple(m.u_mV)
         return Status(f.seq, m.t_ms, tuple(m.counts), tuple(v / 1000.0 for v in mv), mv,
                       m.cmd_seq, m.flags, _sig(f))
     if t == lib.OML_MSG_POSE:
-        m = _u["pose"]
+        m = ffi.new("oml_pose *")
         lib.oml_unpack_pose(f, m)
         return Pose(f.seq, tuple(m.pose), tuple(m.twist), m.tick, _sig(f))
     if t == lib.OML_MSG_PING:
-        m = _u["ping"]
+        m = ffi.new("oml_ping *")
         lib.oml_unpack_ping(f, m)
         return Ping(f.seq, m.token, _sig(f))
     if t == lib.OML_MSG_PONG:
-        m = _u["pong"]
+        m = ffi.new("oml_pong *")
         lib.oml_unpack_pong(f, m)
         return Pong(f.seq, m.token, m.t_ms, m.version, m.period_ms, m.watchdog_ms,
                     m.counts_per_rev, m.rx_frames, m.rx_crc_errors, m.rx_framing_errors,
                     m.rx_lost, _sig(f))
-    m = _u["session"]
+    m = ffi.new("oml_session *")
     lib.oml_unpack_session(f, m)
     return Session(f.seq, m.token, bytes(ffi.buffer(m.nonce, NONCE_SIZE)), m.rx_bad_signature,
                    m.rx_stale, m.rx_unsigned, _sig(f))
