@@ -51,7 +51,8 @@ bench-link:
 	  core/src/link.c core/src/sha256.c -lm -o build/bench_link
 	./build/bench_link
 
-# 10^6 frames per class (random, detectable, arbitrary corruption) through the C decoder
+# 10^6 frames per class (random, detectable, arbitrary corruption; signed frames into a keyed
+# decoder: forged, replayed, unsigned, corrupted) through the C decoder
 fuzz:
 	mkdir -p build
 	$(CC) -O2 -std=c99 -Wall -Wextra -Werror -pedantic -fsanitize=address,undefined \

@@ -3,7 +3,11 @@
  *
  * References independent of link.c: the CRC-16/MCRF4XX check value of
  * "123456789" (0x6F91, the CRC catalogue), a bitwise CRC written here from
- * the polynomial, and frames laid out byte by byte from docs/protocol.md.
+ * the polynomial, and frames laid out byte by byte from docs/protocol.md;
+ * signed frames (section 8) laid out by hand with their tag recomputed by
+ * the HMAC-SHA256 that test_sha256.c checks against RFC 4231.  Signed-frame
+ * tests: wrong key, other session, replays, unsigned frames, every single
+ * bit flip, another version byte, the timestamp rules.
  */
 #include "omnimpc/link.h"
 
