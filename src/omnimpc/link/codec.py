@@ -17,6 +17,7 @@ Without ``auth`` everything is as in protocol version 1.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -300,10 +301,11 @@ class Auth:
         if nonce is not None:
             self.set_nonce(nonce)
 
-    def __del__(self) -> None:
+    def __del__(self) -> None:  # wipe the key's HMAC states (not at interpreter exit)
         a = getattr(self, "_a", None)
-        if a is not None:
-            lib.oml_auth_clear(a)
+        if a is not None and lib is not None:
+            with contextlib.suppress(Exception):
+                lib.oml_auth_clear(a)
 
     def __repr__(self) -> str:  # never the key
         return f"Auth(link_id={self.link_id}, nonce={self.nonce.hex() if self.nonce else None})"
