@@ -4,7 +4,8 @@ The scripted-clock test feeds the emulator, in every period, its supervisor's
 signed command plus an attacker's: an unsigned command, one signed with a
 wrong key, a bit-flipped copy, and replays of the supervisor's own commands;
 the emulator's per-period log says what it applied.  The process tests run
-``robot-sim --key`` with ``link-test --key`` and ``run --key`` over a pty.
+``robot-sim --key`` with ``link-test --key`` and ``run --key`` over a pty, and
+the keyed square with a real attacker process writing to the robot's pty.
 """
 
 import csv
@@ -189,3 +190,66 @@ def test_a_key_file_others_can_read_is_refused(tmp_path):
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "chmod 600" in out.stderr
     assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+ATTACKER = r"""
+import json, os, random, sys, time
+from omnimpc.link import codec
+port, key, seconds = sys.argv[1], bytes.fromhex(sys.argv[2]), float(sys.argv[3])
+rng = random.Random(11)
+wrong = bytearray(key); wrong[0] ^= 0x80
+forger = codec.Auth(bytes(wrong), 0, os.urandom(8))      # a wrong key
+recorder = codec.Auth(key, 0, os.urandom(8))             # right key, an earlier session
+fd = os.open(port, os.O_WRONLY | os.O_NOCTTY)
+sent = {"unsigned": 0, "wrong_key": 0, "old_session": 0, "bit_flipped": 0}
+end, i = time.monotonic() + seconds, 0
+while time.monotonic() < end:
+    u = (5.5, -5.5, 5.5)
+    old = recorder.sign(codec.encode_command(41000 + i, u))
+    flipped = bytearray(old)
+    bit = rng.randrange(8 * len(old))
+    flipped[bit // 8] ^= 1 << (bit % 8)
+    for name, frame in (("unsigned", codec.encode_command(40000 + i, u)),
+                        ("wrong_key", codec.encode_command(42000 + i, u, auth=forger)),
+                        ("old_session", old), ("bit_flipped", bytes(flipped))):
+        os.write(fd, frame)  # one write per frame: a tty write is not interleaved
+        sent[name] += 1
+    i += 1
+    time.sleep(0.02)
+os.close(fd)
+print(json.dumps(sent))
+"""
+
+
+def test_keyed_square_completes_under_attack(tmp_path):
+    """A second writer on the robot's pty for 20 s of the square: unsigned commands, commands
+    signed with a wrong key, a recording of an earlier session, bit-flipped copies."""
+    key = keys.generate_key_file(tmp_path / "robot.key")
+    emu, port, err = start_robot(tmp_path, "--key", str(key), "--summary",
+                                 str(tmp_path / "emu.json"))
+    try:
+        sup = subprocess.Popen([*PY, "run", "--port", port, "--key", str(key), "--quiet",
+                                "--link-loss", "20", "--summary", str(tmp_path / "run.json")],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        attacker = subprocess.run([sys.executable, "-c", ATTACKER, port,
+                                   keys.load_key(key).hex(), "20"],
+                                  capture_output=True, text=True, timeout=120)
+        assert attacker.returncode == 0, attacker.stderr
+        sent = json.loads(attacker.stdout)
+        _, sup_err = sup.communicate(timeout=120)
+        assert sup.returncode == 0, sup_err[-2000:]  # the square completed
+    finally:
+        stop(emu, err)
+    summary = json.loads((tmp_path / "run.json").read_text())
+    assert summary["completed"] is True and summary["reason"] != "link-lost"
+    assert summary["link"]["bad_signature"] == summary["link"]["stale"] == 0
+    robot_rx = json.loads((tmp_path / "emu.json").read_text())
+    rows = read_rows(tmp_path / "emu.csv")
+    applied = [r for r in rows if r["fresh"] == 1]
+    assert applied and all(r["cmd_seq"] < 40000 for r in applied)  # none of the attacker's
+    assert robot_rx["rx_unsigned_rejected"] == sent["unsigned"] > 100
+    assert robot_rx["rx_bad_signature"] == sent["wrong_key"] + sent["old_session"]
+    assert robot_rx["rx_crc_errors"] + robot_rx["rx_framing_errors"] >= sent["bit_flipped"]
+    print(f"\nattack on a keyed robot: sent {sent}; applied 0 of them; robot rejected "
+          f"unsigned {robot_rx['rx_unsigned_rejected']}, bad signature "
+          f"{robot_rx['rx_bad_signature']}, stale {robot_rx['rx_stale']}")
