@@ -23,7 +23,7 @@ _ := $(shell mkdir -p build && find src -name '*.py' | sort > $(PY_FILES_LIST).n
        { cmp -s $(PY_FILES_LIST).new $(PY_FILES_LIST) || mv $(PY_FILES_LIST).new $(PY_FILES_LIST); }; \
        rm -f $(PY_FILES_LIST).new)
 
-.PHONY: all demo test test-c test-c-asan fuzz-short cortex-m test-py lint bench fuzz clean
+.PHONY: all demo test test-c test-c-asan fuzz-short cortex-m test-py lint bench bench-link fuzz clean
 
 include firmware/firmware.mk
 
@@ -82,12 +82,21 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench.py --c-bench $(CORE_BUILD)/omnimpc_bench --json results/bench.json
 	$(PY) benchmarks/step_call.py
 
-# FUZZ_FRAMES (10^6) frames per class (random, detectable, arbitrary corruption)
-# through the C decoder, under the sanitizers
-build/fuzz_link: core/tests/fuzz_link.c core/tests/testkit.h core/src/link.c core/include/omnimpc/link.h
+# ns per frame to encode, sign and verify in C (docs/protocol.md section 8)
+bench-link:
+	mkdir -p build
+	$(CC) -O2 -std=c99 -Wall -Wextra -Werror -pedantic -Icore/include core/bench/bench_link.c \
+	  core/src/link.c core/src/sha256.c -lm -o build/bench_link
+	./build/bench_link
+
+# FUZZ_FRAMES (10^6) frames per class (random, detectable, arbitrary corruption; signed
+# frames into a keyed decoder: forged, replayed, unsigned, corrupted) through the C
+# decoder, under the sanitizers
+build/fuzz_link: core/tests/fuzz_link.c core/tests/testkit.h core/src/link.c core/src/sha256.c \
+                 core/include/omnimpc/link.h core/include/omnimpc/sha256.h
 	mkdir -p build
 	$(CC) -O2 -std=c99 -Wall -Wextra -Werror -pedantic $(SAN_FLAGS) \
-	  -Icore/include core/tests/fuzz_link.c core/src/link.c -o $@
+	  -Icore/include core/tests/fuzz_link.c core/src/link.c core/src/sha256.c -lm -o $@
 
 fuzz: build/fuzz_link
 	$(SAN_ENV) ./build/fuzz_link $(FUZZ_FRAMES)

@@ -12,7 +12,7 @@ FW_WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno
 FW_INC    := -Ifirmware/include -Icore/include -Ifirmware/sim
 FW_APP    := firmware/src/drive.c firmware/src/timebase.c firmware/src/robot.c firmware/src/app.c
 FW_SIM    := firmware/sim/omc_plant.c firmware/sim/sim_robot.c
-FW_LINK   := core/src/link.c
+FW_LINK   := core/src/link.c core/src/sha256.c
 FW_HDRS   := $(wildcard firmware/include/omnimpc_fw/*.h firmware/sim/*.h) core/include/omnimpc/link.h
 FW_HOST   := $(FW_OUT)/omnimpc-robot-host
 FW_CC     ?= cc
