@@ -188,7 +188,7 @@ def test_a_key_file_others_can_read_is_refused(tmp_path):
     os.chmod(key, 0o644)
     out = subprocess.run([*PY, "link-test", "--port", "/dev/null", "--key", str(key)],
                          capture_output=True, text=True, timeout=60)
-    assert out.returncode == 2 and "chmod 600" in out.stderr
+    assert out.returncode == 1 and "chmod 600" in out.stderr  # bad input
     assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
 
 

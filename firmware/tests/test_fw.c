@@ -203,7 +203,7 @@ static void test_framing(void)
     CHECK(frame_ok(pong, EXTRA_PONG) && pong[2] == 0xA5 && rd16(pong + 3) == 1);
     CHECK(rd32(pong + 5) == 0xDEADBEEFul);         /* token */
     CHECK(rd32(pong + 9) == 12);                     /* t_ms: 0 x 50 + 12 ms into the period */
-    CHECK(pong[13] == 1);                            /* version */
+    CHECK(pong[13] == 2);                            /* version (docs/protocol.md: 2) */
     CHECK(rd16(pong + 14) == 50 && rd16(pong + 16) == 150); /* period, watchdog 3 x 50 ms */
     CHECK(rd32(pong + 18) == 38912ul);               /* counts per rev */
     CHECK(rd16(pong + 22) == 1 && rd16(pong + 24) == 0 && rd16(pong + 26) == 0);

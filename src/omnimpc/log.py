@@ -70,6 +70,9 @@ COLUMNS = names(RUN_SCHEMA)
 #: guidance used (odometry by default) and v_true.. the robot's POSE frames (the emulator's
 #: truth; NaN when none came), in the run's frame.
 SUPERVISOR_SCHEMA = (
+    *_cols("V", "voltages the robot reports it applied in the period its STATUS ended (the "
+           "previous row's command, when it arrived)", "u1_applied", "u2_applied",
+           "u3_applied"),
     *_cols("m", "robot's reported position (POSE frames, run frame)", "x_true_m", "y_true_m"),
     Column("theta_true_rad", "rad", "robot's reported heading (POSE frames, run frame)"),
     Column("robot_t_s", "s", "robot time of the STATUS used"),

@@ -163,6 +163,11 @@ def _cmd_run(args) -> int:
     if result.reason == "link-error":
         error(f"the link failed: {result.summary.get('link_error')}")
         return EXIT_LINK
+    if result.reason == "foreign-commands":
+        error(f"another transmitter is commanding the robot: {result.summary.get('foreign')}; "
+              f"stopped after {result.summary.get('foreign_detected_period')} periods"
+              + ("" if args.key else " (a link key keeps it out: omnimpc keygen, --key)"))
+        return EXIT_LINK
     if result.reason == "link-lost":
         error(f"the robot stopped answering: no STATUS for {args.link_loss} periods in a row")
         return EXIT_LINK

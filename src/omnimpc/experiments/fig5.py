@@ -83,6 +83,23 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     ax.legend(fontsize=8)
     plots.save(fig, out / "fig5a_velocity.png")
 
+    # the dead zone is what Fig. 5 is about: the zero crossings of vbar, magnified
+    crossings = [c for c in (PERIOD / 2, PERIOD, 1.5 * PERIOD) if c < DURATION]
+    fig, axes = plots.new_figure(1, len(crossings), size=(3.2 * len(crossings), 3.2),
+                                 sharey=True)
+    for ax, c in zip(np.atleast_1d(axes), crossings, strict=True):
+        near = (t >= c - 1.5) & (t <= c + 1.5)
+        for name in names:
+            ax.plot(t[near], runs[name]["v_true"][near], label=name, linewidth=1.0)
+        ax.plot(t[near], vbar[near], "k", **plots.REF_STYLE, label="vbar")
+        ax.set_title(f"Fig. 5(a) zoom: t = {c:g} s", fontsize=9)
+        ax.set_xlabel("t [s]")
+        ax.set_ylim(-0.1, 0.1)
+        ax.grid(True, alpha=0.3)
+    np.atleast_1d(axes)[0].set_ylabel("v [m/s]")
+    np.atleast_1d(axes)[-1].legend(fontsize=7)
+    plots.save(fig, out / "fig5a_zoom_zero_crossings.png")
+
     fig, ax = plots.new_axes("Fig. 5(b): computation time per step", "t [s]", "time [ms]")
     for name in names:
         res = runs[name]
@@ -120,7 +137,8 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
              "step time median / max |", "|---|---|---|---|"]
     for name in names:
         lines.append(f"| {name} | {width[name]:.4f} m/s | {span[name]:.4f} m/s | "
-                     f"{times[name]['median']:.4f} / {times[name]['max']:.4f} ms |")
+                     f"{1e3 * times[name]['median']:.1f} / {1e3 * times[name]['max']:.1f} µs |")
+    lines += ["", "The zero crossings magnified: fig5a_zoom_zero_crossings.png."]
     lines += ["", "Paper: the dead zone of MPC-COMP is considerably smaller than MPC-LMI's,",
               "but not eliminated; MPC-COMP has the lower computation time.", ""]
     lines += _findings(width, span, times)

@@ -172,6 +172,10 @@ def _report(per: dict, controllers) -> str:
                      f"{_deg(m['max_orientation_error_deg'])} | {m['max_abs_u_V']:.2f} V | "
                      f"{'yes' if m['completed'] else 'no'} |")
     main = controllers[0]
+    lines += ["", "*Orientation error after transition*: the largest abs(thetabar - theta) "
+              "once the heading transition after a goal switch has settled (the error first "
+              "within 2 % of the switch's heading step, 1.8 deg for 90 deg) until the next "
+              "switch; the transitions themselves are below."]
     lines += ["", f"Heading transitions of {main} after each goal switch (reported apart from",
               "the orientation error):", "",
               "| leg | heading step | 2 % settling | error at arrival | overshoot |",

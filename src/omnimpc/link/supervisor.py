@@ -21,8 +21,12 @@ same log row), with the plant replaced by the link:
    STATUS did not come (a timeout), the last measurement is held and the
    pose dead-reckoned; after ``link_loss`` such periods in a row the run
    stops.
-4. Stop - trajectory done (+ settle time), duration, ``should_stop()`` (Ctrl-C,
-   SIGTERM), link loss or a link error: motor-off commands are sent three
+4. Every STATUS of a driven period must report a command this supervisor
+   sent, with its voltages: else another transmitter is commanding the robot
+   (signed or not) and the run stops ("foreign-commands").  The log records
+   the voltages the robot reports it applied next to those sent.
+5. Stop - trajectory done (+ settle time), duration, ``should_stop()`` (Ctrl-C,
+   SIGTERM), link loss, a link error or foreign commands: motor-off commands are sent three
    times, one period apart (the robot's watchdog is the backstop).
 
 Per-period statistics, logged (extra columns :data:`SUPERVISOR_COLUMNS`) and
@@ -67,7 +71,7 @@ def _spread(values) -> dict:
 class SupervisorResult:
     """A finished run: why it stopped, the log as arrays, and the summary counters."""
 
-    reason: str                 # done | duration | interrupted | link-lost | link-error
+    reason: str  # done | duration | interrupted | link-lost | link-error | foreign-commands
     completed: bool             # the trajectory was finished
     log: dict
     arrivals: list = field(default_factory=list)
@@ -200,6 +204,7 @@ class Supervisor:
         """Fold received messages into odometry, poses and robot-side counters."""
         for t, m in msgs:
             if isinstance(m, codec.Status):
+                self._check_applied(m)
                 if self.odo.update(m.t_ms, m.counts):
                     self._status, self._arrival = m, t
                     if self.odo.periods >= 2:  # periods we commanded
@@ -207,6 +212,31 @@ class Supervisor:
                         self._robot_watchdog += bool(m.flags & StatusFlag.WATCHDOG)
             elif isinstance(m, codec.Pose):
                 self._poses[m.tick] = m
+
+    def _check_applied(self, m) -> None:
+        """A driven period's STATUS must report a command this supervisor sent, with the
+        voltages it sent (to the mV; unless the robot saturated them): anything else means
+        another transmitter is commanding the robot."""
+        if not self._sent or not m.flags & StatusFlag.ENABLED:
+            return  # nothing sent yet, or motors off / zeroed by the watchdog
+        mine = self._sent.get(m.cmd_seq)
+        if mine is None:
+            why = f"STATUS {m.seq} reports command seq {m.cmd_seq}, which this supervisor " \
+                  f"did not send (applied {tuple(round(v, 3) for v in m.u)} V)"
+        elif not m.flags & StatusFlag.SATURATED and any(
+                abs(a - b) > 1 for a, b in zip(mine, m.u_mV, strict=True)):
+            why = f"STATUS {m.seq} reports {tuple(round(v, 3) for v in m.u)} V applied for " \
+                  f"command seq {m.cmd_seq}, which carried {tuple(v / 1e3 for v in mine)} V"
+        else:
+            return
+        self._foreign += 1
+        if self._foreign_why is None:
+            self._foreign_why, self._foreign_t_ms = why, m.t_ms
+
+    def _remember(self, seq: int, u) -> None:
+        self._sent[seq] = tuple(codec.volts_to_mV(v) for v in u)
+        if len(self._sent) > 512:  # seq wraps at 2^16; keep the recent ones
+            self._sent.pop(next(iter(self._sent)))
 
     def _loop(self, arrival: float, base, log: CsvLog) -> str:
         s, T, clock = self.session, self.T, self.session.clock
@@ -216,6 +246,8 @@ class Supervisor:
         self._base_ms, base_tick = base.t_ms, base.t_ms // self.robot.period_ms
         self._status, self._arrival, self._poses = base, arrival, {}
         self._robot_stale = self._robot_watchdog = 0
+        self._sent, self._foreign, self._foreign_why, self.foreign_at = {}, 0, None, None
+        self._foreign_t_ms = None
         s.clear_counters()  # count exactly the frames after the last one received
         first_seq = (s.decoder.next_seq - 1) & 0xFFFF
         t0 = arrival + T - self.LEAD
@@ -275,8 +307,11 @@ class Supervisor:
             # the robot's own pose and twist (the emulator's ground truth), if they came
             truth_twist = robot_pose.twist if robot_pose is not None else NAN3
             p = cascade.step(t, pose, x, truth_twist)
+            if self._foreign:
+                reason, self.foreign_at = "foreign-commands", k
+                break
             try:
-                s.send_command(p.u, self._status.seq)
+                self._remember(s.send_command(p.u, self._status.seq), p.u)
             except LinkError as exc:
                 reason, self.link_error = "link-error", str(exc)
                 break
@@ -293,7 +328,7 @@ class Supervisor:
                 periods.append(period)
             c = s.decoder.counters()
             log.write((
-                *p.row,
+                *p.row, *self._status.u,
                 *(reported if reported is not None else NAN3), self._status.t_ms / 1000.0,
                 self._status.seq, int(fresh), period, jitter, compute, misses, timeouts,
                 c["frames"], c["seq_lost"], c["crc_errors"], c["framing_errors"],
@@ -330,6 +365,9 @@ class Supervisor:
             "periods": k + 1, "deadline_misses": misses, "timeouts": timeouts,
             "nonfinite_commands": nonfinite, "robot_stale": self._robot_stale,
             "link_error": self.link_error,
+            "foreign_statuses": self._foreign, "foreign": self._foreign_why,
+            "foreign_detected_period": self.foreign_at,
+            "foreign_status_t_ms": self._foreign_t_ms,
             "robot_watchdog": self._robot_watchdog, "link": c,
             # errors between the origin status and the last valid frame, for exact accounting
             "link_at_last_frame": self.session.decoder.counters(at_last_frame=True),
