@@ -17,6 +17,7 @@ from scipy.linalg import expm
 
 from .errors import ParameterError
 from .model import ContinuousModel
+from .params import RANGES
 
 __all__ = ["DiscreteModel", "discretize"]
 
@@ -35,14 +36,18 @@ def discretize(model: ContinuousModel, T_s: float | None = None) -> DiscreteMode
     """ZOH discretisation of ``model`` at ``T_s`` [s] (default: the robot's T_s)."""
     if T_s is None:
         T_s = model.params.T_s
-    if not (isinstance(T_s, (int, float)) and np.isfinite(T_s) and T_s > 0):
-        raise ParameterError("T_s", T_s, "must be a finite number > 0")
+    lo, hi = RANGES["T_s"]
+    if not (isinstance(T_s, (int, float)) and np.isfinite(T_s) and lo <= T_s <= hi):
+        raise ParameterError("T_s", T_s, f"must be in [{lo:g}, {hi:g}] s (a sample time a "
+                             "50 ms-class controller can mean)")
     n, m = model.A.shape[0], model.B.shape[1]
     aug = np.zeros((n + 2 * m, n + 2 * m))
     aug[:n, :n] = model.A
     aug[:n, n : n + m] = model.B
     aug[:n, n + m :] = model.K
     E = expm(aug * float(T_s))
+    if not np.all(np.isfinite(E)):  # cannot happen within RobotParams.RANGES; say so if it does
+        raise ParameterError("T_s", T_s, "the zero-order hold of this model is not finite")
     return DiscreteModel(
         Ad=E[:n, :n], Bd=E[:n, n : n + m], Kd=E[:n, n + m :], T_s=float(T_s)
     )

@@ -22,13 +22,22 @@ import sys
 
 from ..errors import InputError, ParameterError
 from . import identify, link, model, reproduce
-from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, error, shorten
+from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, error, shorten
 
 __all__ = ["main", "build_parser"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors as one ``omnimpc: error: ...`` line (exit status 2)."""
+
+    def error(self, message: str):
+        error(f"{self.prog.removeprefix('omnimpc ')}: {shorten(message, 300)} "
+              f"(see {self.prog} --help)")
+        raise SystemExit(EXIT_USAGE)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="omnimpc",
         description="Friction-compensated MPC for three-wheeled omnidirectional robots.",
         epilog="exit status: 0 ok, 1 bad input or failed run, 2 usage, 3 link failure, "
@@ -49,14 +58,17 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``omnimpc`` console script; returns the exit status."""
     from ..link.transport import LinkError
 
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2), already reported
+        return int(exc.code or 0)
     try:
         return args.func(args)
     except (ParameterError, InputError) as exc:
         error(shorten(str(exc), 400))
         return EXIT_FAILED
     except LinkError as exc:  # an OSError too: the link's own status first
-        error(shorten(str(exc), 400))
+        error(shorten(exc.strerror or str(exc), 400))
         return EXIT_LINK
     except UnicodeDecodeError as exc:
         error(f"not UTF-8 text: byte 0x{exc.object[exc.start]:02x} at offset {exc.start}")

@@ -19,11 +19,13 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ..errors import InputError
+
 __all__ = [
     "EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "EXIT_LINK", "EXIT_INTERRUPTED",
     "error", "warn", "info", "StopFlag", "add_params", "add_tuning",
     "positive_float", "nonneg_float", "positive_int", "write_text", "write_json",
-    "json_safe", "dumps", "shorten",
+    "json_safe", "dumps", "shorten", "output_dir", "output_file",
 ]
 
 EXIT_OK = 0
@@ -113,7 +115,44 @@ def add_tuning(p) -> None:
     p.add_argument("--no-compensation", action="store_true", help="u_f = 0 (MPC-NOCOMP)")
 
 
-# ---- outputs: written whole or not at all
+# ---- outputs: checked before the work starts, written whole or not at all
+def _probe_dir(d: Path, what: str) -> None:
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=d, prefix=".omnimpc-probe-")
+        os.close(fd)
+        os.unlink(tmp)
+    except FileExistsError:
+        raise InputError(f"{what} {d}: exists and is not a directory") from None
+    except NotADirectoryError:
+        raise InputError(f"{what} {d}: a part of the path is a file, not a directory") from None
+    except OSError as exc:
+        raise InputError(f"{what} {d}: cannot write there ({exc.strerror})") from None
+
+
+def output_dir(path, what: str = "--out") -> Path | None:
+    """``path`` as a directory the command can write into (created), or InputError now."""
+    if path is None:
+        return None
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        raise InputError(f"{what} {d}: exists and is not a directory")
+    _probe_dir(d, what)
+    return d
+
+
+def output_file(path, what: str = "--out") -> Path | None:
+    """``path`` as a file the command can write (its directory created), or InputError now."""
+    if path is None or str(path) == "-":
+        return None if path is None else Path("-")
+    f = Path(path)
+    if f.is_dir():
+        raise InputError(f"{what} {f}: is a directory, not a file")
+    _probe_dir(f.parent, what)
+    return f
+
+
+
 def write_text(path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (a temporary file in the same directory, then
     rename), so a failure never leaves a half-written or misleading file."""

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..params import dump_params, load_params
-from ._common import EXIT_OK, add_params, dumps, info, warn, write_text
+from ._common import EXIT_OK, add_params, dumps, info, output_dir, output_file, warn, write_text
 
 __all__ = ["add_parsers"]
 
@@ -34,6 +34,7 @@ def _cmd_plan(args) -> int:
     from ..identify import design_plan, write_plan
 
     params = load_params(args.params)
+    output_file(args.out)
     plan = design_plan(params, levels=args.levels, spacing=args.spacing, margin=args.margin,
                        top=args.top, hold=args.hold, rest=args.rest, axes=_axes(args.axes))
     text = write_plan(plan)
@@ -52,6 +53,7 @@ def _cmd_simulate(args) -> int:
     from ..plant import Plant, PlantConfig
 
     params = load_params(args.params)
+    output_file(args.out)
     plan = read_plan(args.plan)
     cfg = PlantConfig(electrical=True, encoder_cpr=args.cpr if args.cpr > 0 else None,
                       noise_std=args.noise, input_delay=args.input_delay, seed=args.seed)
@@ -64,6 +66,10 @@ def _cmd_fit(args) -> int:
     from ..identify import identify, plot_fit, report_dict, report_text
 
     params = load_params(args.params)
+    # every output is checked before the fit: nothing is written unless all can be
+    output_file(args.out)
+    output_dir(args.plot, "--plot")
+    output_file(args.json, "--json")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = identify(args.log, params, axes=_axes(args.axes), input_delay=args.input_delay,

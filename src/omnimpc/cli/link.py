@@ -18,6 +18,7 @@ from ._common import (
     dumps,
     error,
     nonneg_float,
+    output_file,
     positive_float,
     positive_int,
     write_json,
@@ -47,6 +48,9 @@ def _cmd_robot_sim(args) -> int:
     from ..params import load_params
 
     params = load_params(args.params)
+    for path, what in ((args.log, "--log"), (args.fault_log, "--fault-log"),
+                       (args.summary, "--summary")):
+        output_file(path, what)
     faults = FaultConfig(drop=args.drop, corrupt=args.corrupt, delay=args.delay,
                          delay_jitter=args.delay_jitter, drop_rx=args.drop_rx, seed=args.seed)
     key = _key(args, "robot-sim")
@@ -139,6 +143,8 @@ def _cmd_run(args) -> int:
     else:
         controller = make_controller(args.controller, params)
         guidance, default_duration = _guidance(args, params)
+    output_file(args.log, "--log")
+    output_file(args.summary, "--summary")
     key = _key(args, "run")
     transport = SerialTransport(args.port, args.baud)
     stop = StopFlag()

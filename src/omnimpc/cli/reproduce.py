@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import importlib
-from pathlib import Path
 
 from ..errors import ParameterError
 from ..params import load_params
-from ._common import EXIT_OK, add_params, info, write_text
+from ._common import EXIT_OK, add_params, info, output_dir, write_text
 
 __all__ = ["add_parsers", "FIGURES"]
 
@@ -20,10 +19,9 @@ def _cmd_reproduce(args) -> int:
     from ..experiments.output import write_metrics
 
     params = load_params(args.params)
-    out = Path(args.out)
+    out = output_dir(args.out)
     names = list(FIGURES) if args.figure == "all" else [args.figure]
     sections = ["# omnimpc reproduction of Barreto S. et al. (2014)", ""]
-    out.mkdir(parents=True, exist_ok=True)
     metrics_path = out / "metrics.json"
     if metrics_path.exists() and args.figure == "all":
         metrics_path.unlink()
@@ -48,7 +46,7 @@ def _cmd_compare(args) -> int:
     for n in names:
         if n not in CONTROLLERS:
             raise ParameterError("controllers", n, f"unknown; choose from {', '.join(CONTROLLERS)}")
-    out = Path(args.out)
+    out = output_dir(args.out)
     metrics, report = compare.run(out, names, args.experiment, params, args.waypoints)
     write_metrics(out / "metrics.json", metrics)
     write_text(out / "report.md", report)

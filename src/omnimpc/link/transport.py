@@ -46,7 +46,10 @@ class SerialTransport:
         try:
             self._ser = serial.Serial(port, baudrate=baud, timeout=0, write_timeout=write_timeout)
         except (serial.SerialException, ValueError) as exc:
-            raise LinkError(errno.ENODEV, f"cannot open {port}: {exc}") from exc
+            # pyserial nests the OS error's text in its own; say it once
+            cause = exc.__context__ if isinstance(exc.__context__, OSError) else None
+            reason = cause.strerror if cause is not None and cause.strerror else str(exc)
+            raise LinkError(errno.ENODEV, f"cannot open {port}: {reason}") from exc
         self.port = port
 
     def fileno(self) -> int:
