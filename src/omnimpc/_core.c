@@ -63,6 +63,13 @@ static int read_doubles(PyObject *obj, double *out, Py_ssize_t n, const char *na
             return -1;
         }
     }
+    if (PyObject_CheckBuffer(obj)) {
+        /* a buffer of another type or layout: omnimpc.mpc converts it once, with numpy's
+         * dtype rules (so complex or text data is refused, not truncated) */
+        PyErr_Clear();
+        PyErr_Format(PyExc_TypeError, "%s: not a C-contiguous float64 buffer", name);
+        return -1;
+    }
     PyErr_Clear();
     {
         PyObject *seq = PySequence_Fast(obj, "");
@@ -78,14 +85,17 @@ static int read_doubles(PyObject *obj, double *out, Py_ssize_t n, const char *na
                 Py_ssize_t jn = PySequence_Size(item), j;
                 for (j = 0; j < jn; ++j) {
                     PyObject *e = PySequence_GetItem(item, j);
-                    double v = e ? PyFloat_AsDouble(e) : -1.0;
+                    double v = !e ? -1.0
+                               : PyComplex_Check(e) ? (PyErr_SetNone(PyExc_TypeError), -1.0)
+                                                    : PyFloat_AsDouble(e);
                     Py_XDECREF(e);
                     if (PyErr_Occurred()) goto bad;
                     if (k < n) out[k] = v;
                     ++k;
                 }
             } else {
-                double v = PyFloat_AsDouble(item);
+                double v = PyComplex_Check(item) ? (PyErr_SetNone(PyExc_TypeError), -1.0)
+                                                 : PyFloat_AsDouble(item);
                 if (PyErr_Occurred()) goto bad;
                 if (k < n) out[k] = v;
                 ++k;

@@ -137,7 +137,11 @@ class RobotParams:
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
                 raise ParameterError(f.name, value, "must be a real number")
-            if not math.isfinite(value):
+            try:
+                finite = math.isfinite(value)
+            except OverflowError:  # an integer beyond any float
+                finite = False
+            if not finite:
                 raise ParameterError(f.name, value, "must be finite")
             object.__setattr__(self, f.name, float(value))
         for name in _POSITIVE:

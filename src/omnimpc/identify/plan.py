@@ -222,16 +222,16 @@ def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometr
     ParameterError
         Bad options, or an axis whose break-away voltage is above saturation.
     """
-    if not (isinstance(levels, int) and levels >= 2):
-        raise ParameterError("levels", levels, "must be an integer >= 2")
-    if not (math.isfinite(margin) and margin > 1.0):
-        raise ParameterError("margin", margin, "must be > 1 (above break-away)")
+    if not (isinstance(levels, int) and 2 <= levels <= 50):
+        raise ParameterError("levels", levels, "must be an integer in [2, 50]")
+    if not (math.isfinite(margin) and 1.0 < margin <= 10.0):
+        raise ParameterError("margin", margin, "must be in (1, 10] (above break-away)")
     if not (0.0 < top <= 1.0):
         raise ParameterError("top", top, "must be in (0, 1]")
-    if hold is not None and not (math.isfinite(hold) and hold > 0):
-        raise ParameterError("hold", hold, "must be > 0 s")
-    if not (math.isfinite(rest) and rest >= 0):
-        raise ParameterError("rest", rest, "must be >= 0 s")
+    if hold is not None and not (math.isfinite(hold) and 0 < hold <= 120.0):
+        raise ParameterError("hold", hold, "must be in (0, 120] s")
+    if not (math.isfinite(rest) and 0 <= rest <= 120.0):
+        raise ParameterError("rest", rest, "must be in [0, 120] s")
     axes = tuple(axes)
     if not axes or len(set(axes)) != len(axes):
         raise ParameterError("axes", axes, "must name each axis at most once")
