@@ -27,6 +27,7 @@ from . import _core
 
 __all__ = [
     "Status", "StepResult", "ControlResult", "Controller", "Guidance", "Measurement", "Plant",
+    "RunResult",
 ]
 
 
@@ -131,3 +132,36 @@ class Plant(Protocol):
     @property
     def state(self) -> np.ndarray:
         """True body velocities [v, v_n, w]."""
+
+
+@dataclass
+class RunResult:
+    """A finished run of the cascade, in simulation or on a robot (python-control's
+    ``TimeResponseData``: one result type whatever ran).
+
+    Attributes
+    ----------
+    log : dict of str -> ndarray
+        The log's columns (omnimpc.log.RUN_SCHEMA, and the supervisor's after them).
+    arrivals : list
+        The guidance's goal arrivals (time, goal).
+    controller : str
+        The controller's name.
+    completed : bool
+        The trajectory was finished.
+    reason : str
+        Why the run stopped: done | duration | interrupted | link-lost | link-error |
+        foreign-commands (the last three only over the link).
+    summary : dict
+        Counters and timings (the supervisor's; empty in simulation).
+    """
+
+    log: dict
+    arrivals: list
+    controller: str
+    completed: bool
+    reason: str = "done"
+    summary: dict = field(default_factory=dict)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.log[key]

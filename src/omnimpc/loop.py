@@ -8,30 +8,14 @@ and :class:`~omnimpc.contracts.Plant` work together here; one period is
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
-
-import numpy as np
 
 from .cascade import Cascade
-from .contracts import Controller, Guidance, Plant
+from .contracts import Controller, Guidance, Plant, RunResult
 from .log import CsvLog
 from .model import integrate_pose
 from .params import check_sample_time
 
 __all__ = ["RunResult", "run_closed_loop"]
-
-
-@dataclass
-class RunResult:
-    """A finished run: the log columns as arrays and the guidance's goal arrivals."""
-
-    log: dict
-    arrivals: list
-    controller: str
-    completed: bool
-
-    def __getitem__(self, key: str) -> np.ndarray:
-        return self.log[key]
 
 
 def run_closed_loop(controller: Controller, guidance: Guidance, plant: Plant,
@@ -86,5 +70,7 @@ def run_closed_loop(controller: Controller, guidance: Guidance, plant: Plant,
         if progress:
             print(file=sys.stderr)
         result = log.array()
+    done = bool(guidance.done)
     return RunResult(log=result, arrivals=list(getattr(guidance, "arrivals", [])),
-                     controller=name, completed=bool(guidance.done))
+                     controller=name, completed=done,
+                     reason="done" if done and stop_when_done else "duration")

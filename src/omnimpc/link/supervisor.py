@@ -40,11 +40,11 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..cascade import NAN3, Cascade
+from ..contracts import RunResult
 from ..errors import ParameterError
 from ..log import SUPERVISOR_COLUMNS, CsvLog
 from ..params import RobotParams, check_sample_time
@@ -67,18 +67,9 @@ def _spread(values) -> dict:
             "max": float(np.max(a))}
 
 
-@dataclass
-class SupervisorResult:
-    """A finished run: why it stopped, the log as arrays, and the summary counters."""
-
-    reason: str  # done | duration | interrupted | link-lost | link-error | foreign-commands
-    completed: bool             # the trajectory was finished
-    log: dict
-    arrivals: list = field(default_factory=list)
-    summary: dict = field(default_factory=dict)
-
-    def __getitem__(self, key: str) -> np.ndarray:
-        return self.log[key]
+#: The supervisor's result is the simulator's (omnimpc.contracts.RunResult), with the
+#: reason and the summary filled in.
+SupervisorResult = RunResult
 
 
 class Supervisor:
@@ -194,6 +185,7 @@ class Supervisor:
         completed = bool(g.done) if hasattr(g, "goals") else reason == "duration"
         self.summary["reason"], self.summary["completed"] = reason, completed
         return SupervisorResult(reason=reason, completed=completed, log=data,
+                                controller=getattr(self.controller, "name", "controller"),
                                 arrivals=list(getattr(g, "arrivals", [])),
                                 summary=self.summary)
 
