@@ -17,6 +17,7 @@ import sys
 
 import pytest
 
+from linkkit import stop_process
 from omnimpc.link import keys
 
 PY = [sys.executable, "-m", "omnimpc.cli"]
@@ -101,11 +102,7 @@ def rows(path):
 
 
 def finish(p, err):
-    if p.poll() is None:
-        p.terminate()
-        p.wait(20)
-    p.stdout.close()
-    err.close()
+    stop_process(p, err)
 
 
 def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):

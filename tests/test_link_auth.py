@@ -16,21 +16,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from linkkit import crc_bitwise
 from omnimpc.link import codec, keys
 from omnimpc.link._ffi import ffi, lib
 from omnimpc.link.codec import Auth, Decoder, MsgType
 
 KEY = bytes(range(32))
 NONCE = bytes.fromhex("a1a2a3a4a5a6a7a8")
-
-
-def crc_bitwise(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/MCRF4XX from its definition: reflected 0x1021 (0x8408), init 0xFFFF."""
-    for b in data:
-        crc ^= b
-        for _ in range(8):
-            crc = (crc >> 1) ^ 0x8408 if crc & 1 else crc >> 1
-    return crc
 
 
 def ref_signed(plain: bytes, key: bytes, nonce: bytes | None, link_id: int, ts: int) -> bytes:

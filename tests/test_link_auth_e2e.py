@@ -18,36 +18,12 @@ import sys
 
 import numpy as np
 
+from linkkit import ScriptedLink, stop_process
 from omnimpc import TABLE_I
 from omnimpc.link import codec, keys
 from omnimpc.link.emulator import RobotEmulator
 
 T = TABLE_I.T_s
-
-
-class ScriptedLink:
-    """A transport whose clock moves only while the emulator waits; bytes arrive on schedule
-    (as in test_link_e2e.py)."""
-
-    def __init__(self, inbox):
-        self.now = 0.0
-        self.inbox = sorted(inbox)
-        self.sent = []
-
-    def clock(self):
-        return self.now
-
-    def read(self, timeout):
-        end = self.now + timeout
-        if self.inbox and self.inbox[0][0] <= end:
-            t, data = self.inbox.pop(0)
-            self.now = max(self.now, t)
-            return data
-        self.now = end
-        return b""
-
-    def write(self, data):
-        self.sent.append((self.now, data))
 
 
 def read_rows(path):
@@ -142,11 +118,7 @@ def start_robot(tmp_path, *args):
 
 
 def stop(emu, err):
-    if emu.poll() is None:
-        emu.terminate()
-        emu.wait(20)
-    emu.stdout.close()
-    err.close()
+    stop_process(emu, err)
 
 
 def test_tools_with_a_key_over_a_pty(tmp_path):

@@ -19,6 +19,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from linkkit import crc_bitwise
 from omnimpc import TABLE_I, InputError
 from omnimpc.experiments.setup import ROBOT
 from omnimpc.link import codec
@@ -33,15 +34,6 @@ DOC = Path(__file__).resolve().parent.parent / "docs" / "protocol.md"
 
 
 # ---- independent references ------------------------------------------------
-def crc_bitwise(data: bytes, crc: int = 0xFFFF) -> int:
-    """CRC-16/MCRF4XX from its definition: reflected 0x1021 (0x8408), init 0xFFFF."""
-    for b in data:
-        crc ^= b
-        for _ in range(8):
-            crc = (crc >> 1) ^ 0x8408 if crc & 1 else crc >> 1
-    return crc
-
-
 def doc_types() -> dict:
     """name -> (code, extra, schema) from the table in docs/protocol.md."""
     rows = re.findall(r"^(\w+)\s+0x([0-9A-F]{2})\s+0x([0-9A-F]{2})\s+(omnimpc-link/1 .+)$",

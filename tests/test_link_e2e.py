@@ -19,6 +19,7 @@ import time
 import numpy as np
 import pytest
 
+from linkkit import ScriptedLink
 from omnimpc import TABLE_I
 from omnimpc.contracts import ControlResult
 from omnimpc.controllers import make_controller
@@ -35,30 +36,6 @@ W = 3 * T  # the emulator's default watchdog
 
 
 # ---- emulator logic on a scripted clock ------------------------------------------
-class ScriptedLink:
-    """A transport whose clock moves only while the emulator waits; bytes arrive on schedule."""
-
-    def __init__(self, inbox):
-        self.now = 0.0
-        self.inbox = sorted(inbox)
-        self.sent = []
-
-    def clock(self):
-        return self.now
-
-    def read(self, timeout):
-        end = self.now + timeout
-        if self.inbox and self.inbox[0][0] <= end:
-            t, data = self.inbox.pop(0)
-            self.now = max(self.now, t)
-            return data
-        self.now = end
-        return b""
-
-    def write(self, data):
-        self.sent.append((self.now, data))
-
-
 def read_rows(path):
     """Rows of a CSV log as floats; a row still being written (incomplete) is left out."""
     with open(path, newline="", encoding="utf-8") as fh:
