@@ -116,18 +116,20 @@ def add_tuning(p) -> None:
 
 
 # ---- outputs: checked before the work starts, written whole or not at all
-def _probe_dir(d: Path, what: str) -> None:
+def _probe_dir(d: Path, what: str, target: Path | None = None) -> None:
+    what = f"{what} {target if target is not None else d}"
+    where = f" (into {d})" if target is not None else ""
     try:
         d.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=d, prefix=".omnimpc-probe-")
         os.close(fd)
         os.unlink(tmp)
     except FileExistsError:
-        raise InputError(f"{what} {d}: exists and is not a directory") from None
+        raise InputError(f"{what}: {d} exists and is not a directory") from None
     except NotADirectoryError:
-        raise InputError(f"{what} {d}: a part of the path is a file, not a directory") from None
+        raise InputError(f"{what}: a part of the path is a file, not a directory") from None
     except OSError as exc:
-        raise InputError(f"{what} {d}: cannot write there ({exc.strerror})") from None
+        raise InputError(f"{what}: cannot write there{where}: {exc.strerror}") from None
 
 
 def output_dir(path, what: str = "--out") -> Path | None:
@@ -148,7 +150,7 @@ def output_file(path, what: str = "--out") -> Path | None:
     f = Path(path)
     if f.is_dir():
         raise InputError(f"{what} {f}: is a directory, not a file")
-    _probe_dir(f.parent, what)
+    _probe_dir(f.parent, what, f)
     return f
 
 

@@ -216,6 +216,8 @@ def load_log(source, T_s: float | None = None) -> LogData:
             cols = read_log(source)
         except OSError as exc:
             raise InputError(f"{source}: cannot read log: {exc.strerror}") from exc
+        except InputError:  # read_log names the file and the line itself
+            raise
         except (ValueError, StopIteration) as exc:
             raise InputError(f"{source}: not a CSV log of omnimpc: {exc}") from exc
         name = str(source)

@@ -269,7 +269,7 @@ class Supervisor:
                     listen,
                     lambda m, w=want: isinstance(m, codec.Status) and self._periods_of(m) >= w))
             except LinkError as exc:
-                reason, self.link_error = "link-error", str(exc)
+                reason, self.link_error = "link-error", exc.strerror or str(exc)
                 break
             fresh = self.odo.periods >= want
             if fresh:
@@ -305,7 +305,7 @@ class Supervisor:
             try:
                 self._remember(s.send_command(p.u, self._status.seq), p.u)
             except LinkError as exc:
-                reason, self.link_error = "link-error", str(exc)
+                reason, self.link_error = "link-error", exc.strerror or str(exc)
                 break
             sent = clock()
             compute = sent - ready

@@ -63,13 +63,13 @@ class SerialTransport:
                 return b""
             return bytes(self._ser.read(max(1, self._ser.in_waiting)))
         except (serial.SerialException, OSError) as exc:
-            raise LinkError(errno.EIO, f"{self.port}: read failed: {exc}") from exc
+            raise LinkError(errno.EIO, f"{self.port}: read failed: {exc.strerror or exc}") from exc
 
     def write(self, data: bytes) -> None:
         try:
             self._ser.write(data)
         except (serial.SerialException, OSError) as exc:
-            raise LinkError(errno.EIO, f"{self.port}: write failed: {exc}") from exc
+            raise LinkError(errno.EIO, f"{self.port}: write failed: {exc.strerror or exc}") from exc
 
     def discard_input(self) -> None:
         """Drop bytes received but not read (stale frames from before we started)."""
@@ -106,7 +106,8 @@ class FdTransport:
         except BlockingIOError:
             return b""
         except OSError as exc:
-            raise LinkError(exc.errno or errno.EIO, f"{self.port}: read failed: {exc}") from exc
+            raise LinkError(exc.errno or errno.EIO,
+                            f"{self.port}: read failed: {exc.strerror or exc}") from exc
 
     def write(self, data: bytes) -> None:
         try:
@@ -115,7 +116,8 @@ class FdTransport:
             self.tx_overflow += 1
             return
         except OSError as exc:
-            raise LinkError(exc.errno or errno.EIO, f"{self.port}: write failed: {exc}") from exc
+            raise LinkError(exc.errno or errno.EIO,
+                            f"{self.port}: write failed: {exc.strerror or exc}") from exc
         if n < len(data):  # the rest would be a torn frame; the far decoder resynchronises
             self.tx_overflow += 1
 
