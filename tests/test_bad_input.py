@@ -23,7 +23,7 @@ from omnimpc.model import continuous_model
 from omnimpc.mpc import MPCComp
 from omnimpc.params import RANGES, dump_params
 
-SETTINGS = settings(max_examples=40, deadline=None,
+SETTINGS = settings(max_examples=150, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
                                            HealthCheck.too_slow])
 EXIT_STATUSES = {0, 1, 2, 3}
