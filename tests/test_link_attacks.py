@@ -155,6 +155,22 @@ def test_without_a_key_a_takeover_is_detected_within_3_periods(tmp_path):
           "period(s)")
 
 
+def test_without_a_key_a_replay_during_the_run_is_detected(tmp_path):
+    r = run_square(tmp_path, [], [], replay_delay=1.0)  # the radio's capture, 1 s late
+    finish(r["emu"], r["emu_err"])
+    assert r["rc"] == 3, r["err"][-1500:]
+    assert "another transmitter is commanding the robot" in r["err"] and "replayed" in r["err"]
+    summary = json.loads((tmp_path / "run.json").read_text())
+    emu = rows(tmp_path / "emu.csv")
+    applied = [(int(e["tick"]), int(e["cmd_seq"])) for e in emu if e["fresh"] == 1]
+    back = next(t for (t, s), (_, s0) in zip(applied[1:], applied, strict=False)
+                if ((s - s0) & 0xFFFF) > 0x8000)
+    detected_after = round(summary["foreign_status_t_ms"] / 50) - back
+    assert 1 <= detected_after <= 3, (back, summary)
+    print(f"\nunkeyed replay 1 s late: first replayed command applied in period {back}; "
+          f"the supervisor stopped after {detected_after} period(s)")
+
+
 @pytest.fixture(scope="module")
 def keyed(tmp_path_factory):
     """A keyed square with a flood attacker, its capture replayed 1 s later during the run."""

@@ -212,7 +212,11 @@ class Supervisor:
         if not self._sent or not m.flags & StatusFlag.ENABLED:
             return  # nothing sent yet, or motors off / zeroed by the watchdog
         mine = self._sent.get(m.cmd_seq)
-        if mine is None:
+        last, self._last_applied = self._last_applied, m.cmd_seq
+        if last is not None and ((m.cmd_seq - last) & 0xFFFF) > 0x8000:
+            why = f"STATUS {m.seq} reports command seq {m.cmd_seq} applied after seq {last}: " \
+                  "an old command of this run, replayed"
+        elif mine is None:
             why = f"STATUS {m.seq} reports command seq {m.cmd_seq}, which this supervisor " \
                   f"did not send (applied {tuple(round(v, 3) for v in m.u)} V)"
         elif not m.flags & StatusFlag.SATURATED and any(
@@ -240,6 +244,7 @@ class Supervisor:
         self._robot_stale = self._robot_watchdog = 0
         self._sent, self._foreign, self._foreign_why, self.foreign_at = {}, 0, None, None
         self._foreign_t_ms = None
+        self._last_applied = None  # cmd_seq of the last driven STATUS
         s.clear_counters()  # count exactly the frames after the last one received
         first_seq = (s.decoder.next_seq - 1) & 0xFFFF
         t0 = arrival + T - self.LEAD
