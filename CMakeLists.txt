@@ -24,3 +24,19 @@ install(TARGETS _core DESTINATION omnimpc)
 Python_add_library(_link MODULE WITH_SOABI src/omnimpc/_link.c)
 target_link_libraries(_link PRIVATE omnimpc_core)
 install(TARGETS _link DESTINATION omnimpc)
+
+# The fast closed loop (sim/: guidance, MPC through omc_step, the C plant of
+# firmware/sim, metrics) as a shared library for batches from Python
+# (omnimpc.fastloop, through ctypes).  -ffp-contract=off: no fused
+# multiply-adds, so its arithmetic is CPython's (the loop agrees with
+# omnimpc.loop to rounding).
+add_library(omnimpc_sim SHARED sim/src/loop.c firmware/sim/omc_plant.c)
+target_include_directories(omnimpc_sim PRIVATE sim/include firmware/sim)
+target_link_libraries(omnimpc_sim PRIVATE omnimpc_core)
+set_target_properties(omnimpc_sim PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON
+                      C_EXTENSIONS OFF PREFIX "lib" OUTPUT_NAME omnimpc_sim)
+if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(omnimpc_sim PRIVATE -O2 -ffp-contract=off -Wall -Wextra -Werror
+                         -pedantic -Wshadow -Wconversion -Wno-sign-conversion)
+endif()
+install(TARGETS omnimpc_sim LIBRARY DESTINATION omnimpc)

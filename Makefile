@@ -15,7 +15,8 @@ SAN_ENV    := ASAN_OPTIONS=abort_on_error=1:strict_string_checks=1 \
 # frames per class for `make fuzz`; `make test` runs a short fuzz of FUZZ_SHORT
 FUZZ_FRAMES ?= 1000000
 FUZZ_SHORT  := 20000
-C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src/omnimpc/*.c)
+C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src/omnimpc/*.c \
+               sim/src/*.c sim/include/omnimpc_sim/*.h firmware/sim/omc_plant.[ch])
 # The editable install maps the package's files as they were at install time: a Python
 # file added or removed re-runs the install (the list changes only when the set does).
 PY_FILES_LIST := build/.py-files

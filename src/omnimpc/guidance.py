@@ -44,6 +44,8 @@ __all__ = [
     "WaypointPath",
     "body_references",
     "VelocityProfile",
+    "SineProfile",
+    "StepProfile",
 ]
 
 
@@ -317,3 +319,33 @@ class VelocityProfile:
 
     def references(self, t: float, pose, H_p: int) -> np.ndarray:
         return np.array([self.profile(t + j * self.T_s) for j in range(1, H_p + 1)], dtype=float)
+
+
+class SineProfile:
+    """[A sin(2 pi t / P), 0, 0] [m/s]: the reference of Fig. 5 (omnimpc.experiments.fig5),
+    as a value the fast loop (omnimpc.fastloop) can read."""
+
+    def __init__(self, amplitude: float = 0.3, period: float = 16.0) -> None:
+        if not (math.isfinite(amplitude) and math.isfinite(period) and period > 0):
+            raise ParameterError("amplitude/period", (amplitude, period),
+                                 "must be finite, period > 0")
+        self.amplitude, self.period = float(amplitude), float(period)
+
+    def __call__(self, t: float) -> list[float]:
+        return [self.amplitude * math.sin(2.0 * math.pi * t / self.period), 0.0, 0.0]
+
+
+class StepProfile:
+    """``first`` for t < ``step_s``, then ``second`` [m/s, m/s, rad/s]: the steps of Fig. 4
+    (omnimpc.experiments.fig4.step_profile)."""
+
+    def __init__(self, first, second, step_s: float = 3.0) -> None:
+        self.first = [float(v) for v in first]
+        self.second = [float(v) for v in second]
+        if len(self.first) != 3 or len(self.second) != 3 or not step_s > 0:
+            raise ParameterError("steps", (first, second, step_s),
+                                 "need two references of 3 values and step_s > 0")
+        self.step_s = float(step_s)
+
+    def __call__(self, t: float) -> list[float]:
+        return self.first if t < self.step_s else self.second
