@@ -121,14 +121,22 @@ static void wheel_forces(const omc_plant *s, const double u[3], const double x[3
         f[i] = s->p.l * s->p.K_t * current[i] / s->p.r;
 }
 
-/* Plant._current: eq. (11) solved exactly over h with the back-emf of x held;
- * the value after h, or (mean) the mean over the step */
-static void armature_current(const omc_plant *s, const double u[3], double h,
-                             const double x[3], int mean, double out[3])
+/* Motors.current's weights for a step h: the current's mean over the step (mean) and its
+ * value after it; the same for every substep of a sample, so computed once per sample */
+static void current_weights(const omc_plant *s, double h, double w[2])
 {
     double tau = s->p.L_a / s->p.R_a;
     double decay = tau > 0.0 ? exp(-h / tau) : 0.0;
-    double w = mean ? tau / h * (1.0 - decay) : decay;
+    w[1] = tau / h * (1.0 - decay);
+    w[0] = decay;
+}
+
+/* Plant._current: eq. (11) solved exactly over h with the back-emf of x held;
+ * the value after h, or (mean) the mean over the step; wts from current_weights */
+static void armature_current(const omc_plant *s, const double u[3], const double wts[2],
+                             const double x[3], int mean, double out[3])
+{
+    double w = wts[mean ? 1 : 0];
     double i_ss[3];
     int i;
     steady_current(s, u, x, i_ss);
@@ -177,7 +185,7 @@ static void integrate_pose(double pose[3], const double tw[3], double dt)
 }
 
 /* Plant._substep: Heun's method with the friction direction held over h */
-static void substep(omc_plant *s, const double u[3], double h)
+static void substep(omc_plant *s, const double u[3], double h, const double wts[2])
 {
     double x_old[3], regime[3], a1[3], a2[3], forces[3], unused[3], x_pred[3], x_new[3];
     double mean[3], rim[3], cur0[3], cur1[3];
@@ -186,7 +194,7 @@ static void substep(omc_plant *s, const double u[3], double h)
     for (j = 0; j < 3; j++)
         x_old[j] = s->x[j];
     if (el)
-        armature_current(s, u, h, x_old, 1, cur0);
+        armature_current(s, u, wts, x_old, 1, cur0);
     for (j = 0; j < 3; j++)
         regime[j] = x_old[j] != 0.0 ? copysign(1.0, x_old[j]) : 0.0;
     accel(s, u, x_old, regime, cur0, a1, forces);
@@ -201,7 +209,7 @@ static void substep(omc_plant *s, const double u[3], double h)
     for (j = 0; j < 3; j++)
         x_pred[j] = x_old[j] + h * a1[j];
     if (el)
-        armature_current(s, u, h, x_pred, 1, cur1);
+        armature_current(s, u, wts, x_pred, 1, cur1);
     accel(s, u, x_pred, regime, cur1, a2, unused);
     for (j = 0; j < 3; j++) {
         double nxt = x_old[j] + 0.5 * h * (a1[j] + a2[j]);
@@ -217,7 +225,7 @@ static void substep(omc_plant *s, const double u[3], double h)
     for (j = 0; j < 3; j++)
         s->x[j] = x_new[j];
     if (el)
-        armature_current(s, u, h, x_new, 0, s->current);
+        armature_current(s, u, wts, x_new, 0, s->current);
 }
 
 /* numpy.linalg.solve(G', r omega): body twist from wheel speeds (model.body_twist),
@@ -272,7 +280,7 @@ void omc_plant_counts(const omc_plant *s, int64_t counts[3])
 /* Plant.step + Plant._measure */
 int omc_plant_step(omc_plant *s, const double u_in[3], double T, omc_plant_meas *m)
 {
-    double u[3], ua[3], omega[3], h;
+    double u[3], ua[3], omega[3], h, wts[2];
     long n_sub, k;
     int i;
     if (s == NULL || u_in == NULL)
@@ -298,8 +306,11 @@ int omc_plant_step(omc_plant *s, const double u_in[3], double T, omc_plant_meas 
     if (n_sub < 1)
         n_sub = 1;
     h = T / (double)n_sub;
+    wts[0] = wts[1] = 0.0;
+    if (s->cfg.electrical)
+        current_weights(s, h, wts);
     for (k = 0; k < n_sub; k++)
-        substep(s, ua, h);
+        substep(s, ua, h, wts);
     s->t += T;
     /* Plant._measure */
     if (s->cfg.encoder_cpr == 0) {
