@@ -1,0 +1,210 @@
+"""Running a sweep on Dask: batches of points, results as Parquet, resumable.
+
+* The points of the configuration (:meth:`SweepConfig.points`, a fixed order)
+  not yet in ``DIR`` are cut into batches and submitted to a Dask cluster: a
+  local one (one single-threaded worker process per core, or ``workers``) or
+  the scheduler at ``scheduler``.
+* Each finished batch is written at once, atomically, as
+  ``DIR/parts/part-<first index>.parquet``; at the end every part and the
+  previous ``DIR/results.parquet`` are merged into a new ``results.parquet``
+  (one row per run, sorted by the point's index) and the parts removed.  An
+  interrupted sweep keeps its parts, so a rerun computes only the missing
+  points (keyed by :attr:`Point.run_id`, a hash of everything that defines
+  the run).
+* A run depends only on its point (noise seeds included): results are
+  deterministic for a given configuration; only ``wall_s`` varies.
+
+dask, distributed and pyarrow are the optional extra ``[sweep]``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from ..errors import ParameterError
+from ..params import RobotParams
+from .config import SweepConfig
+from .runner import run_points
+
+__all__ = ["run_sweep", "need_extra", "read_results", "write_parquet"]
+
+_EXTRA = "needs the optional extra: pip install 'omnimpc[sweep]'"
+
+
+def need_extra():
+    """Import the sweep's optional dependencies, or one clear error."""
+    try:
+        import distributed  # noqa: F401
+        import pyarrow  # noqa: F401
+        import pyarrow.parquet  # noqa: F401
+    except ImportError as exc:
+        raise ParameterError("sweep", exc.name or "dask", _EXTRA) from None
+
+
+def write_parquet(rows: list[dict], path: Path) -> None:
+    """``rows`` as a Parquet table at ``path``, atomically (temporary file, then rename)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        pq.write_table(pa.Table.from_pylist(rows), tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def read_results(out: Path) -> list[dict]:
+    """Rows of ``results.parquet`` and of any leftover parts (an interrupted run)."""
+    import pyarrow.parquet as pq
+
+    rows = []
+    files = [out / "results.parquet"] if (out / "results.parquet").exists() else []
+    files += sorted((out / "parts").glob("part-*.parquet")) if (out / "parts").exists() else []
+    for f in files:
+        rows.extend(pq.read_table(f).to_pylist())
+    return rows
+
+
+class _Progress:
+    """A one-line progress bar on stderr (a line per 10 % when stderr is not a terminal)."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.enabled, self.done = total, enabled and total > 0, 0
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self._shown = -1
+
+    def update(self, n: int) -> None:
+        self.done += n
+        if not self.enabled:
+            return
+        frac = self.done / self.total
+        el = time.perf_counter() - self.t0
+        if self.tty:
+            bar = "#" * int(30 * frac)
+            print(f"\rsweep: [{bar:<30}] {self.done}/{self.total} runs, {el:.1f} s",
+                  end="", file=sys.stderr, flush=True)
+        elif int(frac * 10) > self._shown:
+            self._shown = int(frac * 10)
+            print(f"sweep: {self.done}/{self.total} runs, {el:.1f} s", file=sys.stderr,
+                  flush=True)
+
+    def close(self) -> None:
+        if self.enabled and self.tty:
+            print(file=sys.stderr)
+
+
+def _batches(todo, c_batch: int = 40, py_batch: int = 2):
+    """Runs of the fast loop in big batches (one C call each), Python-loop runs in small
+    ones (they take 100-1000x longer), each in point order."""
+    from .runner import MPC_FAMILY
+
+    fast = [it for it in todo if it[1].controller in MPC_FAMILY and it[1].plant == "simulated"]
+    slow = [it for it in todo if not (it[1].controller in MPC_FAMILY
+                                      and it[1].plant == "simulated")]
+    out = [slow[i:i + py_batch] for i in range(0, len(slow), py_batch)]
+    out += [fast[i:i + c_batch] for i in range(0, len(fast), c_batch)]
+    return out
+
+
+def run_sweep(cfg: SweepConfig, out, params: RobotParams, *, workers: int | None = None,
+              scheduler: str | None = None, limit: int | None = None,
+              progress: bool = True) -> dict:
+    """Run the missing points of ``cfg`` (the first ``limit``) into ``out``; return
+    ``{"rows": all result rows, "computed": n, "skipped": n, "wall_s": s}``."""
+    need_extra()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    points = cfg.points()
+    if limit is not None:
+        points = points[:limit]
+    previous = read_results(out)
+    done = {r["run_id"] for r in previous}
+    todo = [(i, p) for i, p in enumerate(points) if p.run_id not in done]
+    t0 = time.perf_counter()
+    if todo:
+        _compute(todo, out, params, workers, scheduler, progress)
+    wall = time.perf_counter() - t0
+    wanted = {p.run_id for p in points}
+    rows = {r["run_id"]: r for r in read_results(out)}
+    merged = sorted(rows.values(), key=lambda r: r["index"])
+    write_parquet(merged, out / "results.parquet")
+    for f in (out / "parts").glob("part-*.parquet") if (out / "parts").exists() else []:
+        f.unlink()
+    if (out / "parts").exists():
+        (out / "parts").rmdir()
+    these = [r for r in merged if r["run_id"] in wanted]
+    return {"rows": these, "computed": len(todo), "skipped": len(points) - len(todo),
+            "wall_s": wall}
+
+
+def _compute(todo, out: Path, params, workers, scheduler, progress) -> None:
+    from distributed import Client, LocalCluster, as_completed
+
+    batches = _batches(todo)
+    bar = _Progress(len(todo), progress)
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        n = workers or os.cpu_count() or 1
+        # one thread per worker process, and no BLAS threads of their own: the runs are
+        # single-threaded C and numpy, and the cores are the workers'
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=40,
+                               env={"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+                                    "MKL_NUM_THREADS": "1"})
+        client = Client(cluster)
+    try:
+        futures = [client.submit(run_points, b, params, pure=False) for b in batches]
+        for fut in as_completed(futures):
+            rows = fut.result()
+            first = min(r["index"] for r in rows)
+            write_parquet(rows, out / "parts" / f"part-{first:09d}.parquet")
+            bar.update(len(rows))
+    finally:
+        bar.close()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def summarise(rows: list[dict], swept: list[str]) -> tuple[dict, str]:
+    """Per experiment and controller: runs, completion/stall/spin rates, and the median of
+    each metric that applies; as a JSON-ready dict and a Markdown table."""
+    from .metrics import METRIC_COLUMNS
+
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["experiment"], r["controller"]), []).append(r)
+    summary, lines = {}, ["# Sweep summary", "",
+                          f"{len(rows)} runs; swept: {', '.join(swept) or 'nothing'}.", ""]
+    for (exp, ctrl), rs in sorted(groups.items()):
+        s = {"runs": len(rs)}
+        for flag in ("completed", "stalled", "spin"):
+            s[f"{flag}_fraction"] = sum(bool(r[flag]) for r in rs) / len(rs)
+        for m in METRIC_COLUMNS:
+            vals = sorted(float(r[m]) for r in rs if r[m] is not None
+                          and not isinstance(r[m], bool) and math.isfinite(float(r[m])))
+            if vals and m not in ("rows",):
+                s[f"{m}_median"] = vals[len(vals) // 2] if len(vals) % 2 else \
+                    0.5 * (vals[len(vals) // 2 - 1] + vals[len(vals) // 2])
+        summary.setdefault(exp, {})[ctrl] = s
+    for exp, per in summary.items():
+        keys = [k for k in next(iter(per.values())) if k.endswith("_median")][:8]
+        lines += [f"## {exp}", "", "| controller | runs | completed | stalled | spin | "
+                  + " | ".join(k.removesuffix("_median") + " (median)" for k in keys) + " |",
+                  "|---|---|---|---|---|" + "---|" * len(keys)]
+        for ctrl, s in per.items():
+            vals = " | ".join(f"{s.get(k, float('nan')):.4g}" for k in keys)
+            lines.append(f"| {ctrl} | {s['runs']} | {s['completed_fraction']:.0%} | "
+                         f"{s['stalled_fraction']:.0%} | {s['spin_fraction']:.0%} | {vals} |")
+        lines.append("")
+    return summary, "\n".join(lines)
