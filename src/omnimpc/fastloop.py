@@ -32,8 +32,15 @@ import numpy as np
 
 from . import _core
 from .errors import ParameterError
-from .guidance import (CirclePath, FigureEightPath, GoalGuidance, PathGuidance, SineProfile,
-                       StepProfile, VelocityProfile)
+from .guidance import (
+    CirclePath,
+    FigureEightPath,
+    GoalGuidance,
+    PathGuidance,
+    SineProfile,
+    StepProfile,
+    VelocityProfile,
+)
 from .log import COLUMNS
 from .mpc import _BOUNDS, _SIGN, _SOLVERS, _UBAR, MPCComp
 from .params import RobotParams

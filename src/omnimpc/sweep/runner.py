@@ -24,8 +24,16 @@ from ..controllers import make_controller
 from ..discretize import discretize
 from ..experiments import fig4, fig5
 from ..experiments.setup import ROBOT
-from ..guidance import (TABLE_II, CirclePath, FigureEightPath, GoalGuidance, PathGuidance,
-                        SineProfile, StepProfile, VelocityProfile)
+from ..guidance import (
+    TABLE_II,
+    CirclePath,
+    FigureEightPath,
+    GoalGuidance,
+    PathGuidance,
+    SineProfile,
+    StepProfile,
+    VelocityProfile,
+)
 from ..loop import run_closed_loop
 from ..model import continuous_model
 from ..mpc import MPCComp, MPCTuning
