@@ -1,4 +1,4 @@
-"""The fast closed loop: whole runs of the cascade in C, in batches (sim/include/omnimpc_sim/loop.h).
+"""The fast closed loop: whole runs of the cascade in C, in batches (sim/.../loop.h).
 
 :func:`run_batch` runs :class:`FastRun` descriptions - a controller that runs in
 C, a guidance, the simulated robot's parameters and options - through
@@ -325,7 +325,7 @@ def run_batch(runs, log: bool = False) -> list[FastResult]:
     status = (ctypes.c_int * n)()
     lib.oms_run_batch(n, c_runs, ctrls, log_ptrs, log_rows, mets, status)
     out = []
-    for i, r in enumerate(runs):
+    for i in range(n):
         if status[i] != 0:
             raise ParameterError("run", i, f"the fast loop refused it (oms error {status[i]})")
         n_goals = c_runs[i].guide.n_goals if c_runs[i].guide.kind == 0 else 0

@@ -199,7 +199,8 @@ def parse_config(data: dict, where: str = "") -> SweepConfig:
         _fail(where, "sweep", sw, "a [sweep] table is required")
     for k in sw:
         if k not in _SWEEP_KEYS:
-            _fail(where, f"sweep.{k}", sw[k], f"unknown key; keys are {', '.join(sorted(_SWEEP_KEYS))}")
+            _fail(where, f"sweep.{k}", sw[k],
+                  f"unknown key; keys are {', '.join(sorted(_SWEEP_KEYS))}")
     design = sw.get("design", "grid")
     if design not in ("grid", "random"):
         _fail(where, "sweep.design", design, "must be grid or random")

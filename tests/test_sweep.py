@@ -1,0 +1,193 @@
+"""omnimpc sweep: config checks, the run list, rows against the Python loop, Dask, resuming."""
+
+from __future__ import annotations
+
+import math
+import sys
+import tomllib
+
+import pytest
+
+from omnimpc.cli import main
+from omnimpc.errors import InputError
+from omnimpc.experiments.fig5 import deadzone_metrics
+from omnimpc.guidance import SineProfile, VelocityProfile
+from omnimpc.loop import run_closed_loop
+from omnimpc.params import TABLE_I
+from omnimpc.plant import Plant
+from omnimpc.sweep import plots as sweep_plots
+from omnimpc.sweep.config import EXAMPLE, parse_config
+from omnimpc.sweep.runner import build, controller_for, plant_config, plant_params, run_points
+
+BASE = {"sweep": {"experiments": ["deadzone"], "controllers": ["MPC-COMP"]}}
+
+
+def cfg(**sections):
+    data = {"sweep": dict(BASE["sweep"])}
+    for k, v in sections.items():
+        if k == "sweep":
+            data["sweep"].update(v)
+        else:
+            data[k] = v
+    return parse_config(data)
+
+
+@pytest.mark.parametrize(("sections", "message"), [
+    ({"grid": {"noise_std": [-1.0]}}, r"grid\.noise_std = -1\.0: must be in \[0\.0, 10\.0\]"),
+    ({"grid": {"cs_ratio": 2.0}}, r"grid\.cs_ratio = 2\.0: must be a non-empty list"),
+    ({"grid": {"nois_std": [0.1]}}, r"nois_std = 0\.1: unknown axis"),
+    ({"sweep": {"design": "latin"}}, r"sweep\.design = \"latin\": must be grid or random"),
+    ({"sweep": {"controllers": ["MPC-X"]}}, r"sweep\.controllers = \"MPC-X\": must be one of"),
+    ({"sweep": {"experiments": ["fig7"]}}, r"sweep\.experiments = \"fig7\": must be one of"),
+    ({"sweep": {"seeds": 0}}, r"sweep\.seeds = 0: must be an integer in 1\.\.10000"),
+    ({"sweep": {"design": "random"}}, r"sweep\.samples = null: random design"),
+    ({"fixed": {"mismatch_M": 0.7}}, r"mismatch_M = 0\.7: must be in \[-0\.5, 0\.5\]"),
+    ({"fixed": {"bound": "all"}}, r"bound = \"all\": must be one of first, horizon"),
+    ({"grid": {"H_u": [4]}}, r"H_u = 4: must be <= H_p"),
+    ({"sweep": {"design": "random", "samples": 3}, "random": {"Q": [10.0, 1.0]}},
+     r"random\.Q = \[10\.0, 1\.0\]: needs low <= high"),
+    ({"grid": {"Q": [1.0]}, "fixed": {"Q": 2.0}}, r"fixed\.Q = 2\.0: is also swept"),
+])
+def test_config_errors_name_key_value_rule(sections, message):
+    with pytest.raises(InputError, match=message) as exc:
+        cfg(**sections)
+    assert "\n" not in str(exc.value)
+
+
+def test_grid_points_and_random_design_are_deterministic():
+    c = cfg(sweep={"seeds": 2, "controllers": ["MPC-COMP", "PID"]},
+            grid={"noise_std": [0.0, 0.1], "cs_ratio": [1.0, 1.5, 2.0]})
+    pts = c.points()
+    assert len(pts) == 2 * 3 * 2 * 2
+    assert len({p.run_id for p in pts}) == len(pts)
+    assert [p.run_id for p in pts] == [p.run_id for p in c.points()]
+    assert {p.seed for p in pts} == {0, 1}
+    r = dict(sweep={"design": "random", "samples": 5, "seed": 4},
+             random={"mismatch_M": [-0.5, 0.5], "H_p": [3, 6], "bound": ["first", "horizon"]})
+    a, b = cfg(**r).points(), cfg(**r).points()
+    assert [p.values for p in a] == [p.values for p in b]
+    assert all(-0.5 <= p.values["mismatch_M"] <= 0.5 and 3 <= p.values["H_p"] <= 6
+               for p in a)
+    r["sweep"]["seed"] = 5
+    assert [p.values for p in cfg(**r).points()] != [p.values for p in a]
+
+
+def test_example_is_a_valid_config():
+    c = parse_config(tomllib.loads(EXAMPLE))
+    assert set(c.swept) == {"noise_std", "cs_ratio"}
+    assert "MPC-LMI" in c.controllers and "PID" in c.controllers
+
+
+def test_defaults_are_the_demo_robot_and_controller():
+    from omnimpc.controllers import make_controller
+    from omnimpc.experiments.setup import ROBOT
+
+    p = cfg().points()[0]
+    assert plant_config(p) == ROBOT
+    pp = plant_params(p, TABLE_I)
+    for f in ("M", "I_n", "B_v", "C_v", "C_w"):
+        assert getattr(pp, f) == getattr(TABLE_I, f)
+    assert pp.Cs_v == pytest.approx(TABLE_I.Cs_v, rel=1e-15)
+    a, b = controller_for(p, TABLE_I), make_controller("MPC-COMP", TABLE_I)
+    assert (a.Hr == b.Hr).all() and (a.Gr == b.Gr).all() and a.name == b.name
+
+
+def test_mismatch_and_friction_ratio_reach_the_plant_only():
+    c = cfg(fixed={"mismatch_M": -0.5, "mismatch_C": 0.5, "cs_ratio": 2.0})
+    p = c.points()[0]
+    pp = plant_params(p, TABLE_I)
+    assert pp.M == pytest.approx(0.75) and pp.C_v == pytest.approx(1.8)
+    assert pp.Cs_vn == pytest.approx(2.0 * 1.2)
+    assert controller_for(p, TABLE_I).model.Ad.tolist() == \
+        controller_for(cfg().points()[0], TABLE_I).model.Ad.tolist()
+
+
+def test_row_of_the_c_loop_matches_the_python_loop():
+    """A deadzone point through run_points (C) against the same run in omnimpc.loop."""
+    c = cfg(sweep={"controllers": ["MPC-NOCOMP"]}, fixed={"noise_std": 0.02, "cs_ratio": 1.5})
+    p = c.points()[0]
+    (row,) = run_points([(0, p)], TABLE_I)
+    assert row["engine"] == "c"
+    ctrl, g, pp, pc, duration, pose0, stop, _, _ = build(p, TABLE_I)
+    plant = Plant(pp, pc)
+    plant.reset(pose=pose0)
+    res = run_closed_loop(ctrl, VelocityProfile(SineProfile(0.3, 16.0), TABLE_I.T_s), plant,
+                          duration, stop_when_done=False)
+    vbar = [SineProfile(0.3, 16.0)(t)[0] for t in res["t_s"]]
+    import numpy as np
+
+    width, span = deadzone_metrics(res["v_true"], np.array(vbar))
+    assert row["deadzone_width_mps"] == pytest.approx(width, abs=1e-12)
+    assert row["deadzone_span_mps"] == pytest.approx(span, abs=1e-12)
+    assert math.isnan(row["peak_position_error_m"])
+
+
+def test_claim_cells():
+    rows = []
+    for seed, (comp, lmi) in enumerate([(0.01, 0.03), (0.02, 0.03)]):
+        for c, w in (("MPC-COMP", comp), ("MPC-LMI", lmi)):
+            rows.append({"experiment": "deadzone", "controller": c, "noise_std": 0.05,
+                         "cs_ratio": 1.25, "seed": seed, "deadzone_width_mps": w})
+    assert sweep_plots.claim_cells(rows) == {(0.05, 1.25): (True, 2)}
+    rows[2]["deadzone_width_mps"] = 0.025  # 0.025 > 0.75 x 0.03 for seed 1
+    assert sweep_plots.claim_cells(rows) == {(0.05, 1.25): (False, 2)}
+
+
+@pytest.fixture(scope="module")
+def small_config(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sweepcfg")
+    path = d / "c.toml"
+    path.write_text(
+        '[sweep]\nexperiments = ["deadzone", "fig4ab"]\n'
+        'controllers = ["MPC-COMP", "MPC-NOCOMP", "PID"]\nseeds = 2\n'
+        '[grid]\nnoise_std = [0.0, 0.05]\ncs_ratio = [1.0, 1.5]\n')
+    return path
+
+
+def _read(path):
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path).to_pylist()
+
+
+def test_sweep_cli_runs_resumes_and_is_deterministic(small_config, tmp_path, capsys):
+    out = tmp_path / "a"
+    # PID runs in the Python loop: keep them few with --limit (the first 20 runs)
+    assert main(["sweep", str(small_config), "--out", str(out), "--limit", "20",
+                 "--workers", "2", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "20 computed" in err
+    rows = _read(out / "results.parquet")
+    assert len(rows) == 20 and [r["index"] for r in rows] == list(range(20))
+    assert {r["engine"] for r in rows} == {"c", "python"}
+    assert (out / "summary.md").exists() and (out / "summary.json").exists()
+    assert (out / "plots" / "compensation_map.png").exists()
+    assert "NaN" not in (out / "summary.json").read_text()
+    # a rerun computes nothing; a bigger limit computes only the new points
+    assert main(["sweep", str(small_config), "--out", str(out), "--limit", "20",
+                 "--workers", "1", "--quiet"]) == 0
+    assert "0 computed, 20 already" in capsys.readouterr().err
+    # the same config into another directory gives the same numbers (wall time aside)
+    out2 = tmp_path / "b"
+    assert main(["sweep", str(small_config), "--out", str(out2), "--limit", "12",
+                 "--workers", "1", "--quiet"]) == 0
+    capsys.readouterr()
+    again = _read(out2 / "results.parquet")
+    for a, b in zip(rows[:12], again, strict=True):
+        a, b = dict(a), dict(b)
+        a.pop("wall_s"), b.pop("wall_s")
+        assert repr(a) == repr(b)
+
+
+def test_sweep_cli_errors(tmp_path, capsys, monkeypatch):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[sweep]\nexperiments = ["deadzone"]\n[grid]\ncs_ratio = [0.5]\n')
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "cs_ratio = 0.5: must be in [1.0, 10.0]" in err
+    assert main(["sweep", "--example"]) == 0
+    assert "[sweep]" in capsys.readouterr().out
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if the extra were missing
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "pip install 'omnimpc[sweep]'" in err
