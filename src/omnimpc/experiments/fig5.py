@@ -124,6 +124,12 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     lines += ["", "Paper: the dead zone of MPC-COMP is considerably smaller than MPC-LMI's,",
               "but not eliminated; MPC-COMP has the lower computation time.", ""]
     lines += _findings(width, span, times)
+    if {"MPC-COMP", "MPC-LMI"} <= set(names) or controllers is None:
+        from . import fig5_claim
+
+        claim, claim_lines = fig5_claim.run(out, params, width.get("MPC-LMI"))
+        metrics["fig5"].update(claim)
+        lines += claim_lines
     return metrics, "\n".join(lines)
 
 

@@ -148,13 +148,15 @@ def box_plots(rows, axis: str, out: Path) -> list[Path]:
 
 
 def claim_cells(rows, controller: str = "MPC-COMP", reference: str = "MPC-LMI",
-                margin: float = CLAIM_MARGIN) -> dict:
+                margin: float = CLAIM_MARGIN, ref_widths: dict | None = None) -> dict:
     """{(noise_std, cs_ratio): (holds, n_seeds)}: Fig. 5's claim per cell, from the
     deadzone runs: for every seed, width(controller) <= margin x width(reference) at the
-    same point (same seed; the reference's mean over seeds if a seed is missing)."""
+    same point (same seed; the reference's mean over seeds if a seed is missing).
+    ``ref_widths`` {(noise_std, cs_ratio): width} gives the reference's widths instead of
+    its runs (only those cells are judged)."""
     dz = [r for r in rows if r["experiment"] == "deadzone"]
-    ref: dict = {}
-    for r in dz:
+    ref: dict = {k: {None: float(w)} for k, w in (ref_widths or {}).items()}
+    for r in dz if ref_widths is None else ():
         if r["controller"] == reference and _finite(r["deadzone_width_mps"]):
             ref.setdefault((r["noise_std"], r["cs_ratio"]), {})[r["seed"]] = \
                 float(r["deadzone_width_mps"])
@@ -172,9 +174,10 @@ def claim_cells(rows, controller: str = "MPC-COMP", reference: str = "MPC-LMI",
     return out
 
 
-def compensation_map(rows, out: Path) -> Path | None:
+def compensation_map(rows, out: Path, name: str = "compensation_map.png",
+                     ref_widths: dict | None = None, ref_label: str = "MPC-LMI's") -> Path | None:
     """``compensation_map.png`` (see the module docstring), or None without deadzone runs
-    over noise_std x cs_ratio."""
+    over noise_std x cs_ratio.  ``ref_widths``: as for :func:`claim_cells`."""
     dz = [r for r in rows if r["experiment"] == "deadzone"]
     if not dz:
         return None
@@ -190,23 +193,23 @@ def compensation_map(rows, out: Path) -> Path | None:
     nr, nc = _panel_grid(len(order))
     fig, axs = plots.new_figure(nr, nc, size=(3.8 * nc, 3.2 * nr), squeeze=False)
     im = None
-    have_ref = "MPC-LMI" in ctrls
+    have_ref = "MPC-LMI" in ctrls or bool(ref_widths)
     for k, ((xs, ys, z), c) in enumerate(grids):
         ax = axs[k // nc][k % nc]
         im = _heat(ax, xs, ys, z, f"dead-zone width: {c}", "noise std [rad/s]", "Cs/C",
                    "width", lo, hi)
         if have_ref and c.startswith("MPC-COMP"):
-            for (noise, cs), (holds, _) in claim_cells(dz, c).items():
+            for (noise, cs), (holds, _) in claim_cells(dz, c, ref_widths=ref_widths).items():
                 if holds:
                     j, i = xs.index(noise), ys.index(cs)
                     ax.add_patch(_rect(j, i))
-            ax.set_title(f"dead-zone width: {c}\n(boxed: <= {CLAIM_MARGIN:.0%} of MPC-LMI's, "
+            ax.set_title(f"dead-zone width: {c}\n(boxed: <= {CLAIM_MARGIN:.0%} of {ref_label}, "
                          "every seed)", fontsize=8)
     for k in range(len(grids), nr * nc):
         axs[k // nc][k % nc].set_visible(False)
     if im is not None:
         fig.colorbar(im, ax=axs, label="dead-zone width [m/s] (mean over seeds)")
-    return plots.save(fig, out / "compensation_map.png")
+    return plots.save(fig, out / name)
 
 
 def _rect(j, i):
