@@ -36,7 +36,7 @@ target_link_libraries(omnimpc_sim PRIVATE omnimpc_core)
 set_target_properties(omnimpc_sim PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON
                       C_EXTENSIONS OFF PREFIX "lib" OUTPUT_NAME omnimpc_sim)
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(omnimpc_sim PRIVATE -O2 -ffp-contract=off -Wall -Wextra -Werror
+  target_compile_options(omnimpc_sim PRIVATE -O3 -ffp-contract=off -Wall -Wextra -Werror
                          -pedantic -Wshadow -Wconversion -Wno-sign-conversion)
 endif()
 install(TARGETS omnimpc_sim LIBRARY DESTINATION omnimpc)

@@ -65,6 +65,11 @@ int omc_plant_init(omc_plant *s, const omc_plant_params *p, const omc_plant_conf
     s->B[0] = p->B_v;   s->B[1] = p->B_vn;  s->B[2] = p->B_w;
     s->C[0] = p->C_v;   s->C[1] = p->C_vn;  s->C[2] = p->C_w;
     s->Cs[0] = p->Cs_v; s->Cs[1] = p->Cs_vn; s->Cs[2] = p->Cs_w;
+    s->inv_mass[0] = 1.0 / p->M; s->inv_mass[1] = 1.0 / p->M; s->inv_mass[2] = 1.0 / p->I_n;
+    s->emf_gain = p->K_v * p->l / p->r;
+    s->inv_R_a = 1.0 / p->R_a;
+    s->force_gain = p->l * p->K_t / p->r;
+    s->inv_r = 1.0 / p->r;
     omc_plant_reset(s, NULL, NULL);
     return OMC_PLANT_OK;
 }
@@ -85,7 +90,7 @@ static void steady_current(const omc_plant *s, const double u[3], const double x
     int i;
     rim_speeds(s, x, rim);
     for (i = 0; i < 3; i++)
-        out[i] = (u[i] - s->p.K_v * s->p.l * rim[i] / s->p.r) / s->p.R_a;
+        out[i] = (u[i] - s->emf_gain * rim[i]) * s->inv_R_a;
 }
 
 void omc_plant_reset(omc_plant *s, const double pose[3], const double x[3])
@@ -118,7 +123,7 @@ static void wheel_forces(const omc_plant *s, const double u[3], const double x[3
         return;
     }
     for (i = 0; i < 3; i++)
-        f[i] = s->p.l * s->p.K_t * current[i] / s->p.r;
+        f[i] = s->force_gain * current[i];
 }
 
 /* Motors.current's weights for a step h: the current's mean over the step (mean) and its
@@ -158,30 +163,49 @@ static void accel(const omc_plant *s, const double u[3], const double x[3],
         forces[j] = F;
         acc[j] = 0.0;
         if (regime[j] != 0.0)
-            acc[j] = (F - s->B[j] * x[j] - s->C[j] * regime[j]) / s->mass[j];
+            acc[j] = (F - s->B[j] * x[j] - s->C[j] * regime[j]) * s->inv_mass[j];
     }
 }
 
-/* model.integrate_pose: the exact flow of eq. (1) under a constant body twist */
-static void integrate_pose(double pose[3], const double tw[3], double dt)
+/* sin(x)/x and (1 - cos x)/x from their Taylor series to x^10 and x^9: for |x| <= 0.1
+ * the first term left out is below 2e-22 (relative), so the sums are exact to rounding */
+#define OMC_SMALL_ANGLE 0.1
+static void sinc_cosc(double x, double *sx, double *cx)
+{
+    double x2 = x * x;
+    *sx = 1.0 - x2 * (1.0 / 6.0) * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0)
+          * (1.0 - x2 * (1.0 / 72.0) * (1.0 - x2 * (1.0 / 110.0)))));
+    *cx = 0.5 * x * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2
+          * (1.0 / 56.0) * (1.0 - x2 * (1.0 / 90.0)))));
+}
+
+/* model.integrate_pose: the exact flow of eq. (1) under a constant body twist, with
+ * cos/sin of the heading carried in s (omc_plant_step sets them from pose[2]) */
+static void integrate_pose(omc_plant *s, const double tw[3], double dt)
 {
     double v = tw[0], vn = tw[1], w = tw[2];
-    double wt = w * dt, s_over, c_over, dxb, dyb, c, sn, x = pose[0], y = pose[1];
-    double theta = pose[2];
-    if (fabs(wt) < 1e-6) { /* series of sin(wt)/w and (1 - cos(wt))/w */
-        s_over = dt * (1.0 - wt * wt / 6.0);
-        c_over = dt * (wt / 2.0 - pow(wt, 3.0) / 24.0);
+    double wt = w * dt, s_over, c_over, dxb, dyb, cw, sw;
+    double c = s->cos_theta, sn = s->sin_theta;
+    if (fabs(wt) <= OMC_SMALL_ANGLE) { /* sin(wt)/w = dt sinc, (1 - cos(wt))/w = dt cosc */
+        double sx, cx;
+        sinc_cosc(wt, &sx, &cx);
+        s_over = dt * sx;
+        c_over = dt * cx;
+        sw = wt * sx;
+        cw = 1.0 - wt * cx;
     } else {
-        s_over = sin(wt) / w;
-        c_over = (1.0 - cos(wt)) / w;
+        sw = sin(wt);
+        cw = cos(wt);
+        s_over = sw / w;
+        c_over = (1.0 - cw) / w;
     }
     dxb = s_over * v - c_over * vn;
     dyb = c_over * v + s_over * vn;
-    c = cos(theta);
-    sn = sin(theta);
-    pose[0] = x + c * dxb - sn * dyb;
-    pose[1] = y + sn * dxb + c * dyb;
-    pose[2] = theta + wt;
+    s->pose[0] = s->pose[0] + c * dxb - sn * dyb;
+    s->pose[1] = s->pose[1] + sn * dxb + c * dyb;
+    s->pose[2] = s->pose[2] + wt;
+    s->cos_theta = c * cw - sn * sw;
+    s->sin_theta = sn * cw + c * sw;
 }
 
 /* Plant._substep: Heun's method with the friction direction held over h */
@@ -218,10 +242,10 @@ static void substep(omc_plant *s, const double u[3], double h, const double wts[
     }
     for (j = 0; j < 3; j++)
         mean[j] = (x_old[j] + x_new[j]) * 0.5;
-    integrate_pose(s->pose, mean, h);
+    integrate_pose(s, mean, h);
     rim_speeds(s, mean, rim);
     for (j = 0; j < 3; j++)
-        s->wheel_angle[j] += rim[j] / s->p.r * h;
+        s->wheel_angle[j] += rim[j] * s->inv_r * h;
     for (j = 0; j < 3; j++)
         s->x[j] = x_new[j];
     if (el)
@@ -309,6 +333,8 @@ int omc_plant_step(omc_plant *s, const double u_in[3], double T, omc_plant_meas 
     wts[0] = wts[1] = 0.0;
     if (s->cfg.electrical)
         current_weights(s, h, wts);
+    s->cos_theta = cos(s->pose[2]);
+    s->sin_theta = sin(s->pose[2]);
     for (k = 0; k < n_sub; k++)
         substep(s, ua, h, wts);
     s->t += T;

@@ -6,8 +6,12 @@
  * the exact SE(2) pose flow of eq. (1), voltage saturation, optional
  * one-sample input delay and encoder quantisation.
  *
- * A port of the Python arithmetic in the same operation order, so that the
- * two agree to rounding (tests/test_firmware_plant.py checks 1e-9).  No
+ * A port of the Python arithmetic, so that the two agree to rounding
+ * (tests/test_firmware_plant.py checks 1e-9).  Where it saves time it is not
+ * the same operation order: divisions by constants are multiplications by their
+ * reciprocals, and the pose flow of a substep takes sin and cos of the small
+ * angle w h from their Taylor series and carries cos/sin(theta) through the
+ * substeps of a sample by rotation (recomputed at every sample).  No
  * globals, no allocation, no I/O: every plant is a caller-owned struct, so the
  * firmware's simulation HAL and a batch simulator can hold as many as they like.
  * Gaussian wheel-speed noise of omnimpc.plant is not ported (noise off).
@@ -57,6 +61,13 @@ typedef struct {
     double wheel_angle[3];  /* wheel shaft angles [rad] */
     double angle_at_sample[3];
     double u_pending[3];    /* input_delay = 1: the voltages of the previous step */
+    /* constants of the substep, computed once (multiplications instead of divisions) */
+    double inv_mass[3];     /* 1 / mass */
+    double emf_gain;        /* K_v l / r: back-emf per rim speed [V s/m] */
+    double inv_R_a;         /* 1 / R_a */
+    double force_gain;      /* l K_t / r: rim force per armature current [N/A] */
+    double inv_r;           /* 1 / r */
+    double cos_theta, sin_theta; /* of pose[2], carried through the substeps of a sample */
 } omc_plant;
 
 enum { OMC_PLANT_OK = 0, OMC_PLANT_ERR_NULL = 1, OMC_PLANT_ERR_PARAM = 2,

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -124,6 +125,8 @@ class _Metrics(ctypes.Structure):
 
 N_COLUMNS = len(COLUMNS)
 _LIB = None
+#: wall time [s] of the last oms_run_batch call alone (the C loop, without the binding)
+last_batch_seconds = 0.0
 
 
 def library() -> ctypes.CDLL:
@@ -323,7 +326,10 @@ def run_batch(runs, log: bool = False) -> list[FastResult]:
     log_ptrs = (_DP * n)(*[_ptr(a) for a in logs]) if log else None
     mets = (_Metrics * n)()
     status = (ctypes.c_int * n)()
+    t0 = time.perf_counter()
     lib.oms_run_batch(n, c_runs, ctrls, log_ptrs, log_rows, mets, status)
+    global last_batch_seconds
+    last_batch_seconds = time.perf_counter() - t0
     out = []
     for i in range(n):
         if status[i] != 0:
