@@ -82,6 +82,7 @@ bench: $(STAMP)
 	cmake --build $(CORE_BUILD) -j2 --target omnimpc_bench
 	$(PY) benchmarks/bench.py --c-bench $(CORE_BUILD)/omnimpc_bench --json results/bench.json
 	$(PY) benchmarks/step_call.py
+	OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/closed_loop.py --json results/closed_loop.json
 
 # FUZZ_FRAMES (10^6) frames per class (random, detectable, arbitrary corruption)
 # through the C decoder, under the sanitizers
