@@ -197,8 +197,12 @@ def summarise(rows: list[dict], swept: list[str]) -> tuple[dict, str]:
                 s[f"{m}_median"] = vals[len(vals) // 2] if len(vals) % 2 else \
                     0.5 * (vals[len(vals) // 2 - 1] + vals[len(vals) // 2])
         summary.setdefault(exp, {})[ctrl] = s
+    from .plots import MAIN_METRICS
+
     for exp, per in summary.items():
-        keys = [k for k in next(iter(per.values())) if k.endswith("_median")][:8]
+        first = next(iter(per.values()))
+        keys = [f"{m}_median" for m in (*MAIN_METRICS.get(exp, ()), "stall_s")
+                if f"{m}_median" in first]
         lines += [f"## {exp}", "", "| controller | runs | completed | stalled | spin | "
                   + " | ".join(k.removesuffix("_median") + " (median)" for k in keys) + " |",
                   "|---|---|---|---|---|" + "---|" * len(keys)]
