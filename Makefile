@@ -64,6 +64,12 @@ cortex-m: firmware-toolchain
 	    -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion \
 	    -Icore/include -c $$f -o build/cortex-m/$$(basename $$f .c).o || exit 1; \
 	done
+	# the fast closed loop (sim/) is firmware C too: no heap, no I/O, libm only
+	$(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -std=c99 -O2 \
+	  -ffp-contract=off -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion \
+	  -Wno-sign-conversion -Icore/include -Isim/include -Ifirmware/sim \
+	  -c sim/src/loop.c -o build/cortex-m/loop.o
+	! $(ARM_CC:gcc=nm) -u build/cortex-m/loop.o | grep -Ew 'malloc|calloc|realloc|free|printf|fprintf|puts|fopen|fwrite'
 
 fuzz-short: build/fuzz_link
 	$(SAN_ENV) ./build/fuzz_link $(FUZZ_SHORT)
