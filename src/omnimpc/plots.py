@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 # Figures are made with the object API and saved through the Agg canvas, so importing this
@@ -32,8 +33,14 @@ def new_axes(title: str, xlabel: str, ylabel: str, size=(6.4, 3.6)):
 
 
 def save(fig, path: str | Path) -> Path:
-    """Write ``fig`` as PNG (120 dpi)."""
+    """Write ``fig`` as PNG (120 dpi), atomically (a temporary file, then rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        fig.savefig(tmp, dpi=120, format="png")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
