@@ -8,7 +8,9 @@ done 1 s after G4 - timed in interleaved rounds in one process (so machine load
 hits both alike): once in :func:`omnimpc.loop.run_closed_loop` with
 omnimpc.plant, and ``--batch`` times in one :func:`omnimpc.fastloop.run_batch`
 call (one C call for the batch; also timed without the binding's set-up).
-Real-time factor = simulated time / wall time, on one core.  The median over
+Real-time factor = simulated time / wall time, in one process (one core), and
+simulated time / the process's CPU time (what a core gives it when the machine is
+shared).  The median over
 rounds is reported.  Wall time only: nothing is asserted here (the tests check
 results; the fast loop's runs are checked to reach the same goals at the same
 times as the Python run).
@@ -34,18 +36,19 @@ from omnimpc.params import TABLE_I
 def python_round():
     plant = robot(TABLE_I)
     ctrl = make_controller("MPC-COMP", TABLE_I)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = run_closed_loop(ctrl, GoalGuidance(TABLE_II), plant, 40.0)
-    return time.perf_counter() - t0, len(res["t_s"]), res.arrivals
+    return time.perf_counter() - t0, time.process_time() - c0, len(res["t_s"]), res.arrivals
 
 
 def c_round(batch: int):
     runs = [fastloop.FastRun(make_controller("MPC-COMP", TABLE_I), GoalGuidance(TABLE_II),
                              TABLE_I, ROBOT, 40.0) for _ in range(batch)]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = fastloop.run_batch(runs)
-    wall = time.perf_counter() - t0
-    return wall, fastloop.last_batch_seconds, sum(r.metrics["rows"] for r in res), res[0].arrivals
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return (wall, cpu, fastloop.last_batch_seconds, sum(r.metrics["rows"] for r in res),
+            res[0].arrivals)
 
 
 def main(argv=None) -> int:
@@ -55,27 +58,33 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args(argv)
     T_s = TABLE_I.T_s
-    py, cb, cc = [], [], []
+    py, cb, cc, py_cpu, cb_cpu = [], [], [], [], []
     arrivals = {}
     for _ in range(args.rounds):
-        wall, steps, arr = python_round()
+        wall, cpu, steps, arr = python_round()
         py.append(steps * T_s / wall)
+        py_cpu.append(steps * T_s / cpu)
         arrivals["python"] = arr
-        wall, c_only, steps, arr = c_round(args.batch)
+        wall, cpu, c_only, steps, arr = c_round(args.batch)
         cb.append(steps * T_s / wall)
+        cb_cpu.append(steps * T_s / cpu)
         cc.append(steps * T_s / c_only)
         arrivals["c"] = arr
-    rows = [("Python loop (omnimpc.loop + omnimpc.plant)", statistics.median(py)),
-            (f"C batch, {args.batch} runs per call (omnimpc.fastloop.run_batch)",
-             statistics.median(cb)),
-            ("C batch, the C call alone (oms_run_batch)", statistics.median(cc))]
+    med = statistics.median
+    rows = [("Python loop (omnimpc.loop + omnimpc.plant)", med(py), med(py_cpu)),
+            (f"C batch, {args.batch} runs per call (omnimpc.fastloop.run_batch)", med(cb),
+             med(cb_cpu)),
+            ("C batch, the C call alone (oms_run_batch)", med(cc), None)]
     print(f"Closed loop, square (Table II) with MPC-COMP, {args.rounds} interleaved rounds, "
-          f"one core ({os.cpu_count()} on this machine; load average "
+          f"one process ({os.cpu_count()} cores on this machine; load average "
           f"{os.getloadavg()[0]:.2f} at the end):")
-    print("| loop | real-time factor (median) | control steps/s | vs Python |")
-    print("|---|---|---|---|")
-    for name, rtf in rows:
-        print(f"| {name} | {rtf:,.0f} | {rtf / T_s:,.0f} | {rtf / rows[0][1]:,.0f}x |")
+    print("| loop | real-time factor, wall (median) | real-time factor, CPU time of the "
+          "process | control steps/s (wall) | vs Python (wall) |")
+    print("|---|---|---|---|---|")
+    for name, rtf, rtf_cpu in rows:
+        cpu_txt = "-" if rtf_cpu is None else f"{rtf_cpu:,.0f}"
+        print(f"| {name} | {rtf:,.0f} | {cpu_txt} | {rtf / T_s:,.0f} | "
+              f"{rtf / rows[0][1]:,.0f}x |")
     same = [round(a, 9) for a in arrivals["python"]] == [round(a, 9) for a in arrivals["c"]]
     print(f"goal arrivals [s]: Python {arrivals['python']}, C {arrivals['c']}"
           f" ({'same' if same else 'DIFFERENT'})")
@@ -83,6 +92,7 @@ def main(argv=None) -> int:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"rounds": args.rounds, "batch": args.batch,
                        "rtf_python": py, "rtf_c_batch": cb, "rtf_c_call": cc,
+                       "rtf_python_cpu": py_cpu, "rtf_c_batch_cpu": cb_cpu,
                        "same_arrivals": same}, fh, indent=2)
     return 0
 
