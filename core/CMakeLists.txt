@@ -32,6 +32,19 @@ if(OMNIMPC_BUILD_TESTS)
     target_compile_options(${name} PRIVATE ${OMNIMPC_WARNINGS})
     add_test(NAME ${name} COMMAND ${name})
   endforeach()
+  # the fast closed loop (../sim, with the C plant of ../firmware/sim) on its own
+  set(OMNIMPC_SIM_DIR ${CMAKE_CURRENT_SOURCE_DIR}/../sim)
+  if(EXISTS ${OMNIMPC_SIM_DIR}/tests/test_loop.c)
+    add_executable(test_sim_loop ${OMNIMPC_SIM_DIR}/tests/test_loop.c
+                   ${OMNIMPC_SIM_DIR}/src/loop.c
+                   ${CMAKE_CURRENT_SOURCE_DIR}/../firmware/sim/omc_plant.c)
+    target_include_directories(test_sim_loop PRIVATE ${OMNIMPC_SIM_DIR}/include
+                               ${CMAKE_CURRENT_SOURCE_DIR}/../firmware/sim
+                               ${CMAKE_CURRENT_SOURCE_DIR}/tests)
+    target_link_libraries(test_sim_loop PRIVATE omnimpc_core)
+    target_compile_options(test_sim_loop PRIVATE ${OMNIMPC_WARNINGS} -ffp-contract=off)
+    add_test(NAME test_sim_loop COMMAND test_sim_loop)
+  endif()
 endif()
 
 if(OMNIMPC_BUILD_BENCH)
