@@ -115,6 +115,15 @@ class Point:
         return dict(self.axes)
 
     @property
+    def outcome_id(self) -> str:
+        """Like :attr:`run_id` but without the seed where the seed cannot matter (no
+        noise: the seed only seeds the wheel-speed noise), so that repetitions of a
+        noise-free point are computed once."""
+        if self.values["noise_std"] == 0.0:
+            return Point(self.experiment, self.controller, self.plant, 0, -1, self.axes).run_id
+        return self.run_id
+
+    @property
     def run_id(self) -> str:
         """Stable hash of everything that defines the run (resumability key)."""
         key = {"experiment": self.experiment, "controller": self.controller,

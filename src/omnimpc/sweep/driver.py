@@ -12,7 +12,9 @@
   points (keyed by :attr:`Point.run_id`, a hash of everything that defines
   the run).
 * A run depends only on its point (noise seeds included): results are
-  deterministic for a given configuration; only ``wall_s`` varies.
+  deterministic for a given configuration; only ``wall_s`` varies.  Without
+  noise the seed has no effect, so the repetitions of a noise-free point are
+  computed once and copied (:attr:`Point.outcome_id`).
 
 dask, distributed and pyarrow are the optional extra ``[sweep]``.
 """
@@ -148,7 +150,17 @@ def run_sweep(cfg: SweepConfig, out, params: RobotParams, *, workers: int | None
 def _compute(todo, out: Path, params, workers, scheduler, progress) -> None:
     from distributed import Client, LocalCluster, as_completed
 
-    batches = _batches(todo)
+    # repetitions that cannot differ (no noise) are computed once and copied
+    copies: dict = {}
+    unique = []
+    for index, point in todo:
+        key = point.outcome_id
+        if key not in copies:
+            copies[key] = []
+            unique.append((index, point))
+        else:
+            copies[key].append((index, point))
+    batches = _batches(unique)
     bar = _Progress(len(todo), progress)
     cluster = None
     if scheduler:
@@ -158,14 +170,19 @@ def _compute(todo, out: Path, params, workers, scheduler, progress) -> None:
         # one thread per worker process, and no BLAS threads of their own: the runs are
         # single-threaded C and numpy, and the cores are the workers'
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=40,
+                               dashboard_address=":0", silence_logs=40,
                                env={"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
                                     "MKL_NUM_THREADS": "1"})
         client = Client(cluster)
     try:
         futures = [client.submit(run_points, b, params, pure=False) for b in batches]
+        by_index = dict(unique)
         for fut in as_completed(futures):
             rows = fut.result()
+            for r in list(rows):
+                for index, point in copies[by_index[r["index"]].outcome_id]:
+                    rows.append({**r, "run_id": point.run_id, "index": index, "rep": point.rep,
+                                 "seed": point.seed})
             first = min(r["index"] for r in rows)
             write_parquet(rows, out / "parts" / f"part-{first:09d}.parquet")
             bar.update(len(rows))
