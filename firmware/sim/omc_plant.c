@@ -110,24 +110,8 @@ void omc_plant_reset(omc_plant *s, const double pose[3], const double x[3])
         steady_current(s, zero, s->x, s->current);
 }
 
-/* Plant._wheel_forces: traction forces f [N], eqs. (10)-(12) */
-static void wheel_forces(const omc_plant *s, const double u[3], const double x[3],
-                         const double current[3], double f[3])
-{
-    int i;
-    if (!s->cfg.electrical) {
-        double rim[3];
-        rim_speeds(s, x, rim);
-        for (i = 0; i < 3; i++)
-            f[i] = s->k_u * u[i] - s->k_d * rim[i];
-        return;
-    }
-    for (i = 0; i < 3; i++)
-        f[i] = s->force_gain * current[i];
-}
-
-/* Motors.current's weights for a step h: the current's mean over the step (mean) and its
- * value after it; the same for every substep of a sample, so computed once per sample */
+/* Motors.current's weights for a step h: the current's mean over the step ([1]) and its
+ * value after it ([0]); the same for every substep of a sample, so computed once per sample */
 static void current_weights(const omc_plant *s, double h, double w[2])
 {
     double tau = s->p.L_a / s->p.R_a;
@@ -136,35 +120,93 @@ static void current_weights(const omc_plant *s, double h, double w[2])
     w[0] = decay;
 }
 
-/* Plant._current: eq. (11) solved exactly over h with the back-emf of x held;
- * the value after h, or (mean) the mean over the step; wts from current_weights */
-static void armature_current(const omc_plant *s, const double u[3], const double wts[2],
-                             const double x[3], int mean, double out[3])
+/* The substep's forces and currents as affine maps, built once per sample (u and h are
+ * held over a sample).  Body forces F = G f (eqs. 7-9) of the wheel forces f (eqs. 10-12):
+ *   without armature: f = k_u u - k_d G' x, so F = Fu + Fx x;
+ *   with it (Plant._current, eq. 11 solved exactly): the mean current over the substep is
+ *   i = (1 - w) i_ss(x) + w i0 with i_ss(x) = (u - K_v l G' x / r) / R_a, f = (l K_t / r) i,
+ *   so F = Fu + Fx x + Fc i0, and the current after the substep is Ju + Jx x + w_end i0.
+ * Wheel angles grow by W mean over a substep (W = G' h / r). */
+typedef struct {
+    double Fu[3], Fx[3][3], Fc[3][3];
+    double Ju[3], Jx[3][3], w_end;
+    double W[3][3];
+} sample_maps;
+
+static void build_maps(const omc_plant *s, const double u[3], double h, const double wts[2],
+                       sample_maps *m)
 {
-    double w = wts[mean ? 1 : 0];
-    double i_ss[3];
-    int i;
-    steady_current(s, u, x, i_ss);
+    int i, j, k;
+    double f_u[3];
+    const double (*G)[3] = s->G;
+    if (s->cfg.electrical) {
+        const double wm = wts[1], we = wts[0];
+        double iu[3], ix[3][3]; /* i_ss = iu + ix x */
+        for (i = 0; i < 3; i++) {
+            iu[i] = u[i] * s->inv_R_a;
+            for (k = 0; k < 3; k++)
+                ix[i][k] = -s->emf_gain * s->inv_R_a * G[k][i];
+        }
+        for (j = 0; j < 3; j++) {
+            m->Fu[j] = 0.0;
+            for (k = 0; k < 3; k++) {
+                m->Fx[j][k] = 0.0;
+                m->Fc[j][k] = G[j][k] * s->force_gain * wm;
+            }
+            for (i = 0; i < 3; i++) {
+                double gi = G[j][i] * s->force_gain * (1.0 - wm);
+                m->Fu[j] += gi * iu[i];
+                for (k = 0; k < 3; k++)
+                    m->Fx[j][k] += gi * ix[i][k];
+            }
+        }
+        for (i = 0; i < 3; i++) {
+            m->Ju[i] = (1.0 - we) * iu[i];
+            for (k = 0; k < 3; k++)
+                m->Jx[i][k] = (1.0 - we) * ix[i][k];
+        }
+        m->w_end = we;
+    } else {
+        for (i = 0; i < 3; i++)
+            f_u[i] = s->k_u * u[i];
+        for (j = 0; j < 3; j++) {
+            m->Fu[j] = G[j][0] * f_u[0] + G[j][1] * f_u[1] + G[j][2] * f_u[2];
+            for (k = 0; k < 3; k++) {
+                m->Fx[j][k] = -s->k_d * (G[j][0] * G[k][0] + G[j][1] * G[k][1]
+                                         + G[j][2] * G[k][2]);
+                m->Fc[j][k] = 0.0;
+            }
+        }
+        for (i = 0; i < 3; i++) {
+            m->Ju[i] = 0.0;
+            for (k = 0; k < 3; k++)
+                m->Jx[i][k] = 0.0;
+        }
+        m->w_end = 0.0;
+    }
     for (i = 0; i < 3; i++)
-        out[i] = i_ss[i] + (s->current[i] - i_ss[i]) * w;
+        for (k = 0; k < 3; k++)
+            m->W[i][k] = G[k][i] * s->inv_r * h;
 }
 
-/* Plant._accel: body accelerations with the friction direction regime held
- * (0: stuck), eqs. (4)-(9) */
-static void accel(const omc_plant *s, const double u[3], const double x[3],
-                  const double regime[3], const double current[3], double acc[3],
-                  double forces[3])
+static void mat_vec_add(const double A[3][3], const double x[3], const double b[3],
+                        double out[3])
 {
-    double f[3];
+    int i;
+    for (i = 0; i < 3; i++)
+        out[i] = b[i] + A[i][0] * x[0] + A[i][1] * x[1] + A[i][2] * x[2];
+}
+
+/* Plant._accel: body accelerations from the forces F with the friction direction regime
+ * held (0: stuck), eqs. (4)-(6) */
+static void accel(const omc_plant *s, const double F[3], const double x[3],
+                  const double regime[3], double acc[3])
+{
     int j;
-    wheel_forces(s, u, x, current, f);
-    for (j = 0; j < 3; j++) {
-        double F = s->G[j][0] * f[0] + s->G[j][1] * f[1] + s->G[j][2] * f[2];
-        forces[j] = F;
-        acc[j] = 0.0;
-        if (regime[j] != 0.0)
-            acc[j] = (F - s->B[j] * x[j] - s->C[j] * regime[j]) * s->inv_mass[j];
-    }
+    for (j = 0; j < 3; j++)
+        acc[j] = regime[j] != 0.0
+                     ? (F[j] - s->B[j] * x[j] - s->C[j] * regime[j]) * s->inv_mass[j]
+                     : 0.0;
 }
 
 /* sin(x)/x and (1 - cos x)/x from their Taylor series to x^10 and x^9: for |x| <= 0.1
@@ -209,47 +251,50 @@ static void integrate_pose(omc_plant *s, const double tw[3], double dt)
 }
 
 /* Plant._substep: Heun's method with the friction direction held over h */
-static void substep(omc_plant *s, const double u[3], double h, const double wts[2])
+static void substep(omc_plant *s, const sample_maps *m, double h)
 {
-    double x_old[3], regime[3], a1[3], a2[3], forces[3], unused[3], x_pred[3], x_new[3];
-    double mean[3], rim[3], cur0[3], cur1[3];
-    const int el = s->cfg.electrical;
+    double x_old[3], regime[3], a1[3], a2[3], base[3], F[3], x_pred[3], x_new[3], mean[3];
+    double cur[3];
     int j, breakaway = 0;
-    for (j = 0; j < 3; j++)
-        x_old[j] = s->x[j];
-    if (el)
-        armature_current(s, u, wts, x_old, 1, cur0);
-    for (j = 0; j < 3; j++)
-        regime[j] = x_old[j] != 0.0 ? copysign(1.0, x_old[j]) : 0.0;
-    accel(s, u, x_old, regime, cur0, a1, forces);
     for (j = 0; j < 3; j++) {
-        if (regime[j] == 0.0 && fabs(forces[j]) > s->Cs[j]) {
-            regime[j] = copysign(1.0, forces[j]); /* net drive beats static friction */
+        x_old[j] = s->x[j];
+        cur[j] = s->current[j];
+        regime[j] = x_old[j] != 0.0 ? copysign(1.0, x_old[j]) : 0.0;
+    }
+    /* both stages use the current's mean over the step from the same start current (it
+     * settles in L_a/R_a = 66 us, much faster than the step) */
+    mat_vec_add(m->Fc, cur, m->Fu, base);
+    mat_vec_add(m->Fx, x_old, base, F);
+    for (j = 0; j < 3; j++) {
+        if (regime[j] == 0.0 && fabs(F[j]) > s->Cs[j]) {
+            regime[j] = copysign(1.0, F[j]); /* net drive beats static friction */
             breakaway = 1;
         }
     }
-    if (breakaway)
-        accel(s, u, x_old, regime, cur0, a1, unused);
+    (void)breakaway;
+    accel(s, F, x_old, regime, a1);
     for (j = 0; j < 3; j++)
         x_pred[j] = x_old[j] + h * a1[j];
-    if (el)
-        armature_current(s, u, wts, x_pred, 1, cur1);
-    accel(s, u, x_pred, regime, cur1, a2, unused);
+    mat_vec_add(m->Fx, x_pred, base, F);
+    accel(s, F, x_pred, regime, a2);
     for (j = 0; j < 3; j++) {
         double nxt = x_old[j] + 0.5 * h * (a1[j] + a2[j]);
         /* Coulomb friction cannot drive the velocity through zero: stick */
         x_new[j] = nxt * regime[j] > 0.0 ? nxt : 0.0;
-    }
-    for (j = 0; j < 3; j++)
         mean[j] = (x_old[j] + x_new[j]) * 0.5;
+    }
     integrate_pose(s, mean, h);
-    rim_speeds(s, mean, rim);
-    for (j = 0; j < 3; j++)
-        s->wheel_angle[j] += rim[j] * s->inv_r * h;
-    for (j = 0; j < 3; j++)
+    for (j = 0; j < 3; j++) {
+        s->wheel_angle[j] += m->W[j][0] * mean[0] + m->W[j][1] * mean[1]
+                             + m->W[j][2] * mean[2];
         s->x[j] = x_new[j];
-    if (el)
-        armature_current(s, u, wts, x_new, 0, s->current);
+    }
+    if (s->cfg.electrical) {
+        double ij[3];
+        mat_vec_add(m->Jx, x_new, m->Ju, ij);
+        for (j = 0; j < 3; j++)
+            s->current[j] = ij[j] + m->w_end * cur[j];
+    }
 }
 
 /* numpy.linalg.solve(G', r omega): body twist from wheel speeds (model.body_twist),
@@ -305,6 +350,7 @@ void omc_plant_counts(const omc_plant *s, int64_t counts[3])
 int omc_plant_step(omc_plant *s, const double u_in[3], double T, omc_plant_meas *m)
 {
     double u[3], ua[3], omega[3], h, wts[2];
+    sample_maps maps;
     long n_sub, k;
     int i;
     if (s == NULL || u_in == NULL)
@@ -333,10 +379,11 @@ int omc_plant_step(omc_plant *s, const double u_in[3], double T, omc_plant_meas 
     wts[0] = wts[1] = 0.0;
     if (s->cfg.electrical)
         current_weights(s, h, wts);
+    build_maps(s, ua, h, wts, &maps);
     s->cos_theta = cos(s->pose[2]);
     s->sin_theta = sin(s->pose[2]);
     for (k = 0; k < n_sub; k++)
-        substep(s, ua, h, wts);
+        substep(s, &maps, h);
     s->t += T;
     /* Plant._measure */
     if (s->cfg.encoder_cpr == 0) {
