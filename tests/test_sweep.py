@@ -47,6 +47,10 @@ def cfg(**sections):
     ({"sweep": {"design": "random", "samples": 3}, "random": {"Q": [10.0, 1.0]}},
      r"random\.Q = \[10\.0, 1\.0\]: needs low <= high"),
     ({"grid": {"Q": [1.0]}, "fixed": {"Q": 2.0}}, r"fixed\.Q = 2\.0: is also swept"),
+    ({"grid": {"floor_friction": [0.5]}},
+     r"grid\.floor_friction = \[0\.5\]: not an axis of plant = \"simulated\""),
+    ({"sweep": {"plant": "mujoco"}, "fixed": {"cs_ratio": 1.5}},
+     r"fixed\.cs_ratio = 1\.5: not an axis of plant = \"mujoco\""),
 ])
 def test_config_errors_name_key_value_rule(sections, message):
     with pytest.raises(InputError, match=message) as exc:

@@ -27,7 +27,8 @@ plant ``noise_std`` [rad/s], ``encoder_cpr`` (0: exact speeds), ``cs_ratio``
 (break-away / Coulomb, >= 1), ``input_delay`` (0, 1), ``mismatch_M``,
 ``mismatch_I_n``, ``mismatch_B``, ``mismatch_C`` (the plant's value is the
 controller's times 1 + m, |m| <= 0.5; B and C scale all three axes),
-``floor_friction`` (MuJoCo only); tuning ``Q``, ``R``, ``H_p``, ``H_u``,
+``floor_friction`` (MuJoCo only; cs_ratio, mismatch_B and mismatch_C are
+the simulated robot's only); tuning ``Q``, ``R``, ``H_p``, ``H_u``,
 ``bound``, ``sign_at_rest`` (MPC controllers; MPC-COMP-REF always uses the
 reference's sign).  Every error names the key, the value and the rule.
 """
@@ -267,6 +268,15 @@ def parse_config(data: dict, where: str = "") -> SweepConfig:
         _check_axis(where + "fixed.", name, v)
         if name in tables["grid"] or name in tables["random"]:
             _fail(where, f"fixed.{name}", v, "is also swept")
+    # axes the chosen plant does not have: the simulated robot has no floor; the MuJoCo
+    # robot's friction is at its wheels (omnimpc.mujoco_robot), not the body-axis B, C, Cs
+    unused = ("floor_friction",) if plant == "simulated" else \
+        ("cs_ratio", "mismatch_B", "mismatch_C")
+    for section in ("grid", "random", "fixed"):
+        for name in unused:
+            if name in tables[section]:
+                _fail(where, f"{section}.{name}", tables[section][name],
+                      f"not an axis of plant = \"{plant}\"")
     cfg = SweepConfig(design, int(samples or 0), seed, seeds, tuple(exps), tuple(ctrls), plant,
                       tables["grid"], tables["random"], tables["fixed"])
     for pt in cfg.points():

@@ -21,7 +21,9 @@ asked for motion (translation >= 0.05 m/s or rotation >= 0.1 rad/s);
 ``stalled`` = stall_s >= 1 s.  ``spin`` = the largest true |w| exceeds the
 largest |wbar| by more than 1 rad/s.  :func:`flatten` turns raw metrics into
 the columns of one row of ``results.parquet`` (NaN where a metric does not
-apply to the experiment).
+apply to the experiment).  ``nonfinite`` (controller answers that were not
+finite, replaced by 0 V) is counted by the C loop; the Python loop's log does
+not keep it (0).
 """
 
 from __future__ import annotations
