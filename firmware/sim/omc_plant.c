@@ -1,7 +1,9 @@
 /*
  * omc_plant.c - see omc_plant.h.  Every function mirrors the method of
- * src/omnimpc/plant.py named in its comment, operation for operation
- * (compile with -ffp-contract=off: no fused multiply-adds, as in CPython).
+ * src/omnimpc/plant.py named in its comment; where a substep would repeat work
+ * that is fixed over a sample (u, h and the armature weights), the work is done
+ * once per sample (build_maps), so the arithmetic agrees with Python to rounding,
+ * not bit for bit (compile with -ffp-contract=off: no fused multiply-adds).
  */
 #include "omc_plant.h"
 
@@ -255,7 +257,7 @@ static void substep(omc_plant *s, const sample_maps *m, double h)
 {
     double x_old[3], regime[3], a1[3], a2[3], base[3], F[3], x_pred[3], x_new[3], mean[3];
     double cur[3];
-    int j, breakaway = 0;
+    int j;
     for (j = 0; j < 3; j++) {
         x_old[j] = s->x[j];
         cur[j] = s->current[j];
@@ -268,10 +270,8 @@ static void substep(omc_plant *s, const sample_maps *m, double h)
     for (j = 0; j < 3; j++) {
         if (regime[j] == 0.0 && fabs(F[j]) > s->Cs[j]) {
             regime[j] = copysign(1.0, F[j]); /* net drive beats static friction */
-            breakaway = 1;
         }
     }
-    (void)breakaway;
     accel(s, F, x_old, regime, a1);
     for (j = 0; j < 3; j++)
         x_pred[j] = x_old[j] + h * a1[j];
