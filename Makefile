@@ -15,7 +15,8 @@ SAN_ENV    := ASAN_OPTIONS=abort_on_error=1:strict_string_checks=1 \
 # frames per class for `make fuzz`; `make test` runs a short fuzz of FUZZ_SHORT
 FUZZ_FRAMES ?= 1000000
 FUZZ_SHORT  := 20000
-C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src/omnimpc/*.c)
+C_SOURCES := $(wildcard core/src/*.c core/include/omnimpc/*.h core/tests/*.c src/omnimpc/*.c \
+               sim/src/*.c sim/include/omnimpc_sim/*.h firmware/sim/omc_plant.[ch])
 # The editable install maps the package's files as they were at install time: a Python
 # file added or removed re-runs the install (the list changes only when the set does).
 PY_FILES_LIST := build/.py-files
@@ -63,6 +64,12 @@ cortex-m: firmware-toolchain
 	    -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion \
 	    -Icore/include -c $$f -o build/cortex-m/$$(basename $$f .c).o || exit 1; \
 	done
+	# the fast closed loop (sim/) is firmware C too: no heap, no I/O, libm only
+	$(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -std=c99 -O2 \
+	  -ffp-contract=off -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion \
+	  -Wno-sign-conversion -Icore/include -Isim/include -Ifirmware/sim \
+	  -c sim/src/loop.c -o build/cortex-m/loop.o
+	! $(ARM_CC:gcc=nm) -u build/cortex-m/loop.o | grep -Ew 'malloc|calloc|realloc|free|printf|fprintf|puts|fopen|fwrite'
 
 fuzz-short: build/fuzz_link
 	$(SAN_ENV) ./build/fuzz_link $(FUZZ_SHORT)
@@ -81,6 +88,7 @@ bench: $(STAMP)
 	cmake --build $(CORE_BUILD) -j2 --target omnimpc_bench
 	$(PY) benchmarks/bench.py --c-bench $(CORE_BUILD)/omnimpc_bench --json results/bench.json
 	$(PY) benchmarks/step_call.py
+	OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/closed_loop.py --json results/closed_loop.json
 
 # ns per frame to encode, sign and verify in C (docs/protocol.md section 8)
 bench-link:
