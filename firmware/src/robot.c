@@ -5,14 +5,28 @@
 #include "omnimpc_fw/hal.h"
 #include "omnimpc_fw/robot.h"
 
-static void send_frame(fw_robot *r, oml_frame *f)
+/* Signing time [10 us units] (docs/protocol.md sec. 8, "Timestamps"): the
+ * robot's time since start-up, which the session nonce makes per session;
+ * oml_frame_sign keeps it strictly increasing. */
+static uint64_t robot_timestamp(const fw_robot *r, uint32_t tick)
 {
-    uint8_t bytes[OML_FRAME_SIZE];
+    return (uint64_t)tick * r->cfg.period_ms * 100u + hal_subtick_us() / 10u;
+}
+
+static void send_frame(fw_robot *r, oml_frame *f, uint32_t tick)
+{
+    uint8_t bytes[OML_SIGNED_FRAME_SIZE];
+    size_t n = OML_FRAME_SIZE;
     f->seq = r->tx_seq;
-    if (oml_frame_encode(f, bytes) != OML_OK)
+    if (r->keyed) { /* with a key every frame sent is signed (sec. 8, "Rules") */
+        if (oml_frame_sign(&r->auth, f, robot_timestamp(r, tick), bytes) != OML_OK)
+            return;
+        n = OML_SIGNED_FRAME_SIZE;
+    } else if (oml_frame_encode(f, bytes) != OML_OK) {
         return;
+    }
     r->tx_seq = (uint16_t)(r->tx_seq + 1u); /* +1 per frame sent (sec. 2) */
-    hal_uart_write(bytes, OML_FRAME_SIZE);
+    hal_uart_write(bytes, n);
 }
 
 static void motors_zero(fw_robot *r)
@@ -67,6 +81,21 @@ void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3])
     r->missed = 0;
     r->pings = 0;
     r->unexpected = 0;
+    r->keyed = 0;
+    {
+        uint8_t key[OML_KEY_SIZE], nonce[OML_NONCE_SIZE];
+        if (hal_link_key(key)
+            && oml_auth_init(&r->auth, key, sizeof key, (uint8_t)FW_LINK_ID) == OML_OK) {
+            /* a start-up is a new session: a fresh nonce (sec. 8, "Timestamps and
+             * the session nonce"), so frames recorded before it fail their tag */
+            hal_random(nonce, sizeof nonce);
+            oml_auth_set_nonce(&r->auth, nonce);
+            oml_decoder_set_auth(&r->dec, &r->auth);
+            r->keyed = 1;
+            oml_wipe(nonce, sizeof nonce);
+        }
+        oml_wipe(key, sizeof key); /* only the HMAC states stay (sec. 8, "Rules") */
+    }
     motors_zero(r);
 }
 
@@ -114,7 +143,21 @@ static void on_ping(fw_robot *r, const oml_frame *f)
     pong.rx_framing_errors = (uint16_t)r->dec.count.framing_errors;
     pong.rx_lost = (uint16_t)r->dec.count.seq_lost;
     if (oml_pack_pong(&pong, &out) == OML_OK)
-        send_frame(r, &out); /* at once (sec. 6) */
+        send_frame(r, &out, r->tick); /* at once (sec. 6) */
+    if (r->keyed) {
+        /* right after the PONG: the same token, the nonce, the reject counters
+         * (sec. 4 "SESSION", sec. 8 "Handshake with a key") */
+        oml_session ses;
+        unsigned i;
+        ses.token = ping.token;
+        for (i = 0; i < OML_NONCE_SIZE; i++)
+            ses.nonce[i] = r->auth.nonce[i];
+        ses.rx_bad_signature = (uint16_t)r->dec.count.bad_signature;
+        ses.rx_stale = (uint16_t)r->dec.count.stale;
+        ses.rx_unsigned = (uint16_t)r->dec.count.unsigned_rejected;
+        if (oml_pack_session(&ses, &out) == OML_OK)
+            send_frame(r, &out, r->tick);
+    }
 }
 
 void fw_robot_rx_byte(fw_robot *r, uint8_t byte)
@@ -166,11 +209,11 @@ void fw_robot_tick(fw_robot *r, uint32_t k, const uint16_t raw[3])
     if (r->saturated)
         st.flags |= OML_ST_SATURATED;
     if (oml_pack_status(&st, &f) == OML_OK)
-        send_frame(r, &f);
+        send_frame(r, &f, k);
     if (hal_pose(pose.pose, pose.twist)) {
         pose.tick = (uint8_t)(k & 0xFFu); /* (t_ms / period_ms) mod 256 */
         if (oml_pack_pose(&pose, &f) == OML_OK) /* refuses non-finite values */
-            send_frame(r, &f);
+            send_frame(r, &f, k);
     }
     /* start of period k: the watchdog (sec. 6) */
     if (k > 0u && !r->fresh) {

@@ -16,6 +16,11 @@ uint32_t fake_subtick_us;
 int fake_has_pose;
 fake_event fake_events[256];
 size_t fake_n_events;
+int fake_has_key;
+uint8_t fake_key[32];
+uint8_t fake_random_last[64];
+size_t fake_random_n, fake_random_calls;
+static uint32_t g_rng = 0x9E3779B9u;
 
 void fake_reset(void)
 {
@@ -28,6 +33,7 @@ void fake_reset(void)
     fake_subtick_us = 0;
     fake_has_pose = 0;
     fake_n_events = 0;
+    fake_has_key = 0;
 }
 
 static void event(unsigned ch, char what, unsigned value)
@@ -79,4 +85,24 @@ int hal_pose(float pose[3], float twist[3])
         twist[i] = -0.25f * (float)(i + 1);
     }
     return fake_has_pose;
+}
+int hal_link_key(uint8_t key[32])
+{
+    if (fake_has_key)
+        memcpy(key, fake_key, sizeof fake_key);
+    return fake_has_key;
+}
+void hal_random(uint8_t *buf, size_t n)
+{
+    size_t i;
+    for (i = 0; i < n; i++) {
+        g_rng ^= g_rng << 13; /* xorshift32 */
+        g_rng ^= g_rng >> 17;
+        g_rng ^= g_rng << 5;
+        buf[i] = (uint8_t)(g_rng >> 24);
+        if (i < sizeof fake_random_last)
+            fake_random_last[i] = buf[i];
+    }
+    fake_random_n = n;
+    fake_random_calls++;
 }

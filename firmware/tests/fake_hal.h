@@ -17,5 +17,11 @@ extern int fake_has_pose;
 typedef struct { unsigned ch; char what; unsigned value; } fake_event;
 extern fake_event fake_events[256];
 extern size_t fake_n_events;
+/* link key (hal_link_key) and entropy (hal_random: a xorshift generator whose
+ * state fake_reset does not touch, so each start draws other bytes) */
+extern int fake_has_key;
+extern uint8_t fake_key[32];
+extern uint8_t fake_random_last[64];
+extern size_t fake_random_n, fake_random_calls;
 void fake_reset(void);
 #endif

@@ -2,7 +2,9 @@
  * test_fw.c - unit tests of the firmware's application logic on a fake HAL:
  * PWM mapping, encoder arithmetic, time base, framing (frames built and
  * checked byte by byte from docs/protocol.md, CRC by its bitwise definition),
- * watchdog (docs/protocol.md sec. 6).
+ * watchdog (docs/protocol.md sec. 6), signing (docs/protocol.md sec. 8: signed
+ * frames built byte by byte from its layout, the tag by oml_hmac_sha256, which
+ * is checked here against RFC 4231 test case 2).
  */
 #include <math.h>
 #include <string.h>
@@ -18,6 +20,7 @@
 #define EXTRA_STATUS 0x6Bu
 #define EXTRA_PONG 0xE4u
 #define EXTRA_POSE 0x14u
+#define EXTRA_SESSION 0xD0u
 
 static unsigned rd16(const uint8_t *p) { return (unsigned)p[0] | (unsigned)p[1] << 8; }
 static unsigned long rd32(const uint8_t *p)
@@ -311,6 +314,205 @@ static void test_battery_in_robot(void)
     CHECK(fake_pwm[0] == 4500);
 }
 
+/* ---- signing (docs/protocol.md sec. 8) ------------------------------------- */
+static const uint8_t KEY_A[32] = {
+    0x60, 0x3d, 0xeb, 0x10, 0x15, 0xca, 0x71, 0xbe, 0x2b, 0x73, 0xae, 0xf0, 0x85, 0x7d, 0x77, 0x81,
+    0x1f, 0x35, 0x2c, 0x07, 0x3b, 0x61, 0x08, 0xd7, 0x2d, 0x98, 0x10, 0xa3, 0x09, 0x14, 0xdf, 0xf4};
+static const uint8_t ZERO_NONCE[8] = {0};
+
+/* The 8-byte tag of sec. 8: HMAC-SHA256(key, N || bytes 0..37)[0..8). */
+static void doc_tag(const uint8_t key[32], const uint8_t nonce[8], const uint8_t head[38],
+                    uint8_t tag[8])
+{
+    uint8_t msg[46], mac[32];
+    memcpy(msg, nonce, 8);
+    memcpy(msg + 8, head, 38);
+    oml_hmac_sha256(key, 32, msg, sizeof msg, mac);
+    memcpy(tag, mac, 8);
+}
+
+/* A 48-byte signed frame from the layout of sec. 8. */
+static void make_signed(uint8_t f[48], unsigned type, unsigned seq, const uint8_t payload[25],
+                        unsigned extra, unsigned link_id, unsigned long long ts,
+                        const uint8_t key[32], const uint8_t nonce[8])
+{
+    unsigned crc, i;
+    uint8_t e = (uint8_t)extra;
+    f[0] = 0xFD;
+    f[1] = 0xB0;
+    f[2] = (uint8_t)type;
+    wr16(f + 3, seq);
+    memcpy(f + 5, payload, 25);
+    f[30] = 2;
+    f[31] = (uint8_t)link_id;
+    for (i = 0; i < 6; i++)
+        f[32 + i] = (uint8_t)((ts >> (8 * i)) & 0xFFu);
+    doc_tag(key, nonce, f, f + 38);
+    crc = bitwise_crc(f + 2, 44, 0xFFFFu);
+    crc = bitwise_crc(&e, 1, crc);
+    wr16(f + 46, crc);
+}
+
+/* Is f a good signed frame of the robot (link 1) under key and nonce? */
+static int signed_ok(const uint8_t f[48], unsigned extra, const uint8_t key[32],
+                     const uint8_t nonce[8])
+{
+    uint8_t e = (uint8_t)extra, tag[8];
+    unsigned crc = bitwise_crc(f + 2, 44, 0xFFFFu);
+    crc = bitwise_crc(&e, 1, crc);
+    doc_tag(key, nonce, f, tag);
+    return f[0] == 0xFD && f[1] == 0xB0 && f[30] == 2 && f[31] == 1 && rd16(f + 46) == crc
+           && memcmp(tag, f + 38, 8) == 0;
+}
+
+static unsigned long long rd48(const uint8_t *p)
+{
+    unsigned long long v = 0;
+    int i;
+    for (i = 5; i >= 0; i--)
+        v = v << 8 | p[i];
+    return v;
+}
+
+static void signed_command(fw_robot *r, unsigned seq, int u, unsigned long long ts,
+                           const uint8_t key[32], const uint8_t nonce[8], uint8_t out[48])
+{
+    uint8_t p[25], f[48];
+    memset(p, 0, sizeof p);
+    wr16(p + 0, (unsigned)(u & 0xFFFF));
+    wr16(p + 2, (unsigned)(u & 0xFFFF));
+    wr16(p + 4, (unsigned)(u & 0xFFFF));
+    p[8] = 1; /* ENABLE */
+    make_signed(f, 0x3C, seq, p, EXTRA_COMMAND, 0, ts, key, nonce);
+    feed(r, f, 48);
+    if (out)
+        memcpy(out, f, 48);
+}
+
+static void start_keyed(fw_config *c, const uint8_t key[32])
+{
+    uint16_t raw[3] = {0, 0, 0};
+    fake_reset();
+    fake_has_key = 1;
+    memcpy(fake_key, key, 32);
+    fw_config_default(c);
+    fw_robot_init(&g_r, c, raw);
+    fw_robot_tick(&g_r, 0, raw);
+}
+
+static void test_signing(void)
+{
+    fw_config c;
+    uint8_t nonce[8], old_nonce[8], key_b[32], p[25], f[48], cmd_a[48], mac[32];
+    const uint8_t *pong, *ses;
+    uint16_t raw[3] = {0, 0, 0};
+    size_t calls;
+    uint32_t k;
+    /* the HMAC the tags are computed with: RFC 4231 test case 2 */
+    {
+        static const uint8_t want[32] = {
+            0x5b, 0xdc, 0xc1, 0x46, 0xbf, 0x60, 0x75, 0x4e, 0x6a, 0x04, 0x24, 0x26, 0x08, 0x95,
+            0x75, 0xc7, 0x5a, 0x00, 0x3f, 0x08, 0x9d, 0x27, 0x39, 0x83, 0x9d, 0xec, 0x58, 0xb9,
+            0x64, 0xec, 0x38, 0x43};
+        const char *msg = "what do ya want for nothing?";
+        oml_hmac_sha256((const uint8_t *)"Jefe", 4, (const uint8_t *)msg, strlen(msg), mac);
+        CHECK(memcmp(mac, want, 32) == 0);
+    }
+    /* without a key: no nonce drawn, 32-byte unsigned frames (version 1 behaviour) */
+    calls = fake_random_calls;
+    start(&c);
+    CHECK(!g_r.keyed && fake_random_calls == calls && fake_tx_n == 32 && fake_tx[1] == 0x4F);
+    /* ... and a signed COMMAND's tag is not checked (sec. 8 "Rules"): obeyed */
+    signed_command(&g_r, 1, 1000, 5, KEY_A, ZERO_NONCE, NULL);
+    CHECK(fake_pwm[0] == 1000);
+
+    /* with a key: a nonce of 8 bytes from hal_random at start-up */
+    start_keyed(&c, KEY_A);
+    CHECK(g_r.keyed && fake_random_calls == calls + 1 && fake_random_n == 8);
+    memcpy(nonce, fake_random_last, 8);
+    /* tick 0: a signed STATUS, 48 bytes, link 1, its tag over the session nonce */
+    CHECK(fake_tx_n == 48 && signed_ok(fake_tx, EXTRA_STATUS, KEY_A, nonce));
+    CHECK(fake_tx[2] == 0xC3 && rd16(fake_tx + 3) == 0 && fake_tx[29] == (0x02 | 0x04));
+    CHECK(!signed_ok(fake_tx, EXTRA_STATUS, KEY_A, ZERO_NONCE));
+    /* signed PING (handshake: zero nonce) -> signed PONG, then SESSION (sec. 8) */
+    memset(p, 0, sizeof p);
+    p[0] = 0x78; p[1] = 0x56; p[2] = 0x34; p[3] = 0x12;
+    make_signed(f, 0x5A, 0, p, EXTRA_PING, 0, 100, KEY_A, ZERO_NONCE);
+    feed(&g_r, f, 48);
+    CHECK(fake_tx_n == 3 * 48);
+    pong = fake_tx + 48;
+    ses = fake_tx + 96;
+    CHECK(signed_ok(pong, EXTRA_PONG, KEY_A, ZERO_NONCE) && pong[2] == 0xA5);
+    CHECK(rd32(pong + 5) == 0x12345678ul && pong[13] == 2 && rd16(pong + 3) == 1);
+    CHECK(signed_ok(ses, EXTRA_SESSION, KEY_A, ZERO_NONCE) && ses[2] == 0x69);
+    CHECK(rd16(ses + 3) == 2 && rd32(ses + 5) == 0x12345678ul);  /* seq, token */
+    CHECK(memcmp(ses + 9, nonce, 8) == 0);                        /* the nonce */
+    CHECK(rd16(ses + 17) == 0 && rd16(ses + 19) == 0 && rd16(ses + 21) == 0);
+    {
+        static const uint8_t zero7[7] = {0};
+        CHECK(memcmp(ses + 23, zero7, 7) == 0);
+    }
+    /* timestamps strictly increase over the frames sent (sec. 8) */
+    CHECK(rd48(fake_tx + 32) < rd48(pong + 32) && rd48(pong + 32) < rd48(ses + 32));
+    /* an unsigned PING is not answered, counted as unsigned */
+    {
+        uint8_t u[32];
+        make_frame(u, 0x5A, 1, p, EXTRA_PING);
+        feed(&g_r, u, 32);
+        CHECK(fake_tx_n == 3 * 48 && g_r.dec.count.unsigned_rejected == 1);
+    }
+    /* a signed, fresh COMMAND in the session drives the motors */
+    signed_command(&g_r, 2, 1500, 1000, KEY_A, nonce, cmd_a);
+    CHECK(fake_pwm[0] == 1500 && g_r.state == FW_DRIVE && g_r.cmd_seq == 2);
+    signed_command(&g_r, 3, 800, 2000, KEY_A, nonce, NULL);
+    CHECK(fake_pwm[0] == 800 && g_r.cmd_seq == 3);
+    /* rejected, each counted by its reason, none obeyed: */
+    send_command(&g_r, 4, 3000, 3000, 3000, 1);                 /* unsigned */
+    CHECK(fake_pwm[0] == 800 && g_r.dec.count.unsigned_rejected == 2);
+    memcpy(key_b, KEY_A, 32);
+    key_b[31] ^= 0x01u;
+    signed_command(&g_r, 5, 3000, 3000, key_b, nonce, NULL);    /* another key */
+    CHECK(fake_pwm[0] == 800 && g_r.dec.count.bad_signature == 1);
+    feed(&g_r, cmd_a, 48);                                      /* replayed */
+    CHECK(fake_pwm[0] == 800 && g_r.dec.count.stale == 1 && g_r.cmd_seq == 3);
+    signed_command(&g_r, 6, 3000, 1500, KEY_A, nonce, NULL);    /* older timestamp */
+    CHECK(fake_pwm[0] == 800 && g_r.dec.count.stale == 2);
+    signed_command(&g_r, 7, 3000, 2000, KEY_A, nonce, NULL);    /* same timestamp */
+    CHECK(fake_pwm[0] == 800 && g_r.dec.count.stale == 3);
+    signed_command(&g_r, 8, 3000, 9000, KEY_A, ZERO_NONCE, NULL); /* without the nonce */
+    CHECK(fake_pwm[0] == 800 && g_r.dec.count.bad_signature == 2);
+    /* rejected commands do not feed the watchdog: the last good one came in
+     * period 0, so period 4 on is off (3 periods without one, sec. 6) */
+    for (k = 1; k <= 4; k++) {
+        CHECK(fake_pwm[0] == 800);
+        fw_robot_tick(&g_r, k, raw);
+        feed(&g_r, cmd_a, 48);
+        send_command(&g_r, (unsigned)(10 + k), 3000, 3000, 3000, 1);
+    }
+    CHECK(fake_pwm[0] == 0 && g_r.state == FW_WATCHDOG);
+    CHECK(g_r.dec.count.stale == 7 && g_r.dec.count.unsigned_rejected == 6);
+    /* the next PING's SESSION reports the counters (sec. 4 "SESSION") */
+    fake_tx_n = 0;
+    make_signed(f, 0x5A, 9, p, EXTRA_PING, 0, 10000, KEY_A, ZERO_NONCE);
+    feed(&g_r, f, 48);
+    CHECK(fake_tx_n == 96 && fake_tx[48 + 2] == 0x69);
+    CHECK(rd16(fake_tx + 48 + 17) == 2 && rd16(fake_tx + 48 + 19) == 7
+          && rd16(fake_tx + 48 + 21) == 6);
+    /* a restart is a new session: another nonce; the old session's frames fail */
+    memcpy(old_nonce, nonce, 8);
+    start_keyed(&c, KEY_A);
+    memcpy(nonce, fake_random_last, 8);
+    CHECK(memcmp(nonce, old_nonce, 8) != 0 && signed_ok(fake_tx, EXTRA_STATUS, KEY_A, nonce));
+    signed_command(&g_r, 20, 1200, 50000, KEY_A, old_nonce, NULL);
+    CHECK(fake_pwm[0] == 0 && g_r.dec.count.bad_signature == 1);
+    signed_command(&g_r, 21, 1200, 50001, KEY_A, nonce, NULL);
+    CHECK(fake_pwm[0] == 1200 && g_r.state == FW_DRIVE);
+    /* the robot's frames after that are signed in the new session */
+    fw_robot_tick(&g_r, 1, raw);
+    CHECK(fake_tx_n == 2 * 48 && signed_ok(fake_tx + 48, EXTRA_STATUS, KEY_A, nonce)
+          && fake_tx[48 + 29] == 0x01);
+}
+
 int main(void)
 {
     test_hbridge();
@@ -319,6 +521,7 @@ int main(void)
     test_framing();
     test_watchdog();
     test_battery_in_robot();
+    test_signing();
     printf("test_fw: %d checks, %d failed\n", n_checks, n_failed);
     return n_failed != 0;
 }

@@ -5,8 +5,12 @@
  * the battery a constant 12 V.  Usage, as `omnimpc robot-sim`:
  *
  *     omnimpc-robot-host --port pty|DEVICE [--duration S] [--watchdog-periods N]
+ *                        [--key FILE]
  *
- * With --port pty the pty's path is the first line on stdout.
+ * With --port pty the pty's path is the first line on stdout.  --key FILE: the
+ * link key (docs/protocol.md sec. 9: 32 raw bytes, a file only its owner may
+ * read or write, as omnimpc.link.keys.load_key checks); the session nonce comes
+ * from /dev/urandom.
  */
 #define _XOPEN_SOURCE 600
 
@@ -17,6 +21,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/select.h>
+#include <sys/stat.h>
 #include <termios.h>
 #include <time.h>
 #include <unistd.h>
@@ -36,6 +41,8 @@ static uint8_t g_rx[4096];
 static unsigned g_rx_head, g_rx_tail;
 static unsigned long g_tx_dropped;
 static volatile sig_atomic_t g_stop;
+static uint8_t g_key[32];
+static int g_have_key;
 
 static uint64_t mono_ns(void)
 {
@@ -160,7 +167,79 @@ int hal_pose(float pose[3], float twist[3])
     return 1;
 }
 
+int hal_link_key(uint8_t key[32])
+{
+    if (!g_have_key)
+        return 0;
+    memcpy(key, g_key, sizeof g_key);
+    return 1;
+}
+
+/* The operating system's generator (docs/protocol.md sec. 8: the emulator uses
+ * os.urandom).  A start-up without entropy must not reuse a nonce: exit. */
+void hal_random(uint8_t *buf, size_t n)
+{
+    size_t got = 0;
+    int fd = open("/dev/urandom", O_RDONLY);
+    while (fd >= 0 && got < n) {
+        ssize_t r = read(fd, buf + got, n - got);
+        if (r <= 0)
+            break;
+        got += (size_t)r;
+    }
+    if (fd >= 0)
+        close(fd);
+    if (got < n) {
+        fprintf(stderr, "omnimpc-robot-host: error: cannot read /dev/urandom for the session "
+                "nonce\n");
+        exit(3);
+    }
+}
+
 /* ---- the process --------------------------------------------------------- */
+
+/* Read the key file as omnimpc.link.keys.load_key does: a regular file, no
+ * access for group or others, exactly 32 bytes; else one line on stderr. */
+static int load_key(const char *path)
+{
+    struct stat st;
+    uint8_t extra;
+    size_t got = 0;
+    int fd = open(path, O_RDONLY | O_NOCTTY);
+    if (fd < 0) {
+        fprintf(stderr, "omnimpc-robot-host: error: %s: cannot open key file: %s\n", path,
+                strerror(errno));
+        return -1;
+    }
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+        fprintf(stderr, "omnimpc-robot-host: error: %s: not a regular file\n", path);
+        close(fd);
+        return -1;
+    }
+    if (st.st_mode & 0077) {
+        fprintf(stderr, "omnimpc-robot-host: error: %s: mode %04o, group/others may access "
+                "the key; chmod 600 %s\n", path, (unsigned)(st.st_mode & 07777), path);
+        close(fd);
+        return -1;
+    }
+    while (got < sizeof g_key) {
+        ssize_t r = read(fd, g_key + got, sizeof g_key - got);
+        if (r <= 0)
+            break;
+        got += (size_t)r;
+    }
+    if (got == sizeof g_key && read(fd, &extra, 1) == 0) {
+        close(fd);
+        g_have_key = 1;
+        return 0;
+    }
+    close(fd);
+    memset(g_key, 0, sizeof g_key);
+    fprintf(stderr, "omnimpc-robot-host: error: %s: %s bytes, a link key has exactly 32\n",
+            path, got < sizeof g_key ? "fewer than 32" : "more than 32");
+    return -1;
+}
+
 static void on_signal(int sig) { g_stop = sig; }
 
 static int make_raw(int fd)
@@ -186,12 +265,12 @@ static int make_raw(int fd)
 static void usage(void)
 {
     fputs("usage: omnimpc-robot-host --port pty|DEVICE [--duration SECONDS] "
-          "[--watchdog-periods N]\n", stderr);
+          "[--watchdog-periods N] [--key FILE]\n", stderr);
 }
 
 int main(int argc, char **argv)
 {
-    const char *port = NULL;
+    const char *port = NULL, *key_path = NULL;
     double duration = -1.0;
     long wd = 3;
     int i, slave = -1;
@@ -205,6 +284,8 @@ int main(int argc, char **argv)
             duration = atof(argv[++i]);
         } else if (strcmp(argv[i], "--watchdog-periods") == 0 && i + 1 < argc) {
             wd = strtol(argv[++i], NULL, 10);
+        } else if (strcmp(argv[i], "--key") == 0 && i + 1 < argc) {
+            key_path = argv[++i];
         } else {
             usage();
             return 2;
@@ -214,6 +295,8 @@ int main(int argc, char **argv)
         usage();
         return 2;
     }
+    if (key_path != NULL && load_key(key_path) != 0)
+        return 2;
     if (strcmp(port, "pty") == 0) {
         g_fd = posix_openpt(O_RDWR | O_NOCTTY);
         if (g_fd < 0 || grantpt(g_fd) != 0 || unlockpt(g_fd) != 0 || !(path = ptsname(g_fd))) {
@@ -256,9 +339,13 @@ int main(int argc, char **argv)
         fflush(stdout);
     }
     fprintf(stderr, "omnimpc-robot-host: on %s, period %u ms, watchdog %u ms, commands applied "
-            "at arrival\n", path, (unsigned)cfg.period_ms,
-            (unsigned)(cfg.period_ms * cfg.watchdog_periods));
+            "at arrival, %s\n", path, (unsigned)cfg.period_ms,
+            (unsigned)(cfg.period_ms * cfg.watchdog_periods),
+            g_have_key ? "signed link (key file)"
+                       : "no --key: the link is unauthenticated, anyone on the radio can drive "
+                         "the robot");
     fw_app_init(&cfg);
+    memset(g_key, 0, sizeof g_key); /* the firmware holds the HMAC states now */
     while (!g_stop) {
         fw_app_poll();
         if (duration >= 0.0 && (double)fw_app_timebase()->handled * cfg.period_ms * 1e-3
@@ -270,13 +357,16 @@ int main(int argc, char **argv)
         fw_robot *r = fw_app_robot();
         fprintf(stderr, "omnimpc-robot-host: stopped; {\"ticks\": %lu, \"overruns\": %lu, "
                 "\"pings\": %lu, \"unexpected\": %lu, \"rx_frames\": %lu, \"rx_crc_errors\": %lu, "
-                "\"rx_framing_errors\": %lu, \"rx_lost\": %lu, \"tx_overflow\": %lu}\n",
+                "\"rx_framing_errors\": %lu, \"rx_lost\": %lu, \"rx_bad_signature\": %lu, "
+                "\"rx_stale\": %lu, \"rx_unsigned\": %lu, \"tx_overflow\": %lu}\n",
                 (unsigned long)fw_app_timebase()->handled,
                 (unsigned long)fw_app_timebase()->overruns, (unsigned long)r->pings,
                 (unsigned long)r->unexpected, (unsigned long)r->dec.count.frames,
                 (unsigned long)r->dec.count.crc_errors,
                 (unsigned long)r->dec.count.framing_errors,
-                (unsigned long)r->dec.count.seq_lost, g_tx_dropped);
+                (unsigned long)r->dec.count.seq_lost, (unsigned long)r->dec.count.bad_signature,
+                (unsigned long)r->dec.count.stale,
+                (unsigned long)r->dec.count.unsigned_rejected, g_tx_dropped);
         for (i = 0; i < 3; i++)
             hal_pwm_set((unsigned)i, 0);
     }

@@ -55,6 +55,18 @@ int hal_uart_getc(uint8_t *byte);
 /* Send n bytes (may block until the transmitter has taken them). */
 void hal_uart_write(const uint8_t *data, size_t n);
 
+/* ---- link security (docs/protocol.md sections 8 and 9) ------------------------ */
+/* The robot's 32-byte link key: 1 and key[0..32) set if the board has one,
+ * 0 if not (then the link is unauthenticated, as protocol version 1).  Keep it
+ * in read-protected flash (section 9, "Provisioning keys"); the firmware copies
+ * it into its HMAC states once at start-up and wipes its copy. */
+int hal_link_key(uint8_t key[32]);
+/* n random bytes for the session nonce (section 8: a new one at every start-up).
+ * Called once per start, before the tick starts.  A real board uses its TRNG;
+ * a board without one must say what it does instead (boards/mps2/hal_mps2.c:
+ * a weak fallback, README.md "Bring-up"). */
+void hal_random(uint8_t *buf, size_t n);
+
 /* ---- optional --------------------------------------------------------------- */
 /* Battery (H-bridge supply) voltage [mV] from the ADC: 1 and *mV set, 0 if the
  * board has no such measurement (then the nominal supply is assumed). */

@@ -106,13 +106,26 @@ typedef struct {
     uint8_t dir[3];           /* direction pins as set */
     uint32_t pings, unexpected;
     float wheel_speed[3];     /* mean wheel speeds over the last period [rad/s] */
+    /* signing (docs/protocol.md sec. 8): keyed = hal_link_key() gave a key; then
+     * every frame sent is signed (link id FW_LINK_ID), the decoder delivers only
+     * verified fresh frames and counts the others (dec.count.bad_signature,
+     * .stale, .unsigned_rejected, reported in SESSION), and auth.nonce is the
+     * session nonce drawn from hal_random() at fw_robot_init */
+    uint8_t keyed;
+    oml_auth auth;
 } fw_robot;
 
+/* The robot's link id in signed frames (docs/protocol.md sec. 8: 0 the PC, 1 the robot). */
+#define FW_LINK_ID 1u
+
 /* Start-up: motors off (watchdog state until an ENABLE command), encoders
- * zeroed at the counters' present values. */
+ * zeroed at the counters' present values; with a key (hal_link_key) a new
+ * session: nonce from hal_random (docs/protocol.md sec. 8). */
 void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3]);
 /* One received byte: a COMMAND drives the motors at once (docs/protocol.md
- * sec. 6, "--apply arrival"), a PING is answered by a PONG. */
+ * sec. 6, "--apply arrival"), a PING is answered by a PONG (and, with a key,
+ * a SESSION right after it, sec. 8).  With a key only signed, verified, fresh
+ * frames get here (sec. 8 "Rules"). */
 void fw_robot_rx_byte(fw_robot *r, uint8_t byte);
 /* Tick k (k = 0 at start-up): end period k-1, send STATUS (t_ms = k period)
  * and POSE, then apply the watchdog to period k. */
