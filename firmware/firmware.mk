@@ -2,8 +2,11 @@
 # included by the top-level Makefile.
 #
 #   make firmware                     host build: build/firmware/omnimpc-robot-host
-#   make firmware-test                C unit tests + the host firmware end to end
-#   make firmware-qemu                cross build + end to end on mps2-an386 and mps2-an500
+#   make firmware-test                C unit tests + the host firmware end to end, unsigned and
+#                                     signed (a test key build/firmware/e2e.key, made when missing)
+#   make firmware-qemu [KEY=FILE]     cross build + end to end on mps2-an386 and mps2-an500,
+#                                     unsigned, and signed with the key FILE compiled into the
+#                                     image (build/firmware/<board>-key/; default: e2e.key)
 #   make firmware-qemu-run BOARD=B    the emulated board B, UART0 on a pty (path on stdout)
 #   make firmware-size                text/data/bss, worst stack depth, what libc is linked
 
@@ -30,9 +33,13 @@ ARM_LDFLAGS := -nostartfiles --specs=nano.specs -Tfirmware/boards/mps2/mps2.ld -
 FW_MPS2   := firmware/boards/mps2/startup.c firmware/boards/mps2/hal_mps2.c
 FW_ELF     = $(FW_OUT)/$(1)/omnimpc-robot-$(1).elf
 FW_PKGS   := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
+# signed link (docs/protocol.md sec. 8): the test key, and the images with a key in flash
+FW_E2E_KEY := $(FW_OUT)/e2e.key
+FW_QKEY    := $(or $(KEY),$(FW_E2E_KEY))
+FW_KELF    = $(FW_OUT)/$(1)-key/omnimpc-robot-$(1).elf
 
 .PHONY: firmware firmware-test firmware-qemu firmware-qemu-build firmware-qemu-run \
-        firmware-toolchain firmware-size
+        firmware-toolchain firmware-size FW_FORCE
 
 firmware: $(FW_HOST)
 
@@ -46,9 +53,16 @@ $(FW_OUT)/test_fw: firmware/tests/test_fw.c firmware/tests/fake_hal.c firmware/t
 	$(FW_CC) $(FW_CFLAGS) -Ifirmware/tests firmware/tests/test_fw.c firmware/tests/fake_hal.c \
 	  $(FW_APP) $(FW_LINK) -o $@ -lm
 
-firmware-test: $(FW_OUT)/test_fw $(FW_HOST) $(STAMP)
+# A key for the tests only (mode 0600, omnimpc.link.keys); never replaced once made.
+$(FW_E2E_KEY): | $(STAMP)
+	@mkdir -p $(FW_OUT)
+	$(PY) -c "import sys; from omnimpc.link.keys import generate_key_file as g; g(sys.argv[1])" $@
+
+firmware-test: $(FW_OUT)/test_fw $(FW_HOST) $(STAMP) $(FW_E2E_KEY)
 	./$(FW_OUT)/test_fw
 	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty
+	$(PY) firmware/tools/e2e.py --name host-key --key $(FW_E2E_KEY) \
+	  --out $(FW_OUT)/e2e-host-key.json -- ./$(FW_HOST) --port pty --key $(FW_E2E_KEY)
 
 # The cross toolchain and QEMU from Debian's packages, installed when missing.
 firmware-toolchain:
@@ -66,8 +80,23 @@ $(call FW_ELF,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boards/m
 endef
 $(foreach b,$(FW_BOARDS),$(eval $(call FW_ELF_RULE,$(b))))
 
-firmware-qemu-build: firmware-toolchain
-	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b))) >&2
+# The keyed images: the key as a generated header (firmware/tools/key_header.py,
+# rewritten only when the key changes), the image and map file mode 0600.
+define FW_KELF_RULE
+$(FW_OUT)/$(1)-key/fw_link_key.h: FW_FORCE | $(FW_QKEY)
+	@python3 firmware/tools/key_header.py $(FW_QKEY) $$@
+$(call FW_KELF,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boards/mps2/mps2.ld \
+                      $(FW_HDRS) $(FW_OUT)/$(1)-key/fw_link_key.h
+	$(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS) -DFW_HAVE_LINK_KEY -I$(FW_OUT)/$(1)-key $(FW_APP) \
+	  $(FW_SIM) $(FW_LINK) $(FW_MPS2) $(ARM_LDFLAGS) \
+	  -Wl,-Map=$(FW_OUT)/$(1)-key/omnimpc-robot-$(1).map -o $$@ -lm
+	chmod 600 $$@ $(FW_OUT)/$(1)-key/omnimpc-robot-$(1).map
+endef
+$(foreach b,$(FW_BOARDS),$(eval $(call FW_KELF_RULE,$(b))))
+FW_FORCE:
+
+firmware-qemu-build: firmware-toolchain $(if $(KEY),,$(FW_E2E_KEY))
+	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b))) >&2
 
 # Everything but the pty path goes to stderr: the path is stdout's first line.
 firmware-qemu-run:
@@ -77,7 +106,10 @@ firmware-qemu-run:
 firmware-qemu: firmware-qemu-build $(STAMP)
 	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b) --out $(FW_OUT)/e2e-$(b).json \
 	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_ELF,$(b)) &&) true
-	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)))
+	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b)-key --key $(FW_QKEY) \
+	  --out $(FW_OUT)/e2e-$(b)-key.json \
+	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_KELF,$(b)) &&) true
+	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)))
 
 firmware-size: firmware-qemu-build
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)))

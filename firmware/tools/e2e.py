@@ -16,6 +16,18 @@ The robot command must print its pty path on the first line of stdout (as
    measures the wall-clock time from its last COMMAND to the period in which
    the motors were zeroed (reported, not asserted: wall-clock timing).
 
+With ``--key FILE`` (the robot started with the same key, docs/protocol.md
+sec. 8) the supervisor and this script sign, and, after those checks:
+
+4. an unsigned ``omnimpc run`` gets no PONG (exit status not 0);
+5. unsigned ENABLE commands, one per STATUS, and then a replay of the signed
+   commands of check 3, move nothing: every STATUS meanwhile has WATCHDOG,
+   u = 0, ENABLED clear, and the robot's SESSION counters (read by a signed
+   handshake before and after) grew by at least the frames sent: rx_unsigned
+   by the unsigned ones, rx_stale by the replayed ones;
+6. every frame the robot sent was signed and verified under this key (the
+   Python decoder, omnimpc.link.codec, with the key).
+
 Prints one JSON object (arrivals, per-goal times, watchdog numbers) on stdout
 and exits 1 on a failed check.
 """
@@ -87,23 +99,27 @@ def read_frames(fd, seconds, dec):
     return out
 
 
-def run_square(port, tmp):
+def key_args(key):
+    return ["--key", str(key)] if key else []
+
+
+def run_square(port, tmp, key=None):
     summary = tmp / "run.json"
     summary.unlink(missing_ok=True)
     p = subprocess.run([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
                         "--link-loss", "20", "--summary", str(summary),
-                        "--log", str(tmp / "run.csv")],
+                        "--log", str(tmp / "run.csv"), *key_args(key)],
                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=120)
     s = json.loads(summary.read_text()) if summary.exists() else {}
     return p.returncode, s, p.stderr
 
 
-def kill_supervisor_check(port, tmp, period_ms, watchdog_ms):
+def kill_supervisor_check(port, tmp, period_ms, watchdog_ms, key=None):
     """Kill ``omnimpc run`` mid-square; read what the robot does after (robot time)."""
     log = tmp / "kill.csv"
     log.unlink(missing_ok=True)  # a previous run's log would end the wait at once
     sup = subprocess.Popen([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
-                            "--link-loss", "20", "--log", str(log)],
+                            "--link-loss", "20", "--log", str(log), *key_args(key)],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:  # 40 periods driven (the log is flushed per row)
@@ -152,32 +168,48 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms):
     return res
 
 
-def measured_watchdog(port):
-    """Drive the robot from here, stop answering, time the cut on the wall clock."""
+def handshake(fd, dec, auth, seq, token):
+    """PING (signed with ``auth``) until the PONG, and with a key its SESSION, of ``token``
+    come (docs/protocol.md sec. 6 and 8): (pong, session or None, next seq)."""
+    end = time.monotonic() + 3.0
+    pong = session = None
+    while time.monotonic() < end and (pong is None or (auth is not None and session is None)):
+        if auth is not None:
+            dec.expect_session(token)
+        os.write(fd, codec.encode_ping(seq, token, auth=auth))
+        seq += 1
+        for _t, m in read_frames(fd, 0.1, dec):
+            if isinstance(m, codec.Pong) and m.token == token:
+                pong = m
+            elif isinstance(m, codec.Session) and m.token == token:
+                session = m
+    return pong, session, seq
+
+
+def measured_watchdog(port, auth=None, record=None):
+    """Drive the robot from here, stop answering, time the cut on the wall clock.
+    ``record``: a list that gets the COMMAND frames sent (for the replay check)."""
     fd = open_raw(port)
-    dec, seq = codec.Decoder(), 0
+    dec, seq = codec.Decoder(auth), 0
     try:
-        end = time.monotonic() + 3.0
-        pong = None
-        while pong is None and time.monotonic() < end:  # the handshake of docs/protocol.md
-            os.write(fd, codec.encode_ping(seq, 4242))
-            seq += 1
-            pong = next((m for _, m in read_frames(fd, 0.1, dec)
-                         if isinstance(m, codec.Pong) and m.token == 4242), None)
-        if pong is None:
-            return {"ok": False, "error": "no PONG"}
+        pong, _session, seq = handshake(fd, dec, auth, seq, 4242)
+        if pong is None or (auth is not None and _session is None):
+            return {"ok": False, "error": "no PONG" if pong is None else "no SESSION"}
         last_cmd, n = None, 0
         end = time.monotonic() + 2.0
         while n < 20 and time.monotonic() < end:  # 20 periods driven, one COMMAND per STATUS
             for _t, m in read_frames(fd, 0.06, dec):
                 if isinstance(m, codec.Status):
-                    os.write(fd, codec.encode_command(seq, (0.0, 1.0, -1.0), m.seq))
+                    frame = codec.encode_command(seq, (0.0, 1.0, -1.0), m.seq, auth=auth)
+                    os.write(fd, frame)
+                    if record is not None:
+                        record.append(frame)
                     last_cmd, seq, n = time.monotonic(), seq + 1, n + 1
         for t, m in read_frames(fd, 1.0, dec):
             if isinstance(m, codec.Status) and m.flags & StatusFlag.WATCHDOG:
                 # the STATUS ends the first zeroed period: zero from one period earlier
                 zero = t - pong.period_ms * 1e-3
-                os.write(fd, codec.encode_stop(seq, m.seq))
+                os.write(fd, codec.encode_stop(seq, m.seq, auth=auth))
                 return {"ok": True, "stop_after_last_command_ms": round((zero - last_cmd) * 1e3, 1),
                         "status_after_last_command_ms": round((t - last_cmd) * 1e3, 1)}
         return {"ok": False, "error": "no WATCHDOG status"}
@@ -185,11 +217,73 @@ def measured_watchdog(port):
         os.close(fd)
 
 
+def attack_checks(port, key, recorded):
+    """Checks 4 to 6 (module docstring): no unsigned supervisor, no unsigned or replayed
+    COMMAND moves the keyed robot, and the robot counts them in SESSION."""
+    from omnimpc.link.keys import load_key
+
+    res = {"ok": False}
+    p = subprocess.run([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
+                        "--link-loss", "20"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                       text=True, timeout=60)
+    res["unsigned_run_exit"] = p.returncode
+    res["unsigned_run_error"] = p.stderr.strip().splitlines()[-1:] if p.stderr else []
+    auth = codec.Auth(load_key(key), link_id=0)
+    fd = open_raw(port)
+    try:
+        dec, seq = codec.Decoder(auth), 1000
+        _p, before, seq = handshake(fd, dec, auth, seq, 7001)
+        if before is None:
+            res["error"] = "no SESSION before the attacks"
+            return res
+        # the attacker's view: no key, signed frames delivered unverified
+        spy, statuses, sent_unsigned, sent_replayed = codec.Decoder(), [], 0, 0
+        end = time.monotonic() + 5.0
+        while (sent_unsigned < 20 or sent_replayed < len(recorded)) and time.monotonic() < end:
+            for _t, m in read_frames(fd, 0.06, spy):
+                if not isinstance(m, codec.Status):
+                    continue
+                statuses.append(m)
+                if sent_unsigned < 20:
+                    os.write(fd, codec.encode_command(seq, (3.0, -3.0, 3.0), m.seq))
+                    seq, sent_unsigned = seq + 1, sent_unsigned + 1
+                elif sent_replayed < len(recorded):
+                    os.write(fd, recorded[sent_replayed])
+                    sent_replayed += 1
+        statuses += [m for _t, m in read_frames(fd, 0.2, spy) if isinstance(m, codec.Status)]
+        dec = codec.Decoder(auth)  # the spy read the bytes: start a clean decoder
+        _p, after, seq = handshake(fd, dec, auth, seq, 7002)
+        if after is None:
+            res["error"] = "no SESSION after the attacks"
+            return res
+        # check 6: what the robot sends verifies under the key (the supervisor's decoder)
+        verified = [m for _t, m in read_frames(fd, 0.3, dec)]
+    finally:
+        os.close(fd)
+    moved = [m for m in statuses if not m.flags & StatusFlag.WATCHDOG
+             or m.flags & StatusFlag.ENABLED or m.u != (0.0, 0.0, 0.0)]
+    d_unsigned = (after.rx_unsigned - before.rx_unsigned) & 0xFFFF
+    d_stale = (after.rx_stale - before.rx_stale) & 0xFFFF
+    res.update({"unsigned_sent": sent_unsigned, "replayed_sent": sent_replayed,
+                "statuses_during": len(statuses), "statuses_moving": len(moved),
+                "rx_unsigned_delta": d_unsigned, "rx_stale_delta": d_stale,
+                "rx_bad_signature": after.rx_bad_signature,
+                "nonce_unchanged": before.nonce == after.nonce,
+                "verified_frames_after": len(verified),
+                "all_verified": all(m.sig is not None and m.sig.verified for m in verified)})
+    res["ok"] = (p.returncode != 0 and sent_unsigned == 20 and sent_replayed == len(recorded) > 0
+                 and len(statuses) >= 20 and not moved and d_unsigned >= sent_unsigned
+                 and d_stale >= sent_replayed and before.nonce == after.nonce
+                 and len(verified) > 0 and res["all_verified"])
+    return res
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--name", default="robot")
     ap.add_argument("--out", default=None, help="JSON result file")
     ap.add_argument("--no-kill", action="store_true", help="square only")
+    ap.add_argument("--key", default=None, help="link key file (the robot has the same key)")
     ap.add_argument("cmd", nargs=argparse.REMAINDER)
     args = ap.parse_args()
     cmd = args.cmd[1:] if args.cmd[:1] == ["--"] else args.cmd
@@ -198,7 +292,7 @@ def main():
     with open(tmp / "robot.err", "w") as log:
         robot = Robot(cmd, log)
         try:
-            code, s, err = run_square(robot.port, tmp)
+            code, s, err = run_square(robot.port, tmp, args.key)
             arrivals = s.get("arrivals", [])
             starts = [0.0, *arrivals[:-1]]
             res = {"name": args.name, "port": robot.port, "exit": code, "arrivals": arrivals,
@@ -212,9 +306,17 @@ def main():
                 robot_desc = s.get("robot", {})
                 res["watchdog_kill"] = kill_supervisor_check(
                     robot.port, tmp, robot_desc.get("period_ms", 50),
-                    robot_desc.get("watchdog_ms", 150))
-                res["watchdog_measured"] = measured_watchdog(robot.port)
+                    robot_desc.get("watchdog_ms", 150), args.key)
+                recorded = []
+                auth = None
+                if args.key:
+                    from omnimpc.link.keys import load_key
+                    auth = codec.Auth(load_key(args.key), link_id=0)
+                res["watchdog_measured"] = measured_watchdog(robot.port, auth, recorded)
                 ok = ok and res["watchdog_kill"]["ok"] and res["watchdog_measured"]["ok"]
+                if args.key:
+                    res["attacks"] = attack_checks(robot.port, args.key, recorded)
+                    ok = ok and res["attacks"]["ok"]
         finally:
             robot.stop()
     res["ok"] = ok
