@@ -9,6 +9,7 @@
 #                                     image (build/firmware/<board>-key/; default: e2e.key)
 #   make firmware-qemu-run BOARD=B    the emulated board B, UART0 on a pty (path on stdout)
 #   make firmware-size                text/data/bss, worst stack depth, what libc is linked
+#   make firmware-bench               instructions per sign / verify on both boards (QEMU -icount)
 
 FW_OUT    := build/firmware
 FW_WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion
@@ -39,7 +40,7 @@ FW_QKEY    := $(or $(KEY),$(FW_E2E_KEY))
 FW_KELF    = $(FW_OUT)/$(1)-key/omnimpc-robot-$(1).elf
 
 .PHONY: firmware firmware-test firmware-qemu firmware-qemu-build firmware-qemu-run \
-        firmware-toolchain firmware-size FW_FORCE
+        firmware-toolchain firmware-size firmware-bench FW_FORCE
 
 firmware: $(FW_HOST)
 
@@ -113,3 +114,19 @@ firmware-qemu: firmware-qemu-build $(STAMP)
 
 firmware-size: firmware-qemu-build
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)))
+
+# Signing cost (docs/protocol.md sec. 8) in instructions, QEMU -icount (firmware/tools/bench_sign.py).
+FW_BENCH = $(FW_OUT)/bench/bench_sign-$(1).elf
+define FW_BENCH_RULE
+$(call FW_BENCH,$(1)): firmware/bench/bench_sign.c firmware/boards/mps2/startup.c $(FW_LINK) \
+                       firmware/boards/mps2/mps2.ld $(FW_HDRS)
+	@mkdir -p $(FW_OUT)/bench
+	$(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS) firmware/bench/bench_sign.c firmware/boards/mps2/startup.c \
+	  $(FW_LINK) $(ARM_LDFLAGS) -o $$@
+endef
+$(foreach b,$(FW_BOARDS),$(eval $(call FW_BENCH_RULE,$(b))))
+
+firmware-bench: firmware-toolchain
+	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_BENCH,$(b))) >&2
+	$(foreach b,$(FW_BOARDS),python3 firmware/tools/bench_sign.py --board $(b) \
+	  --kernel $(call FW_BENCH,$(b)) --out $(FW_OUT)/bench/bench-$(b).json &&) true

@@ -294,7 +294,7 @@ def main():
         try:
             code, s, err = run_square(robot.port, tmp, args.key)
             arrivals = s.get("arrivals", [])
-            starts = [0.0, *arrivals[:-1]]
+            starts = [0.0, *arrivals[:-1]][:len(arrivals)]
             res = {"name": args.name, "port": robot.port, "exit": code, "arrivals": arrivals,
                    "goal_times": [round(b - a, 2) for a, b in zip(starts, arrivals, strict=True)],
                    "timeouts": s.get("timeouts"), "deadline_misses": s.get("deadline_misses"),
