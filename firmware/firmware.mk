@@ -61,6 +61,7 @@ $(FW_E2E_KEY): | $(STAMP)
 
 firmware-test: $(FW_OUT)/test_fw $(FW_HOST) $(STAMP) $(FW_E2E_KEY)
 	./$(FW_OUT)/test_fw
+	$(PY) -m pytest -q tests/test_firmware_key.py
 	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty
 	$(PY) firmware/tools/e2e.py --name host-key --key $(FW_E2E_KEY) \
 	  --out $(FW_OUT)/e2e-host-key.json -- ./$(FW_HOST) --port pty --key $(FW_E2E_KEY)
