@@ -82,6 +82,7 @@ void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3])
     r->pings = 0;
     r->unexpected = 0;
     r->keyed = 0;
+    oml_auth_clear(&r->auth); /* no key of an earlier start stays (sec. 8, "Rules") */
     {
         uint8_t key[OML_KEY_SIZE], nonce[OML_NONCE_SIZE];
         if (hal_link_key(key)
