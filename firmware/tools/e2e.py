@@ -118,16 +118,24 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms, key=None):
     """Kill ``omnimpc run`` mid-square; read what the robot does after (robot time)."""
     log = tmp / "kill.csv"
     log.unlink(missing_ok=True)  # a previous run's log would end the wait at once
-    sup = subprocess.Popen([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
-                            "--link-loss", "20", "--log", str(log), *key_args(key)],
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:  # 40 periods driven (the log is flushed per row)
-        if log.exists() and log.read_text().count("\n") > 40:
-            break
-        time.sleep(0.05)
-    sup.send_signal(signal.SIGKILL)
-    sup.wait(10)
+    err_path = tmp / "kill.err"
+    with open(err_path, "w") as err:
+        sup = subprocess.Popen([OMNIMPC, "run", "--port", port, "--trajectory", "square",
+                                "--quiet", "--link-loss", "20", "--log", str(log),
+                                *key_args(key)], stdout=subprocess.DEVNULL, stderr=err)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # 40 periods driven (the log is flushed per row)
+            if log.exists() and log.read_text().count("\n") > 40:
+                break
+            if sup.poll() is not None:  # it ended by itself: no kill to check
+                break
+            time.sleep(0.05)
+        exited = sup.poll()
+        sup.send_signal(signal.SIGKILL)
+        sup.wait(10)
+    if exited is not None:
+        return {"ok": False, "error": f"the supervisor exited ({exited}) before it was killed",
+                "stderr": err_path.read_text()[-1000:]}
     fd = open_raw(port)
     try:
         msgs = [m for _, m in read_frames(fd, 1.5, codec.Decoder())]
