@@ -299,7 +299,7 @@ static void substep(omc_plant *s, const sample_maps *m, double h)
 
 /* numpy.linalg.solve(G', r omega): body twist from wheel speeds (model.body_twist),
  * Gaussian elimination with partial pivoting */
-static void body_twist(const omc_plant *s, const double omega[3], double x[3])
+void omc_plant_body_twist(const omc_plant *s, const double omega[3], double x[3])
 {
     double a[3][4];
     int i, j, k;
@@ -405,7 +405,7 @@ int omc_plant_step(omc_plant *s, const double u_in[3], double T, omc_plant_meas 
             for (i = 0; i < 3; i++)
                 m->x[i] = s->x[i];
         else
-            body_twist(s, omega, m->x);
+            omc_plant_body_twist(s, omega, m->x);
         for (i = 0; i < 3; i++) {
             m->pose[i] = s->pose[i];
             m->u_applied[i] = ua[i];

@@ -79,6 +79,9 @@ void omc_plant_params_table1(omc_plant_params *p);
 void omc_plant_config_default(omc_plant_config *c);
 /* Check p and c, set the plant up and reset it at the origin, at rest. */
 int omc_plant_init(omc_plant *s, const omc_plant_params *p, const omc_plant_config *c);
+/* Body twist [v, v_n, w] from wheel speeds omega [rad/s]: G' x = r omega solved by
+ * elimination with partial pivoting (omnimpc.model.body_twist, eq. 3 inverted). */
+void omc_plant_body_twist(const omc_plant *s, const double omega[3], double x[3]);
 /* Place the robot at pose [m, m, rad] with body velocity x (NULL: zeros), time 0. */
 void omc_plant_reset(omc_plant *s, const double pose[3], const double x[3]);
 /* Hold u [V] (saturated at +-u_max) for T [s] (T <= 0: T_s) and measure into *m

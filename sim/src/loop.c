@@ -429,41 +429,6 @@ static void metrics_finish(const oms_run *run, oms_metrics *m, metric_state *s)
 
 /* ---- the loop (omnimpc.loop.run_closed_loop + omnimpc.cascade.Cascade.step) ------ */
 
-/* model.body_twist: solve G' x = r omega by elimination with partial pivoting */
-static void body_twist(const omc_plant *p, const double omega[3], double x[3])
-{
-    double a[3][4];
-    int i, j, k;
-    for (i = 0; i < 3; i++) {
-        for (j = 0; j < 3; j++)
-            a[i][j] = p->G[j][i];
-        a[i][3] = p->p.r * omega[i];
-    }
-    for (k = 0; k < 3; k++) {
-        int piv = k;
-        for (i = k + 1; i < 3; i++)
-            if (fabs(a[i][k]) > fabs(a[piv][k]))
-                piv = i;
-        if (piv != k)
-            for (j = 0; j < 4; j++) {
-                double tmp = a[k][j];
-                a[k][j] = a[piv][j];
-                a[piv][j] = tmp;
-            }
-        for (i = k + 1; i < 3; i++) {
-            double f = a[i][k] / a[k][k];
-            for (j = k; j < 4; j++)
-                a[i][j] -= f * a[k][j];
-        }
-    }
-    for (i = 2; i >= 0; i--) {
-        double acc = a[i][3];
-        for (j = i + 1; j < 3; j++)
-            acc -= a[i][j] * x[j];
-        x[i] = acc / a[i][i];
-    }
-}
-
 int oms_run_one(const oms_run *run, oms_controller *ctrl, double *log, long log_rows,
                 oms_metrics *m)
 {
@@ -544,7 +509,7 @@ int oms_run_one(const oms_run *run, oms_controller *ctrl, double *log, long log_
             double omega[3];
             for (i = 0; i < 3; i++)
                 omega[i] = meas.wheel_speeds[i] + run->noise[3 * k + i];
-            body_twist(&plant, omega, meas_x);
+            omc_plant_body_twist(&plant, omega, meas_x);
         } else {
             for (i = 0; i < 3; i++)
                 meas_x[i] = meas.x[i];
