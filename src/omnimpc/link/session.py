@@ -101,11 +101,14 @@ class LinkSession:
             return isinstance(m, codec.Session if self.auth is not None and pong is not None
                               else codec.Pong)
 
+        # One token for the whole handshake, PINGed again every interval: a robot that
+        # answers late (a board still booting, QEMU's pty connecting) answers a PING of
+        # this handshake, whichever, and its PONG (and SESSION) still match.
+        token = (token + (int(self.clock() * 1e3) & 0xFFFF) + 1) & 0xFFFFFFFF
+        if self.auth is not None:  # its SESSION reply sets the nonce (codec.Decoder)
+            self.decoder.expect_session(token)
         while self.clock() < end:
             if pong is None:
-                token = (token + 1) & 0xFFFFFFFF
-                if self.auth is not None:  # its SESSION reply sets the nonce (codec.Decoder)
-                    self.decoder.expect_session(token)
                 self.send_ping(token)
             for t, m in self.receive_until(min(end, self.clock() + interval), answered):
                 if isinstance(m, codec.Pong) and m.token == token and pong is None:
