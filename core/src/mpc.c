@@ -11,6 +11,12 @@ struct omc_controller {
     double *p, *gr, *lb, *ub, *zb, *y;     /* per-step work */
     double *p_last, *zb_last;              /* last solved step, for the fallback plan */
     double *plan;                          /* u(k..k+hu-1) of the last solved step */
+    double *S, *Ad, *Bd, *L;               /* robust sign map, observer model and gain */
+    double *s_prev;                        /* OMC_SIGN_ROBUST: last sign (hysteresis) */
+    double *xhat, *dhat;                   /* observer: predicted x(k), d(k) */
+    double *d_last;                        /* d_hat of the last solved step (its plan) */
+    int have_S;                            /* S given (else z = x) */
+    int obs_init;                          /* the observer has a prediction */
     int have_plan;                         /* a solved step exists */
     int plan_fresh;                        /* plan[] matches p_last / zb_last */
     int plan_pos;                          /* index into plan of the last applied move */
@@ -32,6 +38,11 @@ void omc_default_config(omc_config *c)
     c->sign_threshold[0] = c->sign_threshold[1] = c->sign_threshold[2] = 0.0;
     c->u_max = 6.0;
     omq_default_settings(&c->qp);
+    c->sign_on[0] = c->sign_on[1] = c->sign_on[2] = 0.0;
+    c->sign_off[0] = c->sign_off[1] = c->sign_off[2] = 0.0;
+    c->sign_ref[0] = c->sign_ref[1] = c->sign_ref[2] = 0.0;
+    c->observer = 0;
+    c->d_max = 6.0;
 }
 
 static int dims(const omc_config *c, int *nz, int *nb, int *np)
@@ -51,7 +62,8 @@ size_t omc_calculate_size(const omc_config *c)
     {
         int nf = nz - nb;
         doubles = (size_t)(9 + 9 + nb * nb + nb * np + nf * nb + nf * np) /* data */
-                  + (size_t)(np + 5 * nb) + (size_t)(np + nb) + (size_t)nz;
+                  + (size_t)(np + 5 * nb) + (size_t)(np + nb) + (size_t)nz
+                  + (size_t)(9 + 9 + 9 + 18) + (size_t)(3 + 3 + 3 + 3); /* S Ad Bd L, state */
     }
     return align8(sizeof(struct omc_controller)) + doubles * sizeof(double) +
            omq_calculate_size(nb);
@@ -68,14 +80,21 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
     if (!dims(c, &nz, &nb, &np)) return OMC_ERR_DIMENSION;
     need = omc_calculate_size(c);
     if (!memory || size < need || ((size_t)memory & 7u)) return OMC_ERR_MEMORY;
-    if (!(c->u_max > 0.0) || !isfinite(c->u_max) || c->sign_mode < 0 || c->sign_mode > 1 ||
-        c->ubar_mode < 0 || c->ubar_mode > 2)
+    if (!(c->u_max > 0.0) || !isfinite(c->u_max) || c->sign_mode < 0 || c->sign_mode > 2 ||
+        c->ubar_mode < 0 || c->ubar_mode > 2 || c->observer < 0 || c->observer > 1 ||
+        (c->observer && (!(c->d_max >= 0.0) || !isfinite(c->d_max))))
         return OMC_ERR_DATA;
     {
         int i;
         for (i = 0; i < 3; ++i)
             if (!(c->sign_threshold[i] >= 0.0) || !isfinite(c->sign_threshold[i]))
                 return OMC_ERR_DATA;
+        if (c->sign_mode == OMC_SIGN_ROBUST)
+            for (i = 0; i < 3; ++i)
+                if (!(c->sign_off[i] >= 0.0) || !(c->sign_on[i] >= c->sign_off[i]) ||
+                    !isfinite(c->sign_on[i]) || !(c->sign_ref[i] >= 0.0) ||
+                    !isfinite(c->sign_ref[i]))
+                    return OMC_ERR_DATA;
     }
     nf = nz - nb;
     memset(memory, 0, need);
@@ -101,6 +120,14 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
     m->p_last = d; d += np;
     m->zb_last = d; d += nb;
     m->plan = d; d += nz;
+    m->S = d; d += 9;
+    m->Ad = d; d += 9;
+    m->Bd = d; d += 9;
+    m->L = d; d += 18;
+    m->s_prev = d; d += 3;
+    m->xhat = d; d += 3;
+    m->dhat = d; d += 3;
+    m->d_last = d; d += 3;
     qp_mem = (unsigned char *)d;
     err = omq_assign(nb, qp_mem, omq_calculate_size(nb), &m->qp);
     if (err != OMQ_OK) return OMC_ERR_MEMORY;
@@ -136,6 +163,20 @@ int omc_setup(omc_controller *m, const omc_data *data)
         memcpy(m->Pz, data->Pz, (size_t)(nf * nb) * sizeof(double));
         memcpy(m->Pp, data->Pp, (size_t)(nf * np) * sizeof(double));
     }
+    m->have_S = 0;
+    if (m->cfg.sign_mode == OMC_SIGN_ROBUST && data->S) {
+        if (!all_finite(data->S, 9)) return OMC_ERR_DATA;
+        memcpy(m->S, data->S, 9 * sizeof(double));
+        m->have_S = 1;
+    }
+    if (m->cfg.observer) {
+        if (!data->Ad || !data->Bd || !data->L) return OMC_ERR_NULL;
+        if (!all_finite(data->Ad, 9) || !all_finite(data->Bd, 9) || !all_finite(data->L, 18))
+            return OMC_ERR_DATA;
+        memcpy(m->Ad, data->Ad, 9 * sizeof(double));
+        memcpy(m->Bd, data->Bd, 9 * sizeof(double));
+        memcpy(m->L, data->L, 18 * sizeof(double));
+    }
     {
         int err = omq_setup(m->qp, m->Hr, &m->cfg.qp);
         if (err == OMQ_ERR_SETTINGS) return OMC_ERR_DATA;
@@ -153,6 +194,11 @@ void omc_reset(omc_controller *m)
     m->plan_fresh = 0;
     m->plan_pos = 0;
     memset(m->plan, 0, (size_t)m->nz * sizeof(double));
+    memset(m->s_prev, 0, 3 * sizeof(double));
+    memset(m->xhat, 0, 3 * sizeof(double));
+    memset(m->dhat, 0, 3 * sizeof(double));
+    memset(m->d_last, 0, 3 * sizeof(double));
+    m->obs_init = 0;
 }
 
 static double sgn(double a) { return (double)((a > 0.0) - (a < 0.0)); }
@@ -207,13 +253,13 @@ static void refresh_plan(omc_controller *m)
     int i, j, nb = m->nb, np = m->np;
     if (m->plan_fresh) return;
     for (i = 0; i < 3; ++i) m->plan[i] = m->zb_last[i] + m->p_last[3 + i]; /* + u_f */
-    for (i = 3; i < nb; ++i) m->plan[i] = m->zb_last[i];
+    for (i = 3; i < nb; ++i) m->plan[i] = m->zb_last[i] - m->d_last[i % 3]; /* - d_hat */
     for (i = 0; i < m->nf; ++i) {
         const double *pp = m->Pp + i * np, *pz = m->Pz + i * nb;
         double acc = 0.0;
         for (j = 0; j < np; ++j) acc += pp[j] * m->p_last[j];
         for (j = 0; j < nb; ++j) acc += pz[j] * m->zb_last[j];
-        m->plan[nb + i] = acc;
+        m->plan[nb + i] = acc - m->d_last[i % 3];
     }
     m->plan_fresh = 1;
 }
@@ -223,6 +269,78 @@ const double *omc_plan(const omc_controller *m)
     if (!m) return NULL;
     refresh_plan((omc_controller *)m);
     return m->plan;
+}
+
+/* The robust sign (OMC_SIGN_ROBUST, docs/mpc.md "A sign that means motion"):
+ * z = S x (the wheel speeds with S = G'/r); a z_i counts as moving above
+ * sign_on_i and keeps its sign down to sign_off_i (hysteresis, so one stray
+ * encoder count never flips it); at rest the sign of the reference's next
+ * step (S xbar(k+1))_i where that is above sign_ref_i, else 0. */
+static void robust_sign(omc_controller *m, const double *x, const double *xbar, double *s)
+{
+    const omc_config *c = &m->cfg;
+    int i;
+    for (i = 0; i < 3; ++i) {
+        double z, zr, sz;
+        if (m->have_S) {
+            const double *Si = m->S + 3 * i;
+            z = Si[0] * x[0] + Si[1] * x[1] + Si[2] * x[2];
+            zr = Si[0] * xbar[0] + Si[1] * xbar[1] + Si[2] * xbar[2];
+        } else {
+            z = x[i];
+            zr = xbar[i];
+        }
+        sz = sgn(z);
+        if (sz != 0.0 && (fabs(z) >= c->sign_on[i] ||
+                          (sz == m->s_prev[i] && fabs(z) > c->sign_off[i]))) {
+            s[i] = sz;           /* moving (or still moving: hysteresis) */
+            m->s_prev[i] = sz;
+        } else {                 /* at rest, or creeping below sign_on: the reference */
+            s[i] = fabs(zr) > c->sign_ref[i] ? sgn(zr) : 0.0;
+            m->s_prev[i] = 0.0;
+        }
+    }
+}
+
+/* Observer, filter form: the prediction xhat, dhat made at the last step is
+ * corrected with the measured x: [xhat; dhat] += L (x - xhat).  The first
+ * step takes xhat = x, dhat = 0.  d_hat is clipped to +-d_max. */
+static void observer_update(omc_controller *m, const double *x, double *d_hat)
+{
+    int i;
+    if (!m->obs_init) {
+        for (i = 0; i < 3; ++i) {
+            m->xhat[i] = x[i];
+            m->dhat[i] = 0.0;
+        }
+        m->obs_init = 1;
+    } else {
+        double e[3], xn[3];
+        for (i = 0; i < 3; ++i) e[i] = x[i] - m->xhat[i];
+        for (i = 0; i < 3; ++i) {
+            const double *Lx = m->L + 3 * i, *Ld = m->L + 3 * (3 + i);
+            xn[i] = m->xhat[i] + Lx[0] * e[0] + Lx[1] * e[1] + Lx[2] * e[2];
+            m->dhat[i] = clip(m->dhat[i] + Ld[0] * e[0] + Ld[1] * e[1] + Ld[2] * e[2],
+                              m->cfg.d_max);
+        }
+        for (i = 0; i < 3; ++i) m->xhat[i] = xn[i];
+    }
+    for (i = 0; i < 3; ++i) d_hat[i] = m->dhat[i];
+}
+
+/* Observer prediction with the u returned: x(k+1) = Ad x + Bd (u - u_f + d), the
+ * model of eq. (15) with Kd s = -Bd u_f (eq. 16) and the input disturbance d. */
+static void observer_predict(omc_controller *m, const omc_result *r)
+{
+    double w[3], xn[3];
+    int i;
+    for (i = 0; i < 3; ++i) w[i] = r->u[i] - r->u_f[i] + m->dhat[i];
+    for (i = 0; i < 3; ++i) {
+        const double *a = m->Ad + 3 * i, *b = m->Bd + 3 * i;
+        xn[i] = a[0] * m->xhat[0] + a[1] * m->xhat[1] + a[2] * m->xhat[2] + b[0] * w[0] +
+                b[1] * w[1] + b[2] * w[2];
+    }
+    for (i = 0; i < 3; ++i) m->xhat[i] = xn[i];
 }
 
 /* Fallback: the previous plan shifted by one step, clipped; zero once used up. */
@@ -271,19 +389,24 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
     }
     p = m->p;
     /* sgn(x(k)), with the paper's sgn(0) = 0 or the reference's sign at rest */
-    for (i = 0; i < 3; ++i) {
-        double s = sgn(x[i]);
-        if (c->sign_mode == OMC_SIGN_REFERENCE && fabs(x[i]) <= c->sign_threshold[i])
-            s = sgn(xbar[i]);
-        r->sgn[i] = s;
+    if (c->sign_mode == OMC_SIGN_ROBUST) {
+        robust_sign(m, x, xbar, r->sgn);
+    } else {
+        for (i = 0; i < 3; ++i) {
+            double s = sgn(x[i]);
+            if (c->sign_mode == OMC_SIGN_REFERENCE && fabs(x[i]) <= c->sign_threshold[i])
+                s = sgn(xbar[i]);
+            r->sgn[i] = s;
+        }
     }
+    if (c->observer) observer_update(m, x, r->d_hat);
     /* u_f = -Bd^-1 Kd sgn(x) (eq. 16) */
     for (i = 0; i < 3; ++i) {
         double uf = 0.0;
         if (c->compensate)
             uf = m->F[3 * i] * r->sgn[0] + m->F[3 * i + 1] * r->sgn[1] + m->F[3 * i + 2] * r->sgn[2];
         p[i] = x[i];
-        p[3 + i] = uf;
+        p[3 + i] = c->observer ? uf - r->d_hat[i] : uf; /* first move: u_f - d_hat */
         r->u_f[i] = uf;
     }
     memcpy(p + 6, xbar, (size_t)(3 * hp) * sizeof(double));
@@ -299,26 +422,48 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
                 for (i = 0; i < 3; ++i) {
                     double a = m->Mss[3 * i] * xr[0] + m->Mss[3 * i + 1] * xr[1] +
                                m->Mss[3 * i + 2] * xr[2];
-                    if (j == 0 && c->compensate)
-                        a += m->F[3 * i] * sgn(xr[0]) + m->F[3 * i + 1] * sgn(xr[1]) +
-                             m->F[3 * i + 2] * sgn(xr[2]);
+                    if (j == 0 && c->compensate) {
+                        if (m->have_S) {
+                            const double *Si = m->S;
+                            a += m->F[3 * i] * sgn(Si[0] * xr[0] + Si[1] * xr[1] + Si[2] * xr[2]) +
+                                 m->F[3 * i + 1] * sgn(Si[3] * xr[0] + Si[4] * xr[1] +
+                                                       Si[5] * xr[2]) +
+                                 m->F[3 * i + 2] * sgn(Si[6] * xr[0] + Si[7] * xr[1] +
+                                                       Si[8] * xr[2]);
+                        } else {
+                            a += m->F[3 * i] * sgn(xr[0]) + m->F[3 * i + 1] * sgn(xr[1]) +
+                                 m->F[3 * i + 2] * sgn(xr[2]);
+                        }
+                    }
+                    /* offset-free: the target u_s of the actual input is the nominal
+                     * one minus d_hat (Pannocchia & Rawlings 2003); the slot holds
+                     * the reference of u_c(k+j) - d_hat for j >= 1, of u_c(k) + u_f -
+                     * d_hat for j = 0 (where p[3..5] already carries -d_hat) */
+                    if (c->observer) a -= r->d_hat[i];
                     pu[3 * j + i] = a;
                 }
             }
         } else {
             memset(pu, 0, (size_t)(3 * hu) * sizeof(double));
         }
+        /* offset-free: u(k+j) = u_c(k+j) - d_hat for j >= 1, so the reference of
+         * u_c(k+j) is ubar(k+j) + d_hat */
+        if (c->observer)
+            for (j = 1; j < hu; ++j)
+                for (i = 0; i < 3; ++i) pu[3 * j + i] += r->d_hat[i];
     }
     /* reduced gradient (eq. 21 condensed) and bounds (eq. 23); with ubar = 0
      * its columns are skipped */
-    gradient(m->Gr, np, nb, c->ubar_mode == OMC_UBAR_ZERO ? np - 3 * hu : np, p, m->gr);
+    gradient(m->Gr, np, nb, c->ubar_mode == OMC_UBAR_ZERO && !c->observer ? np - 3 * hu : np, p,
+             m->gr);
     for (i = 0; i < 3; ++i) {
         m->lb[i] = -c->u_max - p[3 + i];
         m->ub[i] = c->u_max - p[3 + i];
     }
     for (i = 3; i < nb; ++i) {
-        m->lb[i] = -c->u_max;
-        m->ub[i] = c->u_max;
+        double dh = c->observer ? r->d_hat[i % 3] : 0.0; /* |u_c - d_hat| <= u_max */
+        m->lb[i] = -c->u_max + dh;
+        m->ub[i] = c->u_max + dh;
     }
     qs = omq_solve(m->qp, m->gr, m->lb, m->ub, m->zb, m->y, &info);
     r->qp_status = qs;
@@ -330,6 +475,7 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
         apply_fallback(m, r, qs == OMQ_INFEASIBLE ? OMC_STATUS_INFEASIBLE
                              : qs == OMQ_INVALID_INPUT ? OMC_STATUS_INVALID_INPUT
                                                       : OMC_STATUS_NUMERICAL);
+        if (c->observer) observer_predict(m, r);
         return r->status;
     }
     for (i = 0; i < 3; ++i) {
@@ -338,14 +484,17 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
     }
     if (!all_finite(r->u, 3)) {
         apply_fallback(m, r, OMC_STATUS_NUMERICAL);
+        if (c->observer) observer_predict(m, r);
         return r->status;
     }
     memcpy(m->p_last, p, (size_t)np * sizeof(double));
     memcpy(m->zb_last, m->zb, (size_t)nb * sizeof(double));
+    if (c->observer) memcpy(m->d_last, r->d_hat, 3 * sizeof(double));
     m->have_plan = 1;
     m->plan_fresh = 0;
     m->plan_pos = 0;
     r->status = qs == OMQ_SOLVED ? OMC_STATUS_SOLVED : OMC_STATUS_MAX_ITER;
+    if (c->observer) observer_predict(m, r);
     return r->status;
 }
 

@@ -142,6 +142,7 @@ static PyStructSequence_Field step_fields[] = {
     {"prim_res", "primal residual of the QP solution"},
     {"dual_res", "dual residual of the QP solution"},
     {"gap", "complementarity of the QP solution"},
+    {"d_hat", "offset-free: estimated input disturbance [V] (zeros without the observer)"},
     {NULL, NULL},
 };
 
@@ -150,7 +151,7 @@ static PyStructSequence_Desc step_desc = {
     "Result of one MPC-COMP step (see omnimpc/mpc.h).  Field status is an int; "
     "omnimpc.mpc.Status gives its name.",
     step_fields,
-    11,
+    12,
 };
 
 static PyObject *triple(const double *a)
@@ -179,20 +180,30 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
 {
     static char *kwlist[] = {"hp", "hu", "bound_all", "compensate", "sign_mode", "ubar_mode",
                              "sign_threshold", "u_max", "method", "max_iter", "tol", "tau",
-                             "F", "Mss", "Hr", "Gr", "Pz", "Pp", "polish", NULL};
+                             "F", "Mss", "Hr", "Gr", "Pz", "Pp", "polish", "sign_on", "sign_off",
+                             "sign_ref", "observer", "d_max", "S", "Ad", "Bd", "L", NULL};
     omc_config c;
     PyObject *thr, *oF, *oM, *oH, *oG, *oPz, *oPp;
+    PyObject *oOn = Py_None, *oOff = Py_None, *oRef = Py_None, *oS = Py_None, *oAd = Py_None,
+             *oBd = Py_None, *oL = Py_None;
     omc_data data;
     double *F = NULL, *M = NULL, *H = NULL, *G = NULL, *Pz = NULL, *Pp = NULL;
+    double *S = NULL, *Ad = NULL, *Bd = NULL, *L = NULL;
     int err, nz, nb, nf, np, rc = -1;
     size_t size;
     omc_default_config(&c);
-    if (!PyArg_ParseTupleAndKeywords(args, kw, "iippiiOdiiddOOOOOO|i", kwlist, &c.hp, &c.hu,
-                                     &c.bound_all, &c.compensate, &c.sign_mode, &c.ubar_mode,
-                                     &thr, &c.u_max, &c.qp.method, &c.qp.max_iter, &c.qp.tol,
-                                     &c.qp.tau, &oF, &oM, &oH, &oG, &oPz, &oPp, &c.qp.polish))
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "iippiiOdiiddOOOOOO|iOOOpdOOOO", kwlist, &c.hp,
+                                     &c.hu, &c.bound_all, &c.compensate, &c.sign_mode,
+                                     &c.ubar_mode, &thr, &c.u_max, &c.qp.method, &c.qp.max_iter,
+                                     &c.qp.tol, &c.qp.tau, &oF, &oM, &oH, &oG, &oPz, &oPp,
+                                     &c.qp.polish, &oOn, &oOff, &oRef, &c.observer, &c.d_max,
+                                     &oS, &oAd, &oBd, &oL))
         return -1;
     if (read_doubles(thr, c.sign_threshold, 3, "sign_threshold") < 0) return -1;
+    if ((oOn != Py_None && read_doubles(oOn, c.sign_on, 3, "sign_on") < 0) ||
+        (oOff != Py_None && read_doubles(oOff, c.sign_off, 3, "sign_off") < 0) ||
+        (oRef != Py_None && read_doubles(oRef, c.sign_ref, 3, "sign_ref") < 0))
+        return -1;
     size = omc_calculate_size(&c);
     if (size == 0) {
         PyErr_Format(PyExc_ValueError, "horizons: hp = %d, hu = %d out of range", c.hp, c.hu);
@@ -219,7 +230,10 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
     nf = nz - nb;
     if (read_array(oF, &F, 9, "F") < 0 || read_array(oM, &M, 9, "Mss") < 0 ||
         read_array(oH, &H, nb * nb, "Hr") < 0 || read_array(oG, &G, nb * np, "Gr") < 0 ||
-        read_array(oPz, &Pz, nf * nb, "Pz") < 0 || read_array(oPp, &Pp, nf * np, "Pp") < 0)
+        read_array(oPz, &Pz, nf * nb, "Pz") < 0 || read_array(oPp, &Pp, nf * np, "Pp") < 0 ||
+        (oS != Py_None && read_array(oS, &S, 9, "S") < 0) ||
+        (c.observer && (read_array(oAd, &Ad, 9, "Ad") < 0 || read_array(oBd, &Bd, 9, "Bd") < 0 ||
+                        read_array(oL, &L, 18, "L") < 0)))
         goto done;
     data.F = F;
     data.Mss = M;
@@ -227,6 +241,10 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
     data.Gr = G;
     data.Pz = Pz;
     data.Pp = Pp;
+    data.S = S;
+    data.Ad = Ad;
+    data.Bd = Bd;
+    data.L = L;
     err = omc_setup(self->ctrl, &data);
     if (err != OMC_OK) {
         PyErr_Format(PyExc_ValueError, "controller setup rejected: %s", omc_error_string(err));
@@ -242,6 +260,10 @@ done:
     PyMem_Free(G);
     PyMem_Free(Pz);
     PyMem_Free(Pp);
+    PyMem_Free(S);
+    PyMem_Free(Ad);
+    PyMem_Free(Bd);
+    PyMem_Free(L);
     return rc;
 }
 
@@ -300,6 +322,7 @@ static PyObject *Controller_step(ControllerObject *self, PyObject *const *args,
     PyStructSequence_SET_ITEM(res, 8, PyFloat_FromDouble(r.prim_res));
     PyStructSequence_SET_ITEM(res, 9, PyFloat_FromDouble(r.dual_res));
     PyStructSequence_SET_ITEM(res, 10, PyFloat_FromDouble(r.gap));
+    PyStructSequence_SET_ITEM(res, 11, triple(r.d_hat));
     if (PyErr_Occurred()) {
         Py_DECREF(res);
         return NULL;

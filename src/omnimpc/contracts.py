@@ -141,4 +141,9 @@ class Plant(Protocol):
 
     @property
     def state(self) -> np.ndarray:
-        """True body velocities [v, v_n, w]."""
+        """True body velocities [v, v_n, w] (ground truth, for logs; never fed back).
+
+        A plant may also have ``initial_measurement() -> Measurement``: what its
+        sensors report before the first sample (the runner's first x; without
+        it the runner starts from x = 0).
+        """

@@ -1,8 +1,10 @@
 """The controllers the experiments compare, by name: adding one is one line here.
 
-Each factory takes the controller's model (DiscreteModel at T_s) and the
-robot parameters it was built from, and returns an object with ``name``,
-``H_p``, ``reset()`` and ``step(x, xbar)`` (see omnimpc.loop).
+Each factory takes the controller's model (DiscreteModel at T_s), the
+robot parameters it was built from and the sensor options (encoder counts per
+wheel revolution, measured noise: the robust sign's thresholds), and returns
+an object with ``name``, ``H_p``, ``reset()`` and ``step(x, xbar)`` (see
+omnimpc.loop).
 """
 
 from __future__ import annotations
@@ -17,17 +19,28 @@ __all__ = ["CONTROLLERS", "make_controller"]
 
 CONTROLLERS = {
     # the paper's controller: sgn(0) = 0
-    "MPC-COMP": lambda d, p: MPCComp(d, u_max=p.u_max),
+    "MPC-COMP": lambda d, p, s: MPCComp(d, u_max=p.u_max),
     # the same with the reference's sign where the robot is measured at rest
-    "MPC-COMP-REF": lambda d, p: MPCComp(
+    "MPC-COMP-REF": lambda d, p, s: MPCComp(
         d, MPCTuning(sign_at_rest="reference"), u_max=p.u_max, name="MPC-COMP-REF"
     ),
+    # per-wheel compensation from the signs of the wheel speeds, with the robust
+    # sign (thresholds in encoder counts, hysteresis, reference at rest)
+    "MPC-COMP-W": lambda d, p, s: MPCComp(
+        d, MPCTuning(compensation_model="wheel", sign_at_rest="robust", **s),
+        u_max=p.u_max, name="MPC-COMP-W", params=p),
+    # MPC-COMP-W with offset-free action: input disturbance per wheel, Kalman
+    # filter, steady-state target (Pannocchia & Rawlings 2003)
+    "MPC-COMP-OF": lambda d, p, s: MPCComp(
+        d, MPCTuning(compensation_model="wheel", sign_at_rest="robust", offset_free=True,
+                     ubar="steady", **s),
+        u_max=p.u_max, name="MPC-COMP-OF", params=p),
     # the same MPC without friction compensation (u_f = 0)
-    "MPC-NOCOMP": lambda d, p: MPCComp(d, u_max=p.u_max, compensation=False),
+    "MPC-NOCOMP": lambda d, p, s: MPCComp(d, u_max=p.u_max, compensation=False),
     # Araujo et al. (2011), the paper's comparison: incremental model, LMI cost bound
-    "MPC-LMI": lambda d, p: _lmi(d, p),
+    "MPC-LMI": lambda d, p, s: _lmi(d, p),
     # PI per body axis with anti-windup (gains from the model)
-    "PID": lambda d, p: _pid(d, p),
+    "PID": lambda d, p, s: _pid(d, p),
 }
 
 
@@ -49,8 +62,17 @@ def _pid(d, p):
     return PID(continuous_model(p), d, u_max=p.u_max)
 
 
-def make_controller(name: str, params: RobotParams):
-    """Build controller ``name`` (a key of :data:`CONTROLLERS`) for a robot."""
+def make_controller(name: str, params: RobotParams, *, encoder_cpr: int | None = None,
+                    noise_std: float = 0.0):
+    """Build controller ``name`` (a key of :data:`CONTROLLERS`) for a robot.
+
+    ``encoder_cpr`` (counts per wheel revolution; None: 1216) and ``noise_std``
+    (measured wheel-speed noise [rad/s]) set the thresholds of the robust sign
+    of MPC-COMP-W and MPC-COMP-OF (docs/mpc.md sec. 11); the others ignore them.
+    """
     if name not in CONTROLLERS:
         raise ParameterError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
-    return CONTROLLERS[name](discretize(continuous_model(params)), params)
+    sensor = {"noise_std": float(noise_std)}
+    if encoder_cpr is not None:
+        sensor["encoder_cpr"] = encoder_cpr
+    return CONTROLLERS[name](discretize(continuous_model(params)), params, sensor)

@@ -23,12 +23,17 @@ __all__ = ["DiscreteModel", "discretize"]
 
 @dataclass(frozen=True)
 class DiscreteModel:
-    """A_d, B_d, K_d of eq. (15) for sample time ``T_s`` [s]."""
+    """A_d, B_d, K_d of eq. (15) for sample time ``T_s`` [s].
+
+    ``Kwd`` = Gamma Kw multiplies the signs of the wheel speeds (friction at
+    the wheels, docs/model.md sec. 11); zeros without it.
+    """
 
     Ad: np.ndarray
     Bd: np.ndarray
     Kd: np.ndarray
     T_s: float
+    Kwd: np.ndarray | None = None
 
 
 def discretize(model: ContinuousModel, T_s: float | None = None) -> DiscreteModel:
@@ -43,6 +48,14 @@ def discretize(model: ContinuousModel, T_s: float | None = None) -> DiscreteMode
     aug[:n, n : n + m] = model.B
     aug[:n, n + m :] = model.K
     E = expm(aug * float(T_s))
+    Kw = model.Kw if model.Kw is not None else np.zeros((n, m))
+    if np.any(Kw != 0.0):  # Gamma Kw, with the same Gamma as B_d and K_d (docs/model.md sec. 11)
+        aug_w = np.zeros((n + m, n + m))
+        aug_w[:n, :n] = model.A
+        aug_w[:n, n:] = Kw
+        Kwd = expm(aug_w * float(T_s))[:n, n:]
+    else:
+        Kwd = np.zeros((n, m))
     return DiscreteModel(
-        Ad=E[:n, :n], Bd=E[:n, n : n + m], Kd=E[:n, n + m :], T_s=float(T_s)
+        Ad=E[:n, :n], Bd=E[:n, n : n + m], Kd=E[:n, n + m :], T_s=float(T_s), Kwd=Kwd
     )

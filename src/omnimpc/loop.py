@@ -62,7 +62,11 @@ def run_closed_loop(controller: Controller, guidance: Guidance, plant: Plant,
         progress = duration > 5.0 and sys.stderr.isatty()
     cascade = Cascade(controller, guidance, u_max=plant.params.u_max,
                       stop_when_done=stop_when_done, settle_time=settle_time)
-    meas_x = true_x = plant.state
+    # the first measurement is a measurement (what the sensors report before the
+    # first sample), never the plant's true state
+    first = getattr(plant, "initial_measurement", None)
+    meas_x = np.asarray(first().x, dtype=float) if first is not None else np.zeros(3)
+    true_x = plant.state
     pose = plant.pose.copy()
     odom = pose.copy()
     name = cascade.name

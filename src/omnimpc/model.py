@@ -5,6 +5,8 @@ body y, w yaw rate CCW), input u = [u1, u2, u3] motor voltages [V]:
 
     dx/dt = A x + B u + K sgn(x)                                   (13)
 
+(+ Kw sgn(G'x) with friction at the wheels, docs/model.md sec. 11.)
+
 Derivation (inductance neglected, L_a/R_a ~ 66 us << T_s): body forces are
 G f (eqs. 7-9), wheel rim speeds G' x, f_i = T_i/r (10), T_i = l K_t i_a (12),
 i_a = (u - K_v l G'x/r)/R_a (11 with L_a = 0), hence
@@ -59,12 +61,17 @@ class ContinuousModel:
         Coulomb matrix, multiplies sgn(x) [m/s^2, m/s^2, rad/s^2 by row].
     params : RobotParams
         The robot they came from.
+    Kw : ndarray (3, 3) or None
+        Coulomb friction at the wheels, multiplies sgn(G' x) (the signs of the
+        wheel speeds): Kw = -Minv G diag(Cw) / r (docs/model.md sec. 11).  Zeros
+        without wheel friction.
     """
 
     A: np.ndarray
     B: np.ndarray
     K: np.ndarray
     params: RobotParams
+    Kw: np.ndarray | None = None
 
 
 def drive_gains(params: RobotParams) -> tuple[float, float]:
@@ -83,9 +90,12 @@ def continuous_model(params: RobotParams) -> ContinuousModel:
     k_u, k_d = drive_gains(params)
     Minv = np.diag(1.0 / np.diag(params.mass_matrix))
     A = -Minv @ (k_d * G @ G.T + np.diag(params.B_body))
+    if np.any(params.B_wheel > 0):  # viscous friction at the wheels (docs/model.md sec. 11)
+        A = A - Minv @ G @ np.diag(params.B_wheel) @ G.T / params.r**2
     B = Minv @ G * k_u
     K = -Minv @ np.diag(params.C_body)
-    return ContinuousModel(A=A, B=B, K=K, params=params)
+    Kw = -Minv @ G @ np.diag(params.C_wheel) / params.r
+    return ContinuousModel(A=A, B=B, K=K, params=params, Kw=Kw)
 
 
 def wheel_speeds(params: RobotParams, twist: np.ndarray) -> np.ndarray:

@@ -34,6 +34,7 @@ from . import _core
 from .contracts import Status
 from .discretize import DiscreteModel
 from .errors import ParameterError
+from .params import wheel_matrix
 
 __all__ = ["MPCTuning", "MPCComp", "Status", "StepResult"]
 
@@ -42,7 +43,12 @@ StepResult = _core.StepResult
 
 _BOUNDS = {"first": 0, "horizon": 1}
 _UBAR = {"zero": 0, "steady": 1, "given": 2}
-_SIGN = {"zero": 0, "reference": 1}
+_SIGN = {"zero": 0, "reference": 1, "robust": 2}
+_COMPENSATION = ("axis", "wheel")
+
+#: Encoder of the robot the robust sign is derived for, by default: 16 CPT x4
+#: on the motor, 19:1 gear (the A-max 22's cheap magnetic encoder; docs/mpc.md sec. 11).
+DEFAULT_ENCODER_CPR = 1216
 _SOLVERS = {"ipm": _core.METHOD_IPM, "active_set": _core.METHOD_ACTIVE_SET}
 
 
@@ -92,6 +98,29 @@ class MPCTuning:
         predictor-corrector, tau = 0.995) or the exact active-set method.
     max_iter, tol, tau : int, float, float
         Solver iteration limit, KKT tolerance, fraction to the boundary (eq. 29).
+    compensation_model : {"axis", "wheel"}
+        ``"axis"``: u_f = -B_d^-1 K_d sgn(x) (eq. 16, the paper).  ``"wheel"``:
+        friction at the wheels, u_f,i = (R_a/(l K_t)) Cw_i sgn(omega_i) from
+        the sign of wheel i's speed omega = G'x/r (docs/mpc.md sec. 11; needs
+        ``params`` in :class:`MPCComp`).
+    encoder_cpr : int
+        Encoder counts per wheel revolution the robust sign is derived for
+        (default 1216).  One count in a sample is q = 2 pi/(cpr T_s) rad/s.
+    noise_std : float
+        Measured noise of the wheel speeds [rad/s] (std), added to the thresholds.
+    sign_counts : (on, off, ref)
+        ``sign_at_rest="robust"``: a wheel (or axis) speed moves once it is
+        >= on q + 3 noise_std, keeps moving while > off q + noise_std
+        (hysteresis), and at rest takes the sign of the reference's next step
+        where that is > ref q.  Default (2.5, 0.5, 0.5) counts per sample.
+    offset_free : bool
+        Offset-free MPC (docs/mpc.md sec. 12): a constant input disturbance d
+        per wheel, estimated by a steady-state Kalman filter on
+        x+ = A_d x + B_d (u + d) + K_d s, d+ = d; every move gets -d_hat.
+    observer_sigma : (x, d, y)
+        Kalman filter standard deviations: process noise on the rim speeds
+        [m/s per sample], random walk of d [V per sample], measurement noise of
+        the rim speeds [m/s]; the y entry None uses one encoder count, r q.
     polish : {0, 1, 2}
         Interior point only: 0 is the paper's method alone (eqs. 24-29);
         1 adds a crossover to the active set after convergence (exact
@@ -115,6 +144,12 @@ class MPCTuning:
     tol: float = 1e-10
     tau: float = 0.995
     polish: int = 2
+    compensation_model: str = "axis"
+    encoder_cpr: int = DEFAULT_ENCODER_CPR
+    noise_std: float = 0.0
+    sign_counts: tuple = (2.5, 0.5, 0.5)
+    offset_free: bool = False
+    observer_sigma: tuple = (0.01, 0.05, None)
     Qm: np.ndarray = field(init=False, repr=False, compare=False)
     Rm: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -144,6 +179,27 @@ class MPCTuning:
             raise ParameterError("tau", self.tau, "must be in (0, 1)")
         if self.polish not in (0, 1, 2):
             raise ParameterError("polish", self.polish, "must be 0, 1 or 2")
+        if self.compensation_model not in _COMPENSATION:
+            raise ParameterError("compensation_model", self.compensation_model,
+                                 f"must be one of {list(_COMPENSATION)}")
+        cpr = self.encoder_cpr
+        if isinstance(cpr, bool) or not isinstance(cpr, (int, np.integer)) or cpr < 1:
+            raise ParameterError("encoder_cpr", cpr, "must be a positive integer")
+        if not (isinstance(self.noise_std, (int, float)) and math.isfinite(self.noise_std)
+                and self.noise_std >= 0):
+            raise ParameterError("noise_std", self.noise_std, "must be a finite number >= 0")
+        sc = np.asarray(self.sign_counts, dtype=float)
+        if sc.shape != (3,) or not np.all(np.isfinite(sc)) or np.any(sc < 0) or sc[0] < sc[1]:
+            raise ParameterError("sign_counts", self.sign_counts,
+                                 "need (on, off, ref) >= 0 with on >= off")
+        if not isinstance(self.offset_free, bool):
+            raise ParameterError("offset_free", self.offset_free, "must be True or False")
+        osg = tuple(self.observer_sigma)
+        if len(osg) != 3 or any(v is not None and not (isinstance(v, (int, float))
+                                                       and math.isfinite(v) and v > 0)
+                                for v in osg) or osg[0] is None or osg[1] is None:
+            raise ParameterError("observer_sigma", self.observer_sigma,
+                                 "need (x, d, y) > 0 (y may be None: one encoder count)")
 
 
 def prediction_matrices(model: DiscreteModel, H_p: int, H_u: int):
@@ -163,6 +219,70 @@ def prediction_matrices(model: DiscreteModel, H_p: int, H_u: int):
             m = min(j, H_u - 1)
             Theta[3 * (i - 1) : 3 * i, 3 * m : 3 * m + 3] += powers[i - 1 - j] @ Bd
     return Phi, Theta
+
+
+def wheel_compensation(model: DiscreteModel, params) -> np.ndarray:
+    """F of u_f = F sgn(omega) with friction at the wheels (docs/mpc.md sec. 11).
+
+    -B_d^-1 Kw_d, which is diag(R_a Cw_i/(l K_t)) because B_d = Gamma B and
+    Kw_d = Gamma Kw share the left factor Minv G.  A robot whose parameters
+    have no wheel friction (Table I) gets the per-wheel equivalent of its
+    body-axis friction: for wheel i the largest voltage eq. (16) puts on it
+    for motion along one axis, max_j |F_ij|.
+    """
+    if np.any(params.C_wheel > 0):
+        Kwd = model.Kwd if model.Kwd is not None else np.zeros((3, 3))
+        return -np.linalg.solve(model.Bd, Kwd)
+    F_axis = -np.linalg.solve(model.Bd, model.Kd)
+    return np.diag(np.abs(F_axis).max(axis=1))
+
+
+def sign_thresholds(params, tuning: MPCTuning, wheel: bool):
+    """(on, off, ref) thresholds of the robust sign (docs/mpc.md sec. 11).
+
+    One encoder count in a sample is q = 2 pi/(cpr T_s) rad/s of wheel
+    speed; on = on_counts q + 3 noise_std, off = off_counts q + noise_std,
+    ref = ref_counts q.  In body axes (``wheel=False``) each is the largest
+    body speed of one wheel showing that wheel speed, per axis.
+    """
+    q = 2.0 * math.pi / (tuning.encoder_cpr * params.T_s)
+    on_c, off_c, ref_c = (float(v) for v in tuning.sign_counts)
+    sig = float(tuning.noise_std)
+    levels = np.array([on_c * q + 3.0 * sig, off_c * q + sig, ref_c * q])
+    if wheel:
+        return tuple(np.full(3, lv) for lv in levels)
+    T = np.abs(np.linalg.inv(wheel_matrix(params.b, params.delta).T)) * params.r
+    per_axis = T.max(axis=1)  # body speed of one wheel's unit speed
+    return tuple(lv * per_axis for lv in levels)
+
+
+def observer_gain(model: DiscreteModel, params, tuning: MPCTuning) -> np.ndarray:
+    """Steady-state Kalman gain L (6 x 3, filter form) of the disturbance model.
+
+    x(k+1) = A_d x + B_d (u + d) + K_d s, d(k+1) = d, y = x (docs/mpc.md
+    sec. 12).  Process noise: rim speeds with std sigma_x per sample (body
+    covariance T T' sigma_x^2, T = (G')^-1 r... in rim units), d with std sigma_d
+    per sample; measurement noise of the rim speeds sigma_y.  L = P C'
+    (C P C' + R)^-1 with P the prior covariance of the filter DARE.
+    """
+    from scipy.linalg import solve_discrete_are
+
+    sx, sd, sy = tuning.observer_sigma
+    if params is not None:
+        T = np.linalg.inv(wheel_matrix(params.b, params.delta).T)  # body twist per rim speed
+        if sy is None:
+            sy = params.r * 2.0 * math.pi / (tuning.encoder_cpr * params.T_s)
+    else:
+        T = np.eye(3)
+        if sy is None:
+            sy = 0.0036
+    Qx = sx**2 * T @ T.T
+    Ry = sy**2 * T @ T.T
+    A = np.block([[model.Ad, model.Bd], [np.zeros((3, 3)), np.eye(3)]])
+    C = np.hstack([np.eye(3), np.zeros((3, 3))])
+    Qn = np.block([[Qx, np.zeros((3, 3))], [np.zeros((3, 3)), sd**2 * np.eye(3)]])
+    P = solve_discrete_are(A.T, C.T, Qn, Ry)
+    return P @ C.T @ np.linalg.inv(C @ P @ C.T + Ry)
 
 
 def _c_array(a):
@@ -207,8 +327,10 @@ class MPCComp:
         u_max: float = 6.0,
         compensation: bool = True,
         name: str | None = None,
+        params=None,
     ) -> None:
         t = tuning or MPCTuning()
+        self.params = params
         self.model = model
         self.tuning = t
         self.compensation = bool(compensation)
@@ -222,6 +344,14 @@ class MPCComp:
 
         Bd_inv = np.linalg.inv(model.Bd)
         self.F = -Bd_inv @ model.Kd  # u_f = F sgn(x), eq. (16)
+        self.S = None  # sign coordinates z = S x (None: the body axes)
+        needs_params = t.compensation_model == "wheel" or t.sign_at_rest == "robust"
+        if needs_params and params is None:
+            raise ParameterError("params", None, "compensation_model='wheel' and "
+                                 "sign_at_rest='robust' need the robot's RobotParams")
+        if t.compensation_model == "wheel":
+            self.S = wheel_matrix(params.b, params.delta).T / params.r  # omega = G'x/r
+            self.F = wheel_compensation(model, params)
         self.Mss = Bd_inv @ (np.eye(3) - model.Ad)  # steady input of eq. (17)
         Phi, Theta = prediction_matrices(model, t.H_p, t.H_u)
         Qc = np.kron(np.eye(t.H_p), t.Qm)
@@ -268,13 +398,30 @@ class MPCComp:
             Pz=_c_array(Pz),
             Pp=_c_array(Pp),
             polish=t.polish,
+            **self._extensions(model, params),
         )
         # the per-step call goes straight to C
         self.step = self._ctrl.step
         self.step_into = self._ctrl.step_into
 
+    def _extensions(self, model: DiscreteModel, params) -> dict:
+        """The C config and data of the robust sign and the observer (docs/mpc.md sec. 11-12)."""
+        t = self.tuning
+        ext = {}
+        self.sign_on = self.sign_off = self.sign_ref = None
+        if t.sign_at_rest == "robust":
+            on, off, ref = sign_thresholds(params, t, wheel=self.S is not None)
+            self.sign_on, self.sign_off, self.sign_ref = on, off, ref
+            ext.update(sign_on=on, sign_off=off, sign_ref=ref, S=_c_array(self.S))
+        self.L = None
+        if t.offset_free:
+            self.L = observer_gain(model, params, t)
+            ext.update(observer=True, d_max=self.u_max, Ad=_c_array(model.Ad),
+                       Bd=_c_array(model.Bd), L=_c_array(self.L))
+        return ext
+
     def reset(self) -> None:
-        """Forget the stored plan (the fallback starts from zero volts)."""
+        """Forget the stored plan, the sign's memory and the observer's estimate."""
         self._ctrl.reset()
 
     def plan(self) -> np.ndarray:

@@ -668,6 +668,15 @@ class MuJoCoPlant:
         return Measurement(x=body_twist(self.params, omega), pose=self.pose.copy(),
                            u_applied=u_applied, t=self.t, wheel_speeds=omega)
 
+    def initial_measurement(self) -> Measurement:
+        """What the encoders report before the first sample: no count has changed, 0."""
+        if self.config.encoder_cpr is None and self.config.noise_std == 0.0:
+            x = self.state
+        else:
+            x = np.zeros(3)
+        return Measurement(x=x, pose=self.pose.copy(), u_applied=np.zeros(3), t=self.t,
+                           wheel_speeds=wheel_speeds(self.params, x))
+
     @property
     def state(self) -> np.ndarray:
         """True body velocities [v, v_n, w] [m/s, m/s, rad/s] of P in the body frame."""

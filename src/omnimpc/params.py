@@ -39,12 +39,25 @@ _FIELDS: tuple[tuple[str, str, str], ...] = (
     ("Cs_v", "N", "static (break-away) friction along v, >= C_v (plant only; not in Table I)"),
     ("Cs_vn", "N", "static (break-away) friction along v_n, >= C_vn (plant only)"),
     ("Cs_w", "N m", "static (break-away) friction about w, >= C_w (plant only)"),
+    ("Cw1", "N m", "Coulomb friction at wheel 1 (after the gear), docs/model.md sec. 11"),
+    ("Cw2", "N m", "Coulomb friction at wheel 2"),
+    ("Cw3", "N m", "Coulomb friction at wheel 3"),
+    ("Bw1", "N m s/rad", "viscous friction at wheel 1"),
+    ("Bw2", "N m s/rad", "viscous friction at wheel 2"),
+    ("Bw3", "N m s/rad", "viscous friction at wheel 3"),
+    ("Csw1", "N m", "static (break-away) friction at wheel 1, >= Cw1 (plant only)"),
+    ("Csw2", "N m", "static (break-away) friction at wheel 2, >= Cw2 (plant only)"),
+    ("Csw3", "N m", "static (break-away) friction at wheel 3, >= Cw3 (plant only)"),
     ("u_max", "V", "motor voltage limit (A-max 22 nominal 6 V)"),
     ("T_s", "s", "control sample time (the robot's 50 ms time base)"),
 )
 
 _POSITIVE = ("M", "I_n", "b", "r", "l", "R_a", "K_v", "K_t", "u_max", "T_s")
-_NON_NEGATIVE = ("L_a", "B_v", "B_vn", "B_w", "C_v", "C_vn", "C_w", "Cs_v", "Cs_vn", "Cs_w")
+_NON_NEGATIVE = ("L_a", "B_v", "B_vn", "B_w", "C_v", "C_vn", "C_w", "Cs_v", "Cs_vn", "Cs_w",
+                 "Cw1", "Cw2", "Cw3", "Bw1", "Bw2", "Bw3", "Csw1", "Csw2", "Csw3")
+# Friction at the wheels (docs/model.md sec. 11) is optional in a file: a missing key is 0,
+# so parameter files written before it existed load unchanged.
+_OPTIONAL = ("Cw1", "Cw2", "Cw3", "Bw1", "Bw2", "Bw3", "Csw1", "Csw2", "Csw3")
 
 
 @dataclass(frozen=True)
@@ -83,6 +96,14 @@ class RobotParams:
         Coulomb friction [N, N, N m].
     Cs_v, Cs_vn, Cs_w : float
         Static (break-away) friction of the plant [N, N, N m], >= Coulomb.
+    Cw1, Cw2, Cw3 : float
+        Coulomb friction torque at each wheel (after the gear) [N m]
+        (docs/model.md sec. 11); 0 in Table I (the paper's friction is per body axis).
+    Bw1, Bw2, Bw3 : float
+        Viscous friction at each wheel [N m s/rad]; 0 in Table I.
+    Csw1, Csw2, Csw3 : float
+        Break-away friction at each wheel [N m], >= Cw_i (the simulated plant's
+        stick-slip); 0 in Table I.
     u_max : float
         Motor voltage limit [V].
     T_s : float
@@ -113,6 +134,15 @@ class RobotParams:
     Cs_v: float = 1.5
     Cs_vn: float = 1.0
     Cs_w: float = 0.004375
+    Cw1: float = 0.0
+    Cw2: float = 0.0
+    Cw3: float = 0.0
+    Bw1: float = 0.0
+    Bw2: float = 0.0
+    Bw3: float = 0.0
+    Csw1: float = 0.0
+    Csw2: float = 0.0
+    Csw3: float = 0.0
     u_max: float = 6.0
     T_s: float = 0.05
 
@@ -134,6 +164,10 @@ class RobotParams:
             c, cs = getattr(self, f"C_{axis}"), getattr(self, f"Cs_{axis}")
             if cs < c:
                 raise ParameterError(f"Cs_{axis}", cs, f"must be >= C_{axis} = {c!r}")
+        for i in (1, 2, 3):
+            c, cs = getattr(self, f"Cw{i}"), getattr(self, f"Csw{i}")
+            if cs < c:
+                raise ParameterError(f"Csw{i}", cs, f"must be >= Cw{i} = {c!r}")
         # Wheel matrix G of eqs. (7)-(9) must have full rank (cond < 1e8).
         G = wheel_matrix(self.b, self.delta)
         cond = np.linalg.cond(G)
@@ -157,6 +191,27 @@ class RobotParams:
     def Cs_body(self) -> np.ndarray:
         """Static friction (Cs_v, Cs_vn, Cs_w) [N, N, N m]."""
         return np.array([self.Cs_v, self.Cs_vn, self.Cs_w])
+
+    @property
+    def C_wheel(self) -> np.ndarray:
+        """Coulomb friction at the wheels (Cw1, Cw2, Cw3) [N m]."""
+        return np.array([self.Cw1, self.Cw2, self.Cw3])
+
+    @property
+    def B_wheel(self) -> np.ndarray:
+        """Viscous friction at the wheels (Bw1, Bw2, Bw3) [N m s/rad]."""
+        return np.array([self.Bw1, self.Bw2, self.Bw3])
+
+    @property
+    def Cs_wheel(self) -> np.ndarray:
+        """Break-away friction at the wheels (Csw1, Csw2, Csw3) [N m]."""
+        return np.array([self.Csw1, self.Csw2, self.Csw3])
+
+    @property
+    def has_wheel_friction(self) -> bool:
+        """Any friction at the wheels (docs/model.md sec. 11)."""
+        return bool(np.any(self.C_wheel > 0) or np.any(self.B_wheel > 0)
+                    or np.any(self.Cs_wheel > 0))
 
     @property
     def mass_matrix(self) -> np.ndarray:
@@ -190,7 +245,8 @@ def dump_params(params: RobotParams) -> str:
     lines = [
         "# omnimpc robot parameters, SI units (angles in rad).",
         "# Defaults: Table I of Barreto S. et al., IEEE/ASME TMech 19(2), 2014.",
-        "# Every key is required; unknown keys are rejected.",
+        "# Every key is required (the wheel friction Cw*, Bw*, Csw* defaults to 0);",
+        "# unknown keys are rejected.",
         "",
     ]
     width = max(len(name) for name, _, _ in _FIELDS)
@@ -224,6 +280,6 @@ def load_params(source: str | Path | None) -> RobotParams:
                 key, data[key], f"unknown key in {path} (known: {', '.join(known)})"
             )
     for key in known:
-        if key not in data:
+        if key not in data and key not in _OPTIONAL:
             raise ParameterError(key, None, f"missing from {path}")
     return RobotParams(**data)

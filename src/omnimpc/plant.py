@@ -254,6 +254,17 @@ class Plant:
             wheel_speeds=omega,
         )
 
+    def initial_measurement(self) -> Measurement:
+        """What the sensors report before the first sample (the runner's first x).
+
+        With encoders no sample has elapsed, so no count has changed: the
+        measured speeds are 0 (never the true state).  Without encoders and
+        noise the exact state is measured, as in :meth:`step`.
+        """
+        exact = self.config.encoder_cpr is None and self.config.noise_std == 0.0
+        return Measurement(x=np.array(self.x) if exact else np.zeros(3), pose=self.pose.copy(),
+                           u_applied=np.zeros(3), t=self.t, wheel_speeds=np.zeros(3))
+
     @property
     def state(self) -> np.ndarray:
         """True body velocities [v, v_n, w] [m/s, m/s, rad/s]."""

@@ -35,7 +35,12 @@ extern "C" {
 
 typedef enum {
     OMC_SIGN_ZERO = 0,       /* sgn(0) = 0: the paper; no compensation at rest */
-    OMC_SIGN_REFERENCE = 1   /* |x_i| <= threshold_i: use sgn(xbar_i(k+1)) */
+    OMC_SIGN_REFERENCE = 1,  /* |x_i| <= threshold_i: use sgn(xbar_i(k+1)) */
+    OMC_SIGN_ROBUST = 2      /* a sign that means motion, in the coordinates z = S x
+                              * (S = G'/r: wheel speeds, docs/mpc.md "A sign that means
+                              * motion"): |z_i| >= sign_on_i moves; a moving z_i keeps its
+                              * sign while |z_i| > sign_off_i (hysteresis); at rest the sign
+                              * of (S xbar(k+1))_i if |(S xbar(k+1))_i| > sign_ref_i, else 0 */
 } omc_sign_mode;
 
 typedef enum {
@@ -73,6 +78,13 @@ typedef struct {
     double sign_threshold[3];/* [m/s, m/s, rad/s], used by OMC_SIGN_REFERENCE */
     double u_max;            /* [V] */
     omq_settings qp;         /* solver settings (method, tolerances) */
+    /* Added for friction at the wheels and offset-free action (docs/mpc.md §11-12);
+     * omc_default_config sets them to off. */
+    double sign_on[3];       /* OMC_SIGN_ROBUST: |z_i| >= sign_on_i is motion [rad/s or m/s] */
+    double sign_off[3];      /* OMC_SIGN_ROBUST: moving z_i keeps its sign while > sign_off_i */
+    double sign_ref[3];      /* OMC_SIGN_ROBUST: at rest, |(S xbar)_i| > sign_ref_i gives its sign */
+    int observer;            /* 1: offset-free MPC, input-disturbance observer (x, d) */
+    double d_max;            /* |d_hat_i| <= d_max [V] (observer only) */
 } omc_config;
 
 /* Arrays computed at setup (row-major).  nz = 3 hu; nb = 3 or nz; nf = nz - nb;
@@ -84,6 +96,10 @@ typedef struct {
     const double *Gr;        /* nb x np reduced gradient map */
     const double *Pz;        /* nf x nb (NULL if nf = 0) */
     const double *Pp;        /* nf x np (NULL if nf = 0) */
+    /* Read only when the config asks for them (may be left unset otherwise): */
+    const double *S;         /* 3x3, OMC_SIGN_ROBUST: sign coordinates z = S x (NULL: I) */
+    const double *Ad, *Bd;   /* 3x3 each, observer: the model of eq. (15) */
+    const double *L;         /* 6x3, observer: [x; d] += L (x_meas - x_pred) (filter form) */
 } omc_data;
 
 typedef struct {
@@ -96,6 +112,7 @@ typedef struct {
     int iterations;
     int fallback;            /* 1 if u is the fallback, not this step's solution */
     double prim_res, dual_res, gap;
+    double d_hat[3];         /* observer: estimated input disturbance [V] (0 without) */
 } omc_result;
 
 typedef struct omc_controller omc_controller;
@@ -113,6 +130,13 @@ void omc_reset(omc_controller *ctrl);
  * by one step, clipped to +-u_max; zero volts once the plan is used up. */
 int omc_step(omc_controller *ctrl, const double *x, const double *xbar, const double *ubar,
              omc_result *result);
+/* Offset-free MPC (config observer = 1): with d_hat the input disturbance of
+ *     x(k+1) = Ad x(k) + Bd (u(k) + d(k)) + Kd s(k),  d(k+1) = d(k)
+ * (Pannocchia & Rawlings 2003), every move gets -d_hat on top of u_c (and
+ * u(k) its u_f): the gradient and the bounds see u_f - d_hat where they saw
+ * u_f, the QP keeps its shape.  The estimate is updated at the start of each
+ * step from the measured x and the prediction made with the u applied last
+ * (the u this function returned). */
 
 int omc_nz(const omc_controller *ctrl);
 int omc_nb(const omc_controller *ctrl);

@@ -100,6 +100,82 @@ def add_params(p, help_: str = "robot parameters (default: Table I)") -> None:
     p.add_argument("--params", metavar="FILE.toml", help=help_)
 
 
+def _volts3(text: str):
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{shorten(text)!r}: not a number") from None
+    if len(vals) not in (1, 3) or not all(_finite(v) and v >= 0 for v in vals):
+        raise argparse.ArgumentTypeError(f"{shorten(text)}: one or three values >= 0")
+    return vals[0] if len(vals) == 1 else tuple(vals)
+
+
+def add_plant(p, *, cpr_default=None, noise_default=None) -> None:
+    """--plant {model,mujoco} and the MuJoCo robot's options (omnimpc.mujoco_robot)."""
+    g = p.add_argument_group("plant", "the simulated robot (docs/model.md sec. 10, "
+                             "omnimpc.mujoco_robot)")
+    g.add_argument("--plant", choices=["model", "mujoco"], default="model",
+                   help="omnimpc's plant of eq. (13) with stick-slip (default) or the MuJoCo "
+                        "robot (friction at the wheels, rollers; needs omnimpc[mujoco])")
+    g.add_argument("--breakaway", type=_volts3, default=None, metavar="V[,V,V]",
+                   help="MuJoCo: wheel break-away friction as a stall voltage per wheel "
+                        "(default 1.5 V)")
+    g.add_argument("--wheel-viscous", type=_volts3, default=None, metavar="NMS[,NMS,NMS]",
+                   help="MuJoCo: wheel viscous friction [N m s/rad] (default 1e-3)")
+    g.add_argument("--floor-friction", type=positive_float, default=None, metavar="MU",
+                   help="MuJoCo: roller-floor friction coefficient (default 1.0)")
+    g.add_argument("--cpr", type=int, default=cpr_default, metavar="COUNTS",
+                   help="encoder counts per wheel revolution, 0: exact speeds (model: "
+                        "38912, MuJoCo: 1216)")
+    g.add_argument("--noise", type=nonneg_float, default=noise_default, metavar="RAD_S",
+                   help="std of the wheel-speed noise [rad/s] (default 0)")
+    g.add_argument("--plant-seed", type=int, default=0, metavar="N",
+                   help="seed of the plant's noise (default 0)")
+    g.add_argument("--plant-delay", type=int, default=0, choices=[0, 1],
+                   help="input delay of the plant [samples] (default 0)")
+
+
+def plant_spec(args, *, model_config=None):
+    """The PlantSpec of the --plant options (omnimpc.experiments.setup)."""
+    from dataclasses import replace
+
+    from ..experiments.setup import ROBOT, PlantSpec
+
+    cpr = getattr(args, "cpr", None)
+    noise = getattr(args, "noise", None)
+    if args.plant == "mujoco":
+        from ..mujoco_robot import MuJoCoConfig
+
+        kw = {"seed": args.plant_seed, "input_delay": args.plant_delay}
+        if args.breakaway is not None:
+            kw["wheel_breakaway_V"] = args.breakaway
+        if args.wheel_viscous is not None:
+            kw["wheel_viscous"] = args.wheel_viscous
+        if args.floor_friction is not None:
+            kw["floor_friction"] = args.floor_friction
+        if cpr is not None:
+            kw["encoder_cpr"] = cpr if cpr > 0 else None
+        if noise is not None:
+            kw["noise_std"] = noise
+        return PlantSpec("mujoco", mujoco_config=MuJoCoConfig(**kw))
+    for name in ("breakaway", "wheel_viscous", "floor_friction"):
+        if getattr(args, name, None) is not None:
+            from ..errors import InputError
+
+            raise InputError(f"--{name.replace('_', '-')} applies to --plant mujoco only")
+    cfg = model_config or ROBOT
+    changes = {}
+    if cpr is not None:
+        changes["encoder_cpr"] = cpr if cpr > 0 else None
+    if noise is not None:
+        changes["noise_std"] = noise
+    if args.plant_seed:
+        changes["seed"] = args.plant_seed
+    if args.plant_delay:
+        changes["input_delay"] = args.plant_delay
+    return PlantSpec("model", model_config=replace(cfg, **changes) if changes else cfg)
+
+
 def add_tuning(p) -> None:
     """MPC-COMP's tuning flags (omnimpc.mpc.MPCTuning; defaults: the paper's)."""
     p.add_argument("--hp", type=int, default=3, help="prediction horizon H_p (default 3)")

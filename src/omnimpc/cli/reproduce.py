@@ -7,19 +7,22 @@ from pathlib import Path
 
 from ..errors import ParameterError
 from ..params import load_params
-from ._common import EXIT_OK, add_params, info, write_text
+from ._common import EXIT_OK, add_params, add_plant, info, plant_spec, write_text
 
 __all__ = ["add_parsers", "FIGURES"]
 
 # figure name -> module under omnimpc.experiments with run(out_dir, params)
 FIGURES = {"fig2": "fig2", "fig4": "fig4", "fig5": "fig5", "fig6": "fig6"}
 EXPERIMENTS = ("square", "deadzone", "circle", "figure8", "waypoints")
+# the figures that drive a plant (fig2 and fig4 are the model's own responses)
+CLOSED_LOOP = ("fig5", "fig6")
 
 
 def _cmd_reproduce(args) -> int:
     from ..experiments.output import write_metrics
 
     params = load_params(args.params)
+    plant = plant_spec(args)
     out = Path(args.out)
     names = list(FIGURES) if args.figure == "all" else [args.figure]
     sections = ["# omnimpc reproduction of Barreto S. et al. (2014)", ""]
@@ -30,7 +33,14 @@ def _cmd_reproduce(args) -> int:
     for name in names:
         module = importlib.import_module(f"..experiments.{FIGURES[name]}", __package__)
         info(f"reproducing {name} ...")
-        metrics, report = module.run(out, params=params)
+        if plant.kind != "model":
+            if name not in CLOSED_LOOP:  # open-loop model figures: no plant to choose
+                info(f"  {name} uses the model only; --plant {plant.kind} does not apply")
+                metrics, report = module.run(out, params=params)
+            else:
+                metrics, report = module.run(out, params=params, plant=plant)
+        else:
+            metrics, report = module.run(out, params=params)
         write_metrics(metrics_path, metrics)
         sections.append(report)
     write_text(out / "report.md", "\n".join(sections))
@@ -49,7 +59,8 @@ def _cmd_compare(args) -> int:
         if n not in CONTROLLERS:
             raise ParameterError("controllers", n, f"unknown; choose from {', '.join(CONTROLLERS)}")
     out = Path(args.out)
-    metrics, report = compare.run(out, names, args.experiment, params, args.waypoints)
+    metrics, report = compare.run(out, names, args.experiment, params, args.waypoints,
+                                  plant=plant_spec(args))
     write_metrics(out / "metrics.json", metrics)
     write_text(out / "report.md", report)
     print(report)
@@ -61,14 +72,16 @@ def add_parsers(sub) -> None:
     p.add_argument("figure", choices=[*FIGURES, "all"])
     p.add_argument("--out", required=True, metavar="DIR")
     add_params(p)
+    add_plant(p)
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("compare", help="compare controllers on one experiment")
     p.add_argument("--controllers", default="MPC-COMP,MPC-LMI,PID",
                    help="comma-separated names of omnimpc.controllers (MPC-COMP, MPC-COMP-REF, "
-                        "MPC-NOCOMP, MPC-LMI, PID)")
+                        "MPC-COMP-W, MPC-COMP-OF, MPC-NOCOMP, MPC-LMI, PID)")
     p.add_argument("--experiment", default="square", choices=EXPERIMENTS)
     p.add_argument("--waypoints", metavar="FILE.csv", help="t,x,y,theta rows (waypoints)")
     p.add_argument("--out", required=True, metavar="DIR")
     add_params(p)
+    add_plant(p)
     p.set_defaults(func=_cmd_compare)

@@ -19,7 +19,7 @@ from ..guidance import CirclePath, FigureEightPath, PathGuidance, WaypointPath
 from ..loop import run_closed_loop
 from ..params import TABLE_I, RobotParams
 from . import fig5, fig6
-from .setup import robot
+from .setup import MODEL_PLANT, PlantSpec
 
 __all__ = ["run", "EXPERIMENTS", "path_metrics"]
 
@@ -51,22 +51,24 @@ def _path(experiment: str, waypoints):
 
 
 def run(out_dir: str | Path, controllers, experiment: str = "square",
-        params: RobotParams = TABLE_I, waypoints=None) -> tuple[dict, str]:
+        params: RobotParams = TABLE_I, waypoints=None,
+        plant: PlantSpec = MODEL_PLANT) -> tuple[dict, str]:
     """Run ``experiment`` for each controller name; write logs, PNGs, metrics, report."""
     if experiment not in EXPERIMENTS:
         raise ParameterError("experiment", experiment, f"must be one of {', '.join(EXPERIMENTS)}")
     out = Path(out_dir)
     if experiment == "square":
-        return fig6.run(out, params, controllers=tuple(controllers))
+        return fig6.run(out, params, controllers=tuple(controllers), plant=plant)
     if experiment == "deadzone":
-        return fig5.run(out, params, controllers=list(controllers))
+        return fig5.run(out, params, controllers=list(controllers), plant=plant)
     path = _path(experiment, waypoints)
     out.mkdir(parents=True, exist_ok=True)
     metrics, runs = {}, {}
     for name in controllers:
         start = path.pose(0.0)
-        res = run_closed_loop(make_controller(name, params), PathGuidance(path, params.T_s),
-                              robot(params, pose=start), path.duration,
+        res = run_closed_loop(make_controller(name, params, **plant.controller_options()),
+                              PathGuidance(path, params.T_s),
+                              plant.make(params, pose=start), path.duration,
                               log_path=out / f"{experiment}_{name}.csv", stop_when_done=False)
         runs[name], metrics[name] = res, path_metrics(res, path)
     fig, ax = plots.new_axes(f"{experiment}: trajectory", "x_r [m]", "y_r [m]", size=(5, 5))

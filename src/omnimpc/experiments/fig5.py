@@ -6,7 +6,10 @@ dead zone).  Every controller of :data:`CONTROLLERS_FIG5` drives the
 same simulated robot (stick-slip, Cs = 1.25 C).  Panels: v against vbar,
 the per-step computation time, the motor voltages.
 
-Dead-zone metrics (``stuck`` = the true v is exactly 0 while vbar(t) != 0):
+Dead-zone metrics (``stuck`` = |true v| <= ``tol`` while vbar(t) != 0; ``tol``
+is 0 on omnimpc's plant, whose stick-slip holds v exactly at 0, and
+:data:`PHYSICS_TOLERANCE` = 1 mm/s on a physics plant such as the MuJoCo
+robot, where a wheel at rest still creeps; the metrics report it):
 
 * ``deadzone_width_mps``: the largest |vbar| at which the robot is stuck.
 * ``deadzone_span_mps``: for each episode at rest (true v = 0) during
@@ -31,11 +34,15 @@ from ..controllers import make_controller
 from ..guidance import VelocityProfile
 from ..loop import run_closed_loop
 from ..params import TABLE_I, RobotParams
-from .setup import robot
+from .setup import MODEL_PLANT, PlantSpec
 
-__all__ = ["run", "CONTROLLERS_FIG5", "AMPLITUDE", "PERIOD", "deadzone_metrics"]
+__all__ = ["run", "CONTROLLERS_FIG5", "AMPLITUDE", "PERIOD", "deadzone_metrics", "DeadZone",
+           "PHYSICS_TOLERANCE"]
 
-CONTROLLERS_FIG5 = ["MPC-COMP", "MPC-COMP-REF", "MPC-NOCOMP", "MPC-LMI", "PID"]
+CONTROLLERS_FIG5 = ["MPC-COMP", "MPC-COMP-REF", "MPC-NOCOMP", "MPC-LMI", "PID", "MPC-COMP-W",
+                    "MPC-COMP-OF"]
+#: |v| at or below which a physics plant counts as stuck [m/s]
+PHYSICS_TOLERANCE = 1e-3
 AMPLITUDE, PERIOD, DURATION = 0.3, 16.0, 32.0
 
 
@@ -44,12 +51,38 @@ def reference(t: float) -> list[float]:
     return [AMPLITUDE * math.sin(2.0 * math.pi * t / PERIOD), 0.0, 0.0]
 
 
-def deadzone_metrics(v_true: np.ndarray, vbar: np.ndarray) -> tuple[float, float]:
-    """(width, span) [m/s] of the dead zone; see the module docstring."""
-    stuck = (v_true == 0.0) & (vbar != 0.0)
+class DeadZone(tuple):
+    """(width, span) [m/s], with the tolerance ``tol`` [m/s] they were computed with."""
+
+    def __new__(cls, width: float, span: float, tol: float):
+        obj = super().__new__(cls, (width, span))
+        obj.tol = tol
+        return obj
+
+    @property
+    def width(self) -> float:
+        return self[0]
+
+    @property
+    def span(self) -> float:
+        return self[1]
+
+
+def deadzone_metrics(v_true: np.ndarray, vbar: np.ndarray, tol: float = 0.0) -> DeadZone:
+    """(width, span) [m/s] of the dead zone; see the module docstring.
+
+    ``tol`` [m/s]: |v| <= tol counts as at rest (0: exactly 0, omnimpc's plant;
+    :data:`PHYSICS_TOLERANCE` for a physics plant).  The result's ``tol``
+    says which one was used.
+    """
+    if not (math.isfinite(tol) and tol >= 0.0):
+        from ..errors import ParameterError
+
+        raise ParameterError("tol", tol, "must be a finite speed >= 0 [m/s]")
+    rest = (v_true == 0.0) if tol == 0.0 else (np.abs(v_true) <= tol)
+    stuck = rest & (vbar != 0.0)
     width = float(np.abs(vbar[stuck]).max()) if stuck.any() else 0.0
     span = 0.0
-    rest = v_true == 0.0
     k = 0
     while k < rest.size:  # each episode at rest: the reference span it sat through
         j = k
@@ -58,19 +91,19 @@ def deadzone_metrics(v_true: np.ndarray, vbar: np.ndarray) -> tuple[float, float
         if j > k and stuck[k:j].any():
             span = max(span, float(vbar[k:j].max() - vbar[k:j].min()))
         k = j + 1
-    return width, span
+    return DeadZone(width, span, float(tol))
 
 
 def run(out_dir: str | Path, params: RobotParams = TABLE_I,
-        controllers=None) -> tuple[dict, str]:
-    """Run Fig. 5 into ``out_dir``; return ``(metrics, report_md)``."""
+        controllers=None, plant: PlantSpec = MODEL_PLANT) -> tuple[dict, str]:
+    """Run Fig. 5 into ``out_dir`` on ``plant``; return ``(metrics, report_md)``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     names = list(controllers or CONTROLLERS_FIG5)
     runs = {}
     for name in names:
-        ctrl = make_controller(name, params)
-        res = run_closed_loop(ctrl, VelocityProfile(reference, params.T_s), robot(params),
+        ctrl = make_controller(name, params, **plant.controller_options())
+        res = run_closed_loop(ctrl, VelocityProfile(reference, params.T_s), plant.make(params),
                               DURATION, log_path=out / f"fig5_{name}.csv", stop_when_done=False)
         runs[name] = res
 
@@ -106,17 +139,20 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     plots.save(fig, out / "fig5c_voltages.png")
 
     width, span, times = {}, {}, {}
+    tol = PHYSICS_TOLERANCE if plant.physics else 0.0
     for name in names:
         res = runs[name]
-        width[name], span[name] = deadzone_metrics(res["v_true"], vbar)
+        width[name], span[name] = deadzone_metrics(res["v_true"], vbar, tol)
         st = res["step_time_s"] * 1e3
         times[name] = {"median": float(np.median(st)), "max": float(st.max())}
     metrics = {"fig5": {"deadzone_width_mps": width, "deadzone_span_mps": span,
                         "step_time_ms": times, "reference": {
-                            "amplitude_mps": AMPLITUDE, "period_s": PERIOD}}}
+                            "amplitude_mps": AMPLITUDE, "period_s": PERIOD},
+                        "deadzone_tolerance_mps": tol}}
     lines = ["## Fig. 5 - dead-zone compensation", "",
              f"vbar(t) = {AMPLITUDE} sin(2 pi t / {PERIOD:.0f} s) m/s for {DURATION:.0f} s, "
-             "same robot and limits for every controller.", "",
+             f"same robot ({plant.describe()}) and limits for every controller.  At rest "
+             f"means abs(v) <= {tol * 1e3:g} mm/s.", "",
              "| controller | dead-zone width (max stuck abs(vbar)) | dead-zone span | "
              "step time median / max |", "|---|---|---|---|"]
     for name in names:

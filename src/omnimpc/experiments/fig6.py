@@ -30,7 +30,7 @@ from ..controllers import make_controller
 from ..guidance import TABLE_II, GoalGuidance
 from ..loop import run_closed_loop
 from ..params import TABLE_I, RobotParams
-from .setup import robot
+from .setup import MODEL_PLANT, PlantSpec
 
 __all__ = ["run", "square_metrics", "segment_distance", "PAPER"]
 
@@ -131,13 +131,13 @@ def _panels(out: Path, runs: dict) -> None:
     plots.save(fig, out / "fig6d_voltages.png")
 
 
-CONTROLLERS_FIG6 = ("MPC-COMP", "MPC-NOCOMP", "MPC-LMI", "PID")
+CONTROLLERS_FIG6 = ("MPC-COMP", "MPC-NOCOMP", "MPC-LMI", "PID", "MPC-COMP-W", "MPC-COMP-OF")
 METRICS = ("time_to_goal_s", "peak_position_error_m", "max_orientation_error_deg",
            "max_abs_u_V", "completed", "heading_transition")
 
 
 def run(out_dir: str | Path, params: RobotParams = TABLE_I,
-        controllers=CONTROLLERS_FIG6) -> tuple[dict, str]:
+        controllers=CONTROLLERS_FIG6, plant: PlantSpec = MODEL_PLANT) -> tuple[dict, str]:
     """Run the square for each controller into ``out_dir``; return ``(metrics, report_md)``.
 
     ``metrics["fig6"][metric][controller]`` for each metric of :func:`square_metrics`.
@@ -146,19 +146,22 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     out.mkdir(parents=True, exist_ok=True)
     runs, per = {}, {}
     for name in controllers:
-        res = run_closed_loop(make_controller(name, params), GoalGuidance(TABLE_II),
-                              robot(params), 40.0, log_path=out / f"fig6_{name}.csv")
+        res = run_closed_loop(make_controller(name, params, **plant.controller_options()),
+                              GoalGuidance(TABLE_II), plant.make(params), 40.0,
+                              log_path=out / f"fig6_{name}.csv")
         runs[name] = res
         per[name] = square_metrics(res)
     _panels(out, runs)
     fig6 = {m: {name: per[name][m] for name in controllers} for m in METRICS}
-    return {"fig6": fig6}, _report(per, controllers)
+    return {"fig6": fig6}, _report(per, controllers, plant)
 
 
-def _report(per: dict, controllers) -> str:
+def _report(per: dict, controllers, plant: PlantSpec = MODEL_PLANT) -> str:
     fmt = ", ".join
+    robot_text = ("simulated robot (Table I, stick-slip)" if not plant.physics
+                  else plant.describe())
     lines = ["## Fig. 6 / Table II - the square", "",
-             "Every controller drives the same simulated robot (Table I, stick-slip) from",
+             f"Every controller drives the same {robot_text} from",
              "(0, 0, 0) at rest; arrival tolerance 2 cm; same voltage limit 6 V.", "",
              "| controller | time to goal G1..G4 [s] | peak position error | "
              "max orientation error after transition | max abs(u) | completed |",
