@@ -27,12 +27,12 @@ CONTROLLERS = {
     # per-wheel compensation from the signs of the wheel speeds, with the robust
     # sign (thresholds in encoder counts, hysteresis, reference at rest)
     "MPC-COMP-W": lambda d, p, s: MPCComp(
-        d, MPCTuning(compensation_model="wheel", sign_at_rest="robust", **s),
+        d, MPCTuning(compensation_model=_where(p), sign_at_rest="robust", **s),
         u_max=p.u_max, name="MPC-COMP-W", params=p),
     # MPC-COMP-W with offset-free action: input disturbance per wheel, Kalman
     # filter, steady-state target (Pannocchia & Rawlings 2003)
     "MPC-COMP-OF": lambda d, p, s: MPCComp(
-        d, MPCTuning(compensation_model="wheel", sign_at_rest="robust", offset_free=True,
+        d, MPCTuning(compensation_model=_where(p), sign_at_rest="robust", offset_free=True,
                      ubar="steady", **s),
         u_max=p.u_max, name="MPC-COMP-OF", params=p),
     # the same MPC without friction compensation (u_f = 0)
@@ -42,6 +42,12 @@ CONTROLLERS = {
     # PI per body axis with anti-windup (gains from the model)
     "PID": lambda d, p, s: _pid(d, p),
 }
+
+
+def _where(p: RobotParams) -> str:
+    """Compensate the friction the parameters have: at the wheels (Cw1..3, docs/mpc.md
+    sec. 11) if they have any, else on the body axes (eq. 16, Table I)."""
+    return "wheel" if any(c > 0 for c in p.C_wheel) else "axis"
 
 
 def _lmi(d, p):

@@ -536,6 +536,7 @@ class MuJoCoPlant:
     """
 
     SETTLE_TIME = 0.2  # s of settling on the floor at construction
+    COUNT_OFFSET = 0.5  # encoder count edges half a count from the rest angle (_measure)
 
     def __init__(self, params: RobotParams = TABLE_I, config: MuJoCoConfig | None = None) -> None:
         mujoco = _mujoco()

@@ -110,7 +110,7 @@ def _volts3(text: str):
     return vals[0] if len(vals) == 1 else tuple(vals)
 
 
-def add_plant(p, *, cpr_default=None, noise_default=None) -> None:
+def add_plant(p, *, cpr_default=None, noise_default=None, seed_delay: bool = True) -> None:
     """--plant {model,mujoco} and the MuJoCo robot's options (omnimpc.mujoco_robot)."""
     g = p.add_argument_group("plant", "the simulated robot (docs/model.md sec. 10, "
                              "omnimpc.mujoco_robot)")
@@ -129,13 +129,14 @@ def add_plant(p, *, cpr_default=None, noise_default=None) -> None:
                         "38912, MuJoCo: 1216)")
     g.add_argument("--noise", type=nonneg_float, default=noise_default, metavar="RAD_S",
                    help="std of the wheel-speed noise [rad/s] (default 0)")
-    g.add_argument("--plant-seed", type=int, default=0, metavar="N",
-                   help="seed of the plant's noise (default 0)")
-    g.add_argument("--plant-delay", type=int, default=0, choices=[0, 1],
-                   help="input delay of the plant [samples] (default 0)")
+    if seed_delay:
+        g.add_argument("--plant-seed", type=int, default=0, metavar="N",
+                       help="seed of the plant's noise (default 0)")
+        g.add_argument("--plant-delay", type=int, default=0, choices=[0, 1],
+                       help="input delay of the plant [samples] (default 0)")
 
 
-def plant_spec(args, *, model_config=None):
+def plant_spec(args, *, model_config=None, extra=None):
     """The PlantSpec of the --plant options (omnimpc.experiments.setup)."""
     from dataclasses import replace
 
@@ -147,6 +148,7 @@ def plant_spec(args, *, model_config=None):
         from ..mujoco_robot import MuJoCoConfig
 
         kw = {"seed": args.plant_seed, "input_delay": args.plant_delay}
+        kw.update(extra or {})
         if args.breakaway is not None:
             kw["wheel_breakaway_V"] = args.breakaway
         if args.wheel_viscous is not None:
@@ -173,6 +175,7 @@ def plant_spec(args, *, model_config=None):
         changes["seed"] = args.plant_seed
     if args.plant_delay:
         changes["input_delay"] = args.plant_delay
+    changes.update(extra or {})
     return PlantSpec("model", model_config=replace(cfg, **changes) if changes else cfg)
 
 

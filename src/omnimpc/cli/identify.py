@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..params import dump_params, load_params
-from ._common import EXIT_OK, add_params, dumps, info, warn, write_text
+from ._common import EXIT_OK, add_params, add_plant, dumps, info, plant_spec, warn, write_text
 
 __all__ = ["add_parsers"]
 
@@ -49,14 +49,20 @@ def _cmd_plan(args) -> int:
 
 def _cmd_simulate(args) -> int:
     from ..identify import read_plan, simulate_plan
-    from ..plant import Plant, PlantConfig
+    from ..plant import PlantConfig
 
     params = load_params(args.params)
     plan = read_plan(args.plan)
-    cfg = PlantConfig(electrical=True, encoder_cpr=args.cpr if args.cpr > 0 else None,
-                      noise_std=args.noise, input_delay=args.input_delay, seed=args.seed)
-    simulate_plan(plan, Plant(params, cfg), args.out)
-    info(f"wrote {args.out} ({plan.t.size} rows, {plan.duration:.1f} s simulated)")
+    if args.plant == "model":  # the identification defaults of the model plant
+        if args.cpr is None:
+            args.cpr = 512 * 4 * 19
+        if args.noise is None:
+            args.noise = 0.02
+    args.plant_seed, args.plant_delay = args.seed, args.input_delay
+    spec = plant_spec(args, model_config=PlantConfig(electrical=True))
+    simulate_plan(plan, spec.make(params), args.out)
+    info(f"wrote {args.out} ({plan.t.size} rows, {plan.duration:.1f} s simulated on "
+         f"{spec.describe()})")
     return EXIT_OK
 
 
@@ -115,10 +121,8 @@ def add_parsers(sub) -> None:
     q.add_argument("plan", metavar="PLAN.csv")
     q.add_argument("--out", required=True, metavar="LOG.csv")
     add_params(q, "the simulated robot's true parameters")
-    q.add_argument("--cpr", type=int, default=512 * 4 * 19,
-                   help="encoder counts per wheel revolution (38912; 0: exact velocities)")
-    q.add_argument("--noise", type=float, default=0.02,
-                   help="wheel-speed noise std [rad/s] (0.02)")
+    # --cpr, --noise: model plant 38912 counts/rev and 0.02 rad/s, MuJoCo 1216 and 0
+    add_plant(q, seed_delay=False)
     q.add_argument("--input-delay", type=int, default=0, choices=[0, 1])
     q.add_argument("--seed", type=int, default=0)
     q.set_defaults(func=_cmd_simulate)

@@ -15,13 +15,21 @@ from ._common import (
     EXIT_OK,
     StopFlag,
     add_params,
+    add_plant,
     dumps,
     error,
     nonneg_float,
+    plant_spec,
     positive_float,
     positive_int,
     write_json,
 )
+
+#: ``omnimpc run``'s controller: MPC-COMP-OF (per-wheel compensation, the robust sign and
+#: offset-free action) is the variant that works best on the MuJoCo robot (friction at
+#: the wheels, quantised encoders): it removes the friction and model mismatch the
+#: identification left in steady state (docs/mpc.md sec. 12).
+DEFAULT_CONTROLLER = "MPC-COMP-OF"
 
 __all__ = ["add_parsers"]
 
@@ -44,8 +52,11 @@ def _cmd_robot_sim(args) -> int:
         error(str(exc))
         return EXIT_LINK
     stop = StopFlag()
-    emu = RobotEmulator(transport, params, watchdog=args.watchdog, apply=args.apply,
-                        faults=faults, log_path=args.log, fault_log_path=args.fault_log)
+    spec = plant_spec(args)
+    emu = RobotEmulator(transport, params, spec.model_config, watchdog=args.watchdog,
+                        apply=args.apply, faults=faults, log_path=args.log,
+                        fault_log_path=args.fault_log,
+                        plant=spec.make(params) if spec.kind == "mujoco" else None)
     if args.port == "pty":
         print(transport.port, flush=True)  # the one line on stdout: where to connect
     print(f"omnimpc robot-sim: on {transport.port}, period {emu.period_ms} ms, watchdog "
@@ -131,7 +142,7 @@ def _cmd_run(args) -> int:
         guidance = VelocityProfile(lambda t: (0.0, 0.0, 0.0), params.T_s)  # unused
         default_duration = float(plan.t[-1]) + 2 * params.T_s
     else:
-        controller = make_controller(args.controller, params)
+        controller = make_controller(args.controller, params, encoder_cpr=args.cpr)
         guidance, default_duration = _guidance(args, params)
     try:
         transport = SerialTransport(args.port, args.baud)
@@ -221,6 +232,7 @@ def add_parsers(sub) -> None:
     _add_port(p, "serial device, or 'pty' to create a pseudo-terminal (its path is printed "
                  "on stdout)")
     add_params(p, "plant parameters (default Table I)")
+    add_plant(p)
     p.add_argument("--watchdog", type=positive_float, default=None, metavar="SECONDS",
                    help="zero the motors when no valid command came for this long "
                         "(default 3 periods)")
@@ -251,8 +263,13 @@ def add_parsers(sub) -> None:
     _add_port(p)
     # not choices=CONTROLLERS: importing the controllers here would slow every command;
     # make_controller() rejects an unknown name with the list of known ones
-    p.add_argument("--controller", default="MPC-COMP", metavar="NAME",
-                   help="a controller of omnimpc.controllers (default MPC-COMP)")
+    p.add_argument("--controller", default=DEFAULT_CONTROLLER, metavar="NAME",
+                   help=f"a controller of omnimpc.controllers (default {DEFAULT_CONTROLLER}: "
+                        "per-wheel friction compensation, robust sign, offset-free; the "
+                        "paper's is MPC-COMP)")
+    p.add_argument("--cpr", type=positive_int, default=1216, metavar="COUNTS",
+                   help="the robot's encoder counts per wheel revolution, for the robust "
+                        "sign of MPC-COMP-W/-OF (default 1216)")
     p.add_argument("--trajectory", choices=TRAJECTORIES, default="square")
     p.add_argument("--plan", metavar="PLAN.csv",
                    help="play an identification plan (omnimpc identify plan) instead of a "

@@ -98,15 +98,16 @@ class RobotEmulator:
     def __init__(self, transport, params: RobotParams = TABLE_I,
                  plant_config: PlantConfig = ROBOT, *, watchdog: float | None = None,
                  apply: str = "tick", faults: FaultConfig | None = None, log_path=None,
-                 fault_log_path=None, clock=time.monotonic) -> None:
+                 fault_log_path=None, clock=time.monotonic, plant=None) -> None:
         self.T = params.T_s
         self.period_ms = round(self.T * 1000.0)
         if self.period_ms < 1 or abs(self.period_ms / 1000.0 - self.T) > 1e-12:
             raise ParameterError("T_s", self.T, "the robot's time base needs whole milliseconds")
-        if plant_config.encoder_cpr is None:
+        sensor = plant.config if plant is not None else plant_config
+        if sensor.encoder_cpr is None:
             raise ParameterError("encoder_cpr", None, "the emulator reports encoder counts")
-        if plant_config.noise_std != 0.0:
-            raise ParameterError("noise_std", plant_config.noise_std,
+        if sensor.noise_std != 0.0:
+            raise ParameterError("noise_std", sensor.noise_std,
                                  "encoder counts carry no wheel-speed noise; use 0")
         self.watchdog = 3.0 * self.T if watchdog is None else float(watchdog)
         if not (math.isfinite(self.watchdog) and 0.0 < self.watchdog <= 60.0):
@@ -116,10 +117,13 @@ class RobotEmulator:
         self.apply = apply
         self.transport = transport
         self.params = params
-        self.plant = Plant(params, plant_config)
+        # a given plant (the MuJoCo robot, --plant mujoco) or omnimpc's own
+        self.plant = plant if plant is not None else Plant(params, plant_config)
         self.plant.reset()
-        self.cpr = plant_config.encoder_cpr
+        self.cpr = sensor.encoder_cpr
         self._q = 2.0 * math.pi / self.cpr
+        # count edges as the plant's own encoder model puts them (MuJoCoPlant: half a count)
+        self._count_offset = float(getattr(self.plant, "COUNT_OFFSET", 0.0))
         self.clock = clock
         self.faults = FaultInjector(faults or FaultConfig(), fault_log_path)
         self.decoder = codec.Decoder()
@@ -278,7 +282,8 @@ class RobotEmulator:
             flags |= StatusFlag.STALE
         if self._period_info["saturated"]:
             flags |= StatusFlag.SATURATED
-        counts = [math.floor(a / self._q) for a in self.plant.wheel_angle]  # as Plant._measure
+        counts = [math.floor(a / self._q + self._count_offset)  # as the plant's _measure
+                  for a in self.plant.wheel_angle]
         now = self.clock()
         self._status_seq = self._seq.next()
         cmd_seq = self._cmd.seq if self._cmd else 0
