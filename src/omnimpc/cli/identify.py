@@ -30,12 +30,32 @@ def _axes(text: str) -> tuple[str, ...]:
     return axes
 
 
+def _cmd_probe(args) -> int:
+    from ..identify import write_plan
+    from ..identify.probe import design_probe
+
+    params = load_params(args.params)
+    plan = design_probe(params, ramp_s=args.ramp, ramp_top=args.ramp_top)
+    write_text(args.out, write_plan(plan))
+    info(f"wrote {args.out} ({plan.t.size} rows, {plan.duration:.1f} s): break-away ramps per "
+         "axis and per wheel, a step per axis; play it (omnimpc run --plan, or identify "
+         "simulate), then omnimpc identify plan --probe LOG.csv")
+    return EXIT_OK
+
+
 def _cmd_plan(args) -> int:
     from ..identify import design_plan, write_plan
 
     params = load_params(args.params)
+    probe = None
+    if args.probe:
+        from ..identify.probe import analyze_probe
+
+        probe = analyze_probe(args.probe, params)
+        print(probe.summary(), file=sys.stderr)
     plan = design_plan(params, levels=args.levels, spacing=args.spacing, margin=args.margin,
-                       top=args.top, hold=args.hold, rest=args.rest, axes=_axes(args.axes))
+                       top=args.top, hold=args.hold, rest=args.rest, axes=_axes(args.axes),
+                       probe=probe)
     text = write_plan(plan)
     if args.out is None:
         sys.stdout.write(text)
@@ -73,7 +93,8 @@ def _cmd_fit(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = identify(args.log, params, axes=_axes(args.axes), input_delay=args.input_delay,
-                       sampling=args.sampling, level=args.level, inertia=not args.no_inertia)
+                       sampling=args.sampling, level=args.level, inertia=not args.no_inertia,
+                       friction=args.friction)
     for w in caught:
         if not any(str(w.message) == r for r in res.warnings):
             warn(str(w.message))
@@ -99,6 +120,16 @@ def add_parsers(sub) -> None:
                        "(plan, simulate, fit)")
     isub = p.add_subparsers(dest="identify_command", required=True)
 
+    q = isub.add_parser("probe", help="write the break-away probe (a plan: slow ramps per axis "
+                        "and per wheel, a step per axis)")
+    add_params(q, "best knowledge of the robot (default Table I)")
+    q.add_argument("--out", required=True, metavar="probe.csv")
+    q.add_argument("--ramp", type=float, default=6.0, metavar="SECONDS",
+                   help="length of each ramp (6 s)")
+    q.add_argument("--ramp-top", type=float, default=0.6, metavar="FRACTION",
+                   help="ramps end at this fraction of saturation (0.6)")
+    q.set_defaults(func=_cmd_probe)
+
     q = isub.add_parser("plan", help="write the excitation sequence (CSV t_s,u1,u2,u3,segment,"
                         "axis, one row per control period)")
     add_params(q, "best guess of the robot (Table I)")
@@ -115,6 +146,10 @@ def add_parsers(sub) -> None:
     q.add_argument("--rest", type=float, default=1.0, metavar="SECONDS",
                    help="rest at the start (1 s)")
     q.add_argument("--axes", default="v,vn,w", help="axes to excite (v,vn,w)")
+    q.add_argument("--probe", metavar="PROBE-LOG.csv",
+                   help="log of the break-away probe (omnimpc identify probe): levels from the "
+                        "measured break-away, holds from the measured rise, and each wheel "
+                        "alone")
     q.set_defaults(func=_cmd_plan)
 
     q = isub.add_parser("simulate", help="play a plan on the simulated robot, write a log")
@@ -144,4 +179,7 @@ def add_parsers(sub) -> None:
                    "or speeds at the instant")
     q.add_argument("--level", type=float, default=0.95, help="confidence level (0.95)")
     q.add_argument("--no-inertia", action="store_true", help="keep M and I_n as given")
+    q.add_argument("--friction", choices=["auto", "axis", "wheel"], default="auto",
+                   help="friction model written: per body axis (the paper), at the wheels, or "
+                        "whichever explains the steady states better (auto, default)")
     q.set_defaults(func=_cmd_fit)

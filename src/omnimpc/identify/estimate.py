@@ -157,6 +157,11 @@ class Identification:
     T: float = 0.05
     input_delay: int = 0
     delay_scores: dict = field(default_factory=dict)
+    wheel: object = None          # wheels.WheelFrictionFit (docs/identification.md sec. 5.7)
+    comparison: dict | None = None  # wheels.compare_models: which friction model fits better
+    friction_model: str = "axis"  # the model whose friction ``params`` carries
+    params_axis: RobotParams | None = None   # the per-axis result (friction on the body axes)
+    params_wheel: RobotParams | None = None  # the per-wheel result (friction at the wheels)
     ci_method: str = ("linearised (Jacobian, residual variance, Student t; B, C: robust "
                       "covariance floored at least squares); for M and I_n "
                       "cluster-robust over transients and widened by the B, C uncertainty")
@@ -336,7 +341,8 @@ def _fit_mass(trs, fits, damping, T, m0, sampling):
 def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None = None,
              sampling: str = "average", n_tau: float = N_TAU, min_window: int = MIN_WINDOW,
              min_segments: int = 4, min_transients: int = 3, n_fit_tau: float = 8.0,
-             level: float = 0.95, inertia: bool = True, max_passes: int = 4) -> Identification:
+             level: float = 0.95, inertia: bool = True, max_passes: int = 4,
+             friction: str = "auto") -> Identification:
     """Identify friction and inertia from a log of the identification plan.
 
     Parameters
@@ -374,6 +380,12 @@ def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None 
         Estimate M and I_n (else keep the given ones).
     max_passes : int
         Most repetitions of the segment-friction-inertia steps.
+    friction : {"auto", "axis", "wheel"}
+        Which friction model ``params`` of the result carries: the paper's
+        per body axis (B_*, C_*), at the wheels (Cw*, Bw*, Csw*; the body-axis
+        friction then 0: the same friction is not counted twice), or the one
+        whose steady-state residuals are lower (docs/identification.md sec. 5.7).
+        Both are always fitted when the log allows and reported.
 
     Returns
     -------
@@ -446,9 +458,65 @@ def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None 
         notes.append("input delay not chosen: no clear step from rest and no transient "
                      f"fitted; {res.input_delay} assumed")
     res.warnings = notes + res.warnings
+    _wheel_stage(res, data, params, level, friction)
     for n in res.warnings:
         warnings.warn(n, IdentificationWarning, stacklevel=2)
     return res
+
+
+def _wheel_stage(res: Identification, data, params: RobotParams, level: float,
+                 friction: str) -> None:
+    """Per-wheel friction, the model comparison and the cross-axis warning (sec. 5.7)."""
+    from .wheels import compare_models, cross_axis_motion, fit_wheel_friction, wheel_steady_states
+
+    if friction not in ("auto", "axis", "wheel"):
+        raise InputError(f"friction = {friction!r}: must be auto, axis or wheel")
+    runs = split_runs(data, params, res.input_delay)
+    pts = wheel_steady_states(runs, params, M=res.params.M)
+    moved = cross_axis_motion(pts, params)
+    if moved:
+        res.warnings.append(
+            f"{len(moved)} single-axis hold(s) also moved other axes ({moved[0]}): the "
+            "friction is not per body axis (per-axis friction cannot turn a pure v, v_n or w "
+            "pattern); see the per-wheel fit")
+    res.params_axis = res.params
+    wfit = fit_wheel_friction(pts, params, level=level)
+    if wfit is None:
+        if friction == "wheel":
+            raise InputError("per-wheel friction: too few steady segments with each wheel "
+                             "moving both ways; plan with a probe (omnimpc identify plan "
+                             "--probe LOG.csv adds holds of each wheel alone)")
+        return
+    axis_BC = {AXES.index(a): (f.B, f.C) for a, f in res.friction.items()}
+    res.wheel = wfit
+    res.comparison = compare_models(pts, params, wfit, axis_BC if len(axis_BC) == 3 else None)
+    ratio = [params.Cs_wheel[i] / params.C_wheel[i] if params.C_wheel[i] > 0 else 1.0
+             for i in range(3)]
+    changes = {}
+    for i in range(3):
+        changes[f"Cw{i + 1}"] = float(wfit.Cw[i])
+        changes[f"Bw{i + 1}"] = float(wfit.Bw[i])
+        changes[f"Csw{i + 1}"] = float(wfit.Cw[i] * max(ratio[i], 1.0))
+    for a in AXES:
+        changes.update({f"B_{a}": 0.0, f"C_{a}": 0.0, f"Cs_{a}": 0.0})
+    res.params_wheel = res.params.replace(**changes)
+    for i in range(3):
+        name = f"Cw{i + 1}"
+        res.estimates[name] = Estimate(name, "N m", float(wfit.Cw[i]), params.C_wheel[i],
+                                       float(np.sqrt(max(wfit.fits[i].fit.cov[1, 1], 0.0))),
+                                       (max(float(wfit.Cw_ci[i, 0]), 0.0),
+                                        float(wfit.Cw_ci[i, 1])), level,
+                                       int(wfit.fits[i].vel.size))
+        name = f"Bw{i + 1}"
+        res.estimates[name] = Estimate(name, "N m s/rad", float(wfit.Bw[i]), params.B_wheel[i],
+                                       float(np.sqrt(max(wfit.fits[i].fit.cov[0, 0], 0.0))),
+                                       (max(float(wfit.Bw_ci[i, 0]), 0.0),
+                                        float(wfit.Bw_ci[i, 1])), level,
+                                       int(wfit.fits[i].vel.size))
+    better = res.comparison["better"]
+    res.friction_model = better if friction == "auto" else friction
+    if res.friction_model == "wheel":
+        res.params = res.params_wheel
 
 
 def _identify_with_delay(data, params, input_delay, *, idx, axes, sampling, n_tau, min_window,

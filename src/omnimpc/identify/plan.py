@@ -117,13 +117,17 @@ class Plan:
         """A few lines for the operator: length, levels and travel per axis."""
         lines = [f"identification plan: {len(self.segments)} segments, "
                  f"{self.duration:.1f} s at T_s = {1000 * self.T_s:.0f} ms"]
-        for ax in AXES:
+        for ax in (*AXES, "wheel1", "wheel2", "wheel3"):
             holds = [s for s in self.segments if s.axis == ax and s.kind == "hold"]
             if not holds:
                 continue
             levels = sorted({abs(s.U) for s in holds})
             travel = max(abs(s.v_ss) * s.duration_s for s in holds)
             unit = "rad" if ax == "w" else "m"
+            if ax.startswith("wheel"):
+                lines.append(f"  {ax}: U = {', '.join(f'{x:.3g}' for x in levels)} V (both "
+                             f"signs, this wheel alone), hold {holds[0].duration_s:.2f} s")
+                continue
             lines.append(f"  {ax:>2}: U = {', '.join(f'{x:.3g}' for x in levels)} V (both signs), "
                          f"hold {holds[0].duration_s:.2f} s, longest travel of one hold "
                          f"~{travel:.2f} {unit} (predicted by the given parameters)")
@@ -174,7 +178,7 @@ def _levels(lo: float, hi: float, n: int, spacing: str) -> np.ndarray:
 def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometric",
                 margin: float = 1.3, top: float = 0.9, hold_tau: float = 15.0,
                 min_hold: float = 1.5, w_hold_factor: float = 4.0, hold: float | None = None,
-                rest: float = 1.0, axes=AXES) -> Plan:
+                rest: float = 1.0, axes=AXES, probe=None, wheels: bool | None = None) -> Plan:
     """The excitation sequence for the robot described by ``params``.
 
     Parameters
@@ -206,6 +210,15 @@ def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometr
         Rest at the start [s] (shows the encoders' zero).
     axes : sequence of str
         Axes to excite, from ``("v", "vn", "w")``.
+    probe : omnimpc.identify.probe.Probe or None
+        What the break-away probe measured (docs/identification.md sec. 3.1): the
+        lowest level of each axis is then ``margin`` x its measured break-away,
+        and every hold (and run-down) at least ``HOLD_T95`` x the measured 95 %
+        rise time, whatever the given parameters say.
+    wheels : bool or None
+        Also hold each wheel alone (u = U e_i, both signs, from ``margin`` x
+        its measured break-away to ``top`` x u_max): the steady states of the
+        per-wheel friction fit.  Default: when a probe is given.
 
     Returns
     -------
@@ -254,16 +267,32 @@ def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometr
 
     if rest > 0:
         add("rest", "rest", 0.0, np.zeros(3), rest, 0.0)
+    measured = getattr(probe, "breakaway", {}) or {}
+    t95 = getattr(probe, "t95", {}) or {}
+    hold_t95 = 2.5
+    longest = max((v for v in t95.values() if math.isfinite(v)), default=0.0)
+    probe_hold = hold_t95 * longest if probe is not None else 0.0
+    hold_used = []
     for axis in axes:
         j = _axis_index(axis)
-        lo = margin * breakaway_voltage(params, axis)
+        ub = measured.get(axis, math.nan)
+        # with friction at the wheels the pattern moves only once every driven wheel
+        # does: U >= max_i breakaway_i / |pattern_i| (the wheels' own probe ramps)
+        pat = axis_pattern(params, axis)
+        per_wheel = [measured.get(f"wheel{i + 1}", math.nan) / abs(pat[i])
+                     for i in range(3) if pat[i] != 0]
+        per_wheel = [v for v in per_wheel if math.isfinite(v)]
+        if per_wheel:
+            ub = max(max(per_wheel), ub) if math.isfinite(ub) else max(per_wheel)
+        lo = margin * (ub if math.isfinite(ub) else breakaway_voltage(params, axis))
         hi = top * saturation_voltage(params, axis)
         if lo >= hi:
             raise ParameterError(
                 "margin", margin, f"axis {axis}: break-away needs U >= {lo:.3g} V but "
                 f"saturation allows only {hi:.3g} V (check Cs_{axis}, u_max)")
-        seconds = hold if hold is not None else max(hold_tau * tau[j], min_hold) * (
-            w_hold_factor if axis == "w" else 1.0)
+        seconds = hold if hold is not None else max(max(hold_tau * tau[j], min_hold) * (
+            w_hold_factor if axis == "w" else 1.0), probe_hold)
+        hold_used.append(seconds)
         # run-down: stop from the top speed (segments.stop_time, ~7 tau for w), then rest
         k = params.B_body[j] + k_d * GGt[j, j]
         v_top = (top * saturation_voltage(params, axis) * abs(float(
@@ -271,7 +300,7 @@ def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometr
         t_stop = tau[j] * math.log1p(v_top * k / params.C_body[j]) if params.C_body[j] > 0 \
             else 10.0 * tau[j]
         down = hold if hold is not None else max(hold_tau * tau[j], min_hold,
-                                                 t_stop + 10.0 * tau[j])
+                                                 t_stop + 10.0 * tau[j], probe_hold)
         # the fit's steady-state rule (segments.py): skip 5 tau, then >= 8 samples
         need = (max(2, math.ceil(N_TAU * tau[j] / T - 1e-9)) + MIN_WINDOW) * T
         if seconds < need - 1e-9:
@@ -289,6 +318,29 @@ def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometr
                     params.B_body[j] + k_d * GGt[j, j]) if abs(drive) > params.Cs_body[j] else 0.0
                 add(axis, "hold", sign * U, u, seconds, v_ss)
                 add(axis, "rundown", 0.0, np.zeros(3), down, 0.0)
+    if wheels is None:
+        wheels = probe is not None
+    if wheels:  # each wheel alone: the per-wheel friction's steady states (sec. 5.7)
+        seconds = hold if hold is not None else max(
+            [max(hold_tau * float(np.max(tau)), min_hold), probe_hold]
+            + [h for h, a in zip(hold_used, axes, strict=True) if a != "w"])
+        for i in range(3):
+            ub = measured.get(f"wheel{i + 1}", math.nan)
+            if not math.isfinite(ub):
+                # the guess: the per-wheel friction, else the largest per-axis break-away
+                ub = max(params.Cs_wheel[i] * params.R_a / (params.l * params.K_t), 0.0)
+                if ub == 0.0:
+                    ub = max(breakaway_voltage(params, a) for a in AXES)
+            lo, hi = margin * ub, top * params.u_max
+            if lo >= hi:
+                raise ParameterError("margin", margin, f"wheel{i + 1}: break-away needs "
+                                     f"U >= {lo:.3g} V but saturation allows {hi:.3g} V")
+            for U in _levels(lo, hi, levels, spacing):
+                for sign in (1.0, -1.0):
+                    u = np.zeros(3)
+                    u[i] = sign * U
+                    add(f"wheel{i + 1}", "hold", sign * U, u, seconds, 0.0)
+                    add(f"wheel{i + 1}", "rundown", 0.0, np.zeros(3), seconds, 0.0)
     u = np.array(rows_u, dtype=float)
     return Plan(t=np.arange(u.shape[0]) * T, u=u, segment=np.array(rows_seg, dtype=int),
                 axis=tuple(rows_axis), T_s=T, segments=tuple(segments), notes=tuple(notes))

@@ -13,7 +13,8 @@ from .plan import AXES
 
 __all__ = ["report_text", "report_dict", "plot_fit"]
 
-_ORDER = ("B_v", "B_vn", "B_w", "C_v", "C_vn", "C_w", "M", "I_n")
+_ORDER = ("B_v", "B_vn", "B_w", "C_v", "C_vn", "C_w", "M", "I_n", "Cw1", "Cw2", "Cw3",
+          "Bw1", "Bw2", "Bw3")
 _VEL_UNIT = {"v": "m/s", "vn": "m/s", "w": "rad/s"}
 _FORCE = {"v": "F_v [N]", "vn": "F_vn [N]", "w": "Gamma [N m]"}
 
@@ -51,6 +52,25 @@ def report_text(res: Identification) -> str:
         r = fit.fit.residuals
         lines.append(f"transient fit {name}: {len(fit.transients)} transients, {r.size} samples, "
                      f"rms residual {np.sqrt(np.mean(r**2)):.3g} (m/s or rad/s)")
+    if res.wheel is not None:
+        w = res.wheel
+        v = w.coulomb_V
+        lines.append("")
+        lines.append("friction at the wheels tau_i = Cw_i sgn(omega_i) + Bw_i omega_i "
+                     "(every steady segment, Coriolis removed; docs/identification.md 5.7):")
+        for i in range(3):
+            lines.append(f"  wheel {i + 1}: Cw = {w.Cw[i]:.5g} N m ({v[i]:.4g} V), "
+                         f"Bw = {w.Bw[i]:.4g} N m s/rad, {w.fits[i].vel.size} points")
+    if res.comparison is not None:
+        c = res.comparison
+        lines.append("")
+        lines.append(f"friction model: residuals of the {c['segments']} steady segments as wheel "
+                     f"torque [{c['unit']}]:")
+        lines.append(f"  per wheel: rms {c['wheel']['rms']:.4g}, max {c['wheel']['max']:.4g}")
+        if c.get("axis"):
+            lines.append(f"  per axis:  rms {c['axis']['rms']:.4g}, max {c['axis']['max']:.4g}")
+        lines.append(f"  -> {c['better']} friction explains the data better; written: "
+                     f"{res.friction_model} (identify fit --friction axis|wheel chooses)")
     if res.warnings:
         lines.append("")
         lines += [f"warning: {w}" for w in res.warnings]
@@ -79,6 +99,12 @@ def report_dict(res: Identification) -> dict:
         "delay_scores": {str(d): v for d, v in res.delay_scores.items()},
         "passes": res.passes,
         "sample_time_s": res.T,
+        "friction_model": res.friction_model,
+        "model_comparison": res.comparison,
+        "wheel_friction": None if res.wheel is None else {
+            "Cw_Nm": res.wheel.Cw.tolist(), "Bw_Nms": res.wheel.Bw.tolist(),
+            "coulomb_V": res.wheel.coulomb_V.tolist(), "Cw_ci": res.wheel.Cw_ci.tolist(),
+            "Bw_ci": res.wheel.Bw_ci.tolist()},
     }
 
 
