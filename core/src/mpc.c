@@ -480,7 +480,9 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
     }
     for (i = 0; i < 3; ++i) {
         r->u_c[i] = m->zb[i];
-        r->u[i] = clip(m->zb[i] + r->u_f[i], c->u_max); /* clip only removes rounding */
+        /* u = u_c + u_f (- d_hat offset-free: p[3..5] = u_f - d_hat); the clip only
+         * removes rounding */
+        r->u[i] = clip(m->zb[i] + p[3 + i], c->u_max);
     }
     if (!all_finite(r->u, 3)) {
         apply_fallback(m, r, OMC_STATUS_NUMERICAL);

@@ -16,6 +16,9 @@ goal).  Metrics, each defined here and in the report:
   ``heading_transition`` gives, per leg, the 2 % settling time (null if not
   settled), the heading error at arrival, and the overshoot.
 * ``max_abs_u_V``: the largest |u_i| over the run.
+* ``max_abs_w_after_transition_radps``: the largest true |w| over the same
+  windows as the orientation error (after each heading transition settled):
+  a robot that spins while it should translate shows here.
 """
 
 from __future__ import annotations
@@ -54,7 +57,10 @@ def square_metrics(res, goals=TABLE_II, start=(0.0, 0.0, 0.0)) -> dict:
     u = np.column_stack([res["u1"], res["u2"], res["u3"]])
     arrivals = list(res.arrivals)
     bounds = [0.0, *arrivals]
-    peak_pos, post, transitions = 0.0, [], []
+    w_true = res["w_true"] if "w_true" in res.log else res["w"]
+    if not np.isfinite(w_true).any():  # a robot: no ground truth, the measured w
+        w_true = res["w"]
+    peak_pos, post, transitions, w_post = 0.0, [], [], []
     prev_heading = start[2]
     for i, g in enumerate(goals):
         t0 = bounds[i] if i < len(bounds) else math.inf
@@ -76,6 +82,7 @@ def square_metrics(res, goals=TABLE_II, start=(0.0, 0.0, 0.0)) -> dict:
         if settled.size:
             entry["settling_time_s"] = float(t[leg][settled[0]] - t0)
             post.append(float(np.abs(err[settled[0]:]).max()))
+            w_post.append(float(np.abs(w_true[leg][settled[0]:]).max()))
         transitions.append(entry)
         prev_heading = g.theta
     ttg = [round(b - a, 9) for a, b in zip(bounds, bounds[1:], strict=False)]
@@ -86,6 +93,7 @@ def square_metrics(res, goals=TABLE_II, start=(0.0, 0.0, 0.0)) -> dict:
         "max_orientation_error_deg": max(post) if post else None,
         "heading_transition": transitions,
         "max_abs_u_V": float(np.abs(u).max()),
+        "max_abs_w_after_transition_radps": max(w_post) if w_post else None,
     }
 
 
@@ -133,7 +141,7 @@ def _panels(out: Path, runs: dict) -> None:
 
 CONTROLLERS_FIG6 = ("MPC-COMP", "MPC-NOCOMP", "MPC-LMI", "PID", "MPC-COMP-W", "MPC-COMP-OF")
 METRICS = ("time_to_goal_s", "peak_position_error_m", "max_orientation_error_deg",
-           "max_abs_u_V", "completed", "heading_transition")
+           "max_abs_u_V", "completed", "heading_transition", "max_abs_w_after_transition_radps")
 
 
 def run(out_dir: str | Path, params: RobotParams = TABLE_I,
@@ -164,16 +172,18 @@ def _report(per: dict, controllers, plant: PlantSpec = MODEL_PLANT) -> str:
              f"Every controller drives the same {robot_text} from",
              "(0, 0, 0) at rest; arrival tolerance 2 cm; same voltage limit 6 V.", "",
              "| controller | time to goal G1..G4 [s] | peak position error | "
-             "max orientation error after transition | max abs(u) | completed |",
-             "|---|---|---|---|---|---|",
+             "max orientation error after transition | max abs(u) | completed | "
+             "max abs(w) after transition |",
+             "|---|---|---|---|---|---|---|",
              f"| paper (real robot, MPC-COMP) | {fmt(str(v) for v in PAPER['time_to_goal_s'])} "
-             "| < 5 cm | < 10 deg | 5 V | yes |"]
+             "| < 5 cm | < 10 deg | 5 V | yes | - |"]
     for name in controllers:
         m = per[name]
         lines.append(f"| {name} | {fmt(f'{v:.2f}' for v in m['time_to_goal_s'])} | "
                      f"{100 * m['peak_position_error_m']:.2f} cm | "
                      f"{_deg(m['max_orientation_error_deg'])} | {m['max_abs_u_V']:.2f} V | "
-                     f"{'yes' if m['completed'] else 'no'} |")
+                     f"{'yes' if m['completed'] else 'no'} | "
+                     f"{_radps(m['max_abs_w_after_transition_radps'])} |")
     main = controllers[0]
     lines += ["", f"Heading transitions of {main} after each goal switch (reported apart from",
               "the orientation error):", "",
@@ -193,6 +203,10 @@ def _report(per: dict, controllers, plant: PlantSpec = MODEL_PLANT) -> str:
               "90 deg turn decays with a 1 s time constant and cannot settle within a 2 s",
               "leg: the error at arrival is about 90 deg x e^-2.", ""]
     return "\n".join(lines)
+
+
+def _radps(v) -> str:
+    return "-" if v is None else f"{v:.3f} rad/s"
 
 
 def _deg(v) -> str:

@@ -306,6 +306,11 @@ def _hold_advice(name, counts):
     factor = 4.0 if name == "w" else 1.0
     default = max(15.0 * tau, 1.5) * factor  # design_plan's rule, with the log's tau
     rule = f"{15 * factor:g} tau, >= {1.5 * factor:g} s"
+    used = counts["hold_s"]
+    if default <= used * 1.05:  # the rule's hold was used and did not suffice: longer than it
+        default = math.ceil(2.0 * used * 10.0) / 10.0
+        rule = (f"twice the {used:.2f} s used: the response is slower than first order "
+                "(wheel slip, gearbox); or plan with a probe, identify plan --probe")
     if counts["short"]:
         return (f"the holds ({counts['hold_s']:.2f} s) are too short: the steady-state rule "
                 f"skips {counts['n_tau']:g} time constants (tau_{name} = {tau:.3g} s as the log "
@@ -533,7 +538,8 @@ def _identify_with_delay(data, params, input_delay, *, idx, axes, sampling, n_ta
                          "not a closed-loop run")
     mixed = sum(1 for r in runs if r.axis is None and not r.zero)
     if mixed:
-        notes.append(f"{mixed} constant-voltage segment(s) drive more than one axis; ignored")
+        notes.append(f"{mixed} constant-voltage segment(s) drive more than one axis; not used "
+                     "by the per-axis fit (the per-wheel fit uses every steady segment)")
     damping = _damping(params)
     # settling times: from the data's steps from rest first (the given inertia
     # may be far off), then from the identified model

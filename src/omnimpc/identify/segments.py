@@ -71,6 +71,7 @@ N_TAU = 5.0  # time constants skipped after a voltage change
 MIN_WINDOW = 8  # samples a steady window needs
 FLAT_Z = 4.0  # flatness test: standard errors of the half-window difference allowed
 FLAT_REL = 1e-4  # ... plus this fraction of the velocity (noise-free logs)
+REST_FRACTION = 0.75  # a window this much exactly 0 is at rest (quantised encoders)
 
 _REQUIRED = ("t_s", "v", "vn", "w", "u1", "u2", "u3")
 
@@ -349,6 +350,11 @@ def steady_state(run: Run, axis: int, tau: float, T: float, n_tau: float = N_TAU
     se = win.std(axis=0, ddof=1) / math.sqrt(n)
     samples = skip + np.flatnonzero(ok)
     y = win[:, axis]
+    if np.mean(win == 0.0) >= REST_FRACTION:
+        # quantised encoders at rest read exactly 0; a stray count must not make the
+        # window "drifting" (its noise estimate is 0): at rest, i.e. stuck
+        return Steady(True, False, mean, np.maximum(se, 0.0), n, skip,
+                      samples=samples, need_s=need_s, drift=0.0)
     moving = abs(mean[axis]) > max(4.0 * se[axis], 1e-12)
     model = (x0 is not None and moving
              and (x0 == 0.0 or np.sign(x0) == np.sign(mean[axis])))  # no reversal
