@@ -16,7 +16,10 @@ What it adds to the controller's model (eq. 13):
 * optional one-sample input delay (the radio link);
 * its own parameters, which may differ from the controller's.
 
-Friction acts per body axis, as in eqs. (4)-(6).  The integration step
+Friction acts per body axis, as in eqs. (4)-(6), and, if the parameters have
+it, at the wheels (docs/model.md sec. 11: Cw_i sgn(omega_i) + Bw_i omega_i as
+rim forces, kinetic only -- the wheels have no stick-slip of their own here;
+the MuJoCo robot has it).  The integration step
 ``dt`` is independent of T_s: velocities by Heun's method with the friction
 direction held over the step (convergence is tested), pose by the exact SE(2)
 flow of eq. (1) with the step's mean twist.
@@ -121,6 +124,11 @@ class Plant:
         self._B = (params.B_v, params.B_vn, params.B_w)
         self._C = (params.C_v, params.C_vn, params.C_w)
         self._Cs = (params.Cs_v, params.Cs_vn, params.Cs_w)
+        # friction at the wheels (docs/model.md sec. 11): kinetic Coulomb and viscous,
+        # as rim forces; only when the parameters have any (Table I: none)
+        self._wheel = params.has_wheel_friction
+        self._Cw = tuple(float(c) for c in params.C_wheel)
+        self._Bw = tuple(float(c) for c in params.B_wheel)
         self.reset()
 
     def reset(self, pose=(0.0, 0.0, 0.0), x=(0.0, 0.0, 0.0)) -> None:
@@ -146,8 +154,16 @@ class Plant:
         p = self.params
         if not self.config.electrical:
             rim = self._rim_speeds(x)
-            return [self._k_u * u[i] - self._k_d * rim[i] for i in range(3)]
-        return [p.l * p.K_t * c / p.r for c in current]
+            f = [self._k_u * u[i] - self._k_d * rim[i] for i in range(3)]
+        else:
+            f = [p.l * p.K_t * c / p.r for c in current]
+        if self._wheel:  # tau_i = Bw_i omega_i + Cw_i sgn(omega_i) at the rim: / r
+            rim = self._rim_speeds(x)
+            for i in range(3):
+                om = rim[i] / p.r
+                s = (om > 0.0) - (om < 0.0)
+                f[i] -= (self._Bw[i] * om + self._Cw[i] * s) / p.r
+        return f
 
     def _steady_current(self, u, x):
         p = self.params

@@ -505,19 +505,6 @@ def _wheel_stage(res: Identification, data, params: RobotParams, level: float,
     for a in AXES:
         changes.update({f"B_{a}": 0.0, f"C_{a}": 0.0, f"Cs_{a}": 0.0})
     res.params_wheel = res.params.replace(**changes)
-    for i in range(3):
-        name = f"Cw{i + 1}"
-        res.estimates[name] = Estimate(name, "N m", float(wfit.Cw[i]), params.C_wheel[i],
-                                       float(np.sqrt(max(wfit.fits[i].fit.cov[1, 1], 0.0))),
-                                       (max(float(wfit.Cw_ci[i, 0]), 0.0),
-                                        float(wfit.Cw_ci[i, 1])), level,
-                                       int(wfit.fits[i].vel.size))
-        name = f"Bw{i + 1}"
-        res.estimates[name] = Estimate(name, "N m s/rad", float(wfit.Bw[i]), params.B_wheel[i],
-                                       float(np.sqrt(max(wfit.fits[i].fit.cov[0, 0], 0.0))),
-                                       (max(float(wfit.Bw_ci[i, 0]), 0.0),
-                                        float(wfit.Bw_ci[i, 1])), level,
-                                       int(wfit.fits[i].vel.size))
     better = res.comparison["better"]
     res.friction_model = better if friction == "auto" else friction
     if res.friction_model == "wheel":

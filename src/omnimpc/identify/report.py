@@ -13,8 +13,7 @@ from .plan import AXES
 
 __all__ = ["report_text", "report_dict", "plot_fit"]
 
-_ORDER = ("B_v", "B_vn", "B_w", "C_v", "C_vn", "C_w", "M", "I_n", "Cw1", "Cw2", "Cw3",
-          "Bw1", "Bw2", "Bw3")
+_ORDER = ("B_v", "B_vn", "B_w", "C_v", "C_vn", "C_w", "M", "I_n")
 _VEL_UNIT = {"v": "m/s", "vn": "m/s", "w": "rad/s"}
 _FORCE = {"v": "F_v [N]", "vn": "F_vn [N]", "w": "Gamma [N m]"}
 
@@ -59,8 +58,10 @@ def report_text(res: Identification) -> str:
         lines.append("friction at the wheels tau_i = Cw_i sgn(omega_i) + Bw_i omega_i "
                      "(every steady segment, Coriolis removed; docs/identification.md 5.7):")
         for i in range(3):
-            lines.append(f"  wheel {i + 1}: Cw = {w.Cw[i]:.5g} N m ({v[i]:.4g} V), "
-                         f"Bw = {w.Bw[i]:.4g} N m s/rad, {w.fits[i].vel.size} points")
+            lines.append(f"  wheel {i + 1}: Cw = {w.Cw[i]:.5g} N m ({v[i]:.4g} V; CI "
+                         f"{w.Cw_ci[i, 0]:.4g}..{w.Cw_ci[i, 1]:.4g}), Bw = {w.Bw[i]:.4g} N m s/rad "
+                         f"(CI {w.Bw_ci[i, 0]:.3g}..{w.Bw_ci[i, 1]:.3g}), {w.fits[i].vel.size} "
+                         "points")
     if res.comparison is not None:
         c = res.comparison
         lines.append("")

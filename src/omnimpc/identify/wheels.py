@@ -45,6 +45,7 @@ class WheelSteady:
     moving: np.ndarray     # (3,) bool: wheel i moves
     torque: np.ndarray     # (3,) tau_i of the module docstring [N m]
     axis: int | None       # the body axis its triple drives alone, if any
+    x_moving: np.ndarray = None  # (3,) bool: body axis j moves (sgn(x_j) is not noise)
 
 
 @dataclass
@@ -112,8 +113,12 @@ def wheel_steady_states(runs, params: RobotParams, *, M: float | None = None,
         F_cor = np.array([-mass * x[2] * x[1], mass * x[2] * x[0], 0.0])
         tau = k_m * (r.u - params.K_v * params.l * mean) - params.r * (Ginv @ F_cor)
         moving = np.abs(mean) > max(motion_counts * q, 4.0 * float(np.max(se)), 1e-9)
+        # body axes: the same test in body units (one wheel's count seen on each axis)
+        se_x = win.std(axis=0, ddof=1) / math.sqrt(win.shape[0])
+        per_axis = np.abs(np.linalg.inv(G.T)).max(axis=1) * params.r
+        x_moving = np.abs(x) > np.maximum(motion_counts * q * per_axis, 4.0 * se_x + 1e-12)
         out.append(WheelSteady(t0=r.t0, u=r.u.copy(), x=x, omega=mean, moving=moving,
-                               torque=tau, axis=r.axis))
+                               torque=tau, axis=r.axis, x_moving=x_moving))
     return out
 
 
@@ -168,7 +173,7 @@ def compare_models(points: list[WheelSteady], params: RobotParams, wheel: WheelF
             B = np.array([axis_BC[j][0] for j in range(3)])
             C = np.array([axis_BC[j][1] for j in range(3)])
             # the per-axis model: G tau / r = B x + C sgn(x) (the same Coriolis removed)
-            e_F = G @ p.torque / params.r - (B * p.x + C * np.sign(p.x))
+            e_F = G @ p.torque / params.r - (B * p.x + C * np.sign(p.x) * p.x_moving)
             ea.extend((params.r * Ginv @ e_F)[mv])
     out = {"segments": len(points), "unit": "N m (wheel torque)",
            "wheel": {"rms": _rms(ew), "max": _max(ew), "n": len(ew)}}
