@@ -28,15 +28,18 @@ flow of eq. (1) with the step's mean twist.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from .contracts import Measurement
+from .encoder import Encoders
 from .errors import InputError, ParameterError
-from .model import body_twist, drive_gains, integrate_pose
+from .model import body_twist, continuous_model, integrate_pose
+from .motor import Motors
 from .params import TABLE_I, RobotParams, wheel_matrix
 
-__all__ = ["PlantConfig", "Plant", "Measurement"]
+__all__ = ["PlantConfig", "Plant", "Measurement", "checked_voltages"]
 
 
 @dataclass(frozen=True)
@@ -46,7 +49,8 @@ class PlantConfig:
     Attributes
     ----------
     dt : float
-        Integration step [s], default 1e-3; independent of T_s.
+        Integration step [s], default 1e-3; independent of T_s but at most
+        T_s (checked by :class:`Plant` against its ``RobotParams.T_s``).
     electrical : bool
         Integrate the armature current (L_a) instead of neglecting it. Default False.
     encoder_cpr : int or None
@@ -68,8 +72,8 @@ class PlantConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.dt) and 0.0 < self.dt <= 0.05):
-            raise ParameterError("dt", self.dt, "must be in (0, 0.05] s")
+        if not (math.isfinite(self.dt) and self.dt >= 1e-5):
+            raise ParameterError("dt", self.dt, "must be a finite step >= 1e-5 s")
         if self.encoder_cpr is not None and (
             not isinstance(self.encoder_cpr, int) or self.encoder_cpr < 1
         ):
@@ -80,27 +84,13 @@ class PlantConfig:
             raise ParameterError("input_delay", self.input_delay, "must be 0 or 1")
 
 
-@dataclass
-class Measurement:
-    """What the robot reports after one sample.
-
-    Attributes
-    ----------
-    x : ndarray (3,)
-        Measured body velocities [m/s, m/s, rad/s].
-    pose : ndarray (3,)
-        True pose [x_r, y_r, theta] [m, m, rad] (the simulation's ground truth).
-    u_applied : ndarray (3,)
-        Voltages applied during the sample, after delay and saturation [V].
-    t : float
-        Time at the end of the sample [s].
-    """
-
-    x: np.ndarray
-    pose: np.ndarray
-    u_applied: np.ndarray
-    t: float
-    wheel_speeds: np.ndarray = field(default_factory=lambda: np.zeros(3))
+def checked_voltages(u) -> np.ndarray:
+    """``u`` as 3 finite voltages [V], or :class:`InputError`: a controller must never send
+    anything else to a plant."""
+    u = np.asarray(u, dtype=float).reshape(-1)
+    if u.shape != (3,) or not np.all(np.isfinite(u)):
+        raise InputError(f"u = {u!r}: need 3 finite motor voltages [V]")
+    return u
 
 
 class Plant:
@@ -117,9 +107,18 @@ class Plant:
     def __init__(self, params: RobotParams = TABLE_I, config: PlantConfig | None = None) -> None:
         self.params = params
         self.config = config or PlantConfig()
+        if self.config.dt > params.T_s:
+            raise ParameterError("dt", self.config.dt,
+                                 f"must be <= RobotParams.T_s = {params.T_s!r} s (the sample)")
+        tau = 1.0 / float(np.max(np.abs(np.linalg.eigvals(continuous_model(params).A))))
+        if self.config.dt > tau:  # Heun's method diverges beyond dt = 2 tau
+            raise ParameterError("dt", self.config.dt, f"must be <= the robot's fastest time "
+                                 f"constant {tau:.3g} s (the integration would diverge)")
         G = wheel_matrix(params.b, params.delta)
         self._G = [[float(v) for v in row] for row in G]
-        self._k_u, self._k_d = drive_gains(params)
+        self.motors = Motors(params, self.config.electrical)
+        self.encoders = Encoders(self.config.encoder_cpr, self.config.noise_std,
+                                 self.config.seed)
         self._mass = (params.M, params.M, params.I_n)
         self._B = (params.B_v, params.B_vn, params.B_w)
         self._C = (params.C_v, params.C_vn, params.C_w)
@@ -138,52 +137,27 @@ class Plant:
         self.x = [float(c) for c in x]
         self.current = [0.0, 0.0, 0.0]  # armature currents [A]
         if self.config.electrical:
-            self.current = self._steady_current([0.0, 0.0, 0.0], self.x)
+            self.current = self.motors.steady_current([0.0, 0.0, 0.0], self._rim_speeds(self.x))
         self.wheel_angle = [0.0, 0.0, 0.0]  # wheel shaft angles [rad]
-        self._angle_at_sample = [0.0, 0.0, 0.0]
+        self.encoders.reset(self.wheel_angle)
         self._u_pending = np.zeros(3)
-        self._rng = np.random.default_rng(self.config.seed)
 
     # -- physics ---------------------------------------------------------
     def _rim_speeds(self, x):
         G = self._G
         return [G[0][i] * x[0] + G[1][i] * x[1] + G[2][i] * x[2] for i in range(3)]
 
-    def _wheel_forces(self, u, x, current):
-        """Traction forces f [N], eqs. (10)-(12), at body velocity ``x``."""
-        p = self.params
-        if not self.config.electrical:
-            rim = self._rim_speeds(x)
-            f = [self._k_u * u[i] - self._k_d * rim[i] for i in range(3)]
-        else:
-            f = [p.l * p.K_t * c / p.r for c in current]
-        if self._wheel:  # tau_i = Bw_i omega_i + Cw_i sgn(omega_i) at the rim: / r
-            rim = self._rim_speeds(x)
-            for i in range(3):
-                om = rim[i] / p.r
-                s = (om > 0.0) - (om < 0.0)
-                f[i] -= (self._Bw[i] * om + self._Cw[i] * s) / p.r
-        return f
-
-    def _steady_current(self, u, x):
-        p = self.params
-        rim = self._rim_speeds(x)
-        return [(u[i] - p.K_v * p.l * rim[i] / p.r) / p.R_a for i in range(3)]
-
-    def _current(self, u, h, x, mean: bool):
-        """Armature current from eq. (11), L di/dt = u - R i - e, solved exactly
-        over h [s] from the present current with the back-emf e of velocity x
-        held: its value after h, or (``mean``) its mean over the step."""
-        p = self.params
-        tau = p.L_a / p.R_a
-        decay = math.exp(-h / tau) if tau > 0 else 0.0
-        w = tau / h * (1.0 - decay) if mean else decay
-        i_ss = self._steady_current(u, x)
-        return [i_ss[i] + (self.current[i] - i_ss[i]) * w for i in range(3)]
-
     def _accel(self, u, x, regime, current):
         """Body accelerations with the friction direction ``regime`` held (0: stuck)."""
-        f = self._wheel_forces(u, x, current)
+        rim = self._rim_speeds(x)
+        f = self.motors.forces(u, rim, current)
+        if self._wheel:  # tau_i = Bw_i omega_i + Cw_i sgn(omega_i) at the rim: / r
+            r = self.params.r
+            f = list(f)
+            for i in range(3):
+                om = rim[i] / r
+                s = (om > 0.0) - (om < 0.0)
+                f[i] -= (self._Bw[i] * om + self._Cw[i] * s) / r
         G = self._G
         acc = [0.0, 0.0, 0.0]
         forces = [0.0, 0.0, 0.0]
@@ -199,7 +173,9 @@ class Plant:
         el = self.config.electrical
         # each stage uses the current's mean over the step (the current settles
         # in L_a/R_a = 66 us, much faster than the step)
-        cur0 = self._current(u, h, x_old, mean=True) if el else None
+        motors = self.motors
+        cur0 = motors.current(u, h, self._rim_speeds(x_old), self.current, mean=True) \
+            if el else None
         regime = [math.copysign(1.0, v) if v != 0.0 else 0.0 for v in x_old]
         a1, forces = self._accel(u, x_old, regime, cur0)
         breakaway = False
@@ -211,7 +187,8 @@ class Plant:
             a1, _ = self._accel(u, x_old, regime, cur0)
         # Heun's method with the friction direction held over the step
         x_pred = [x_old[j] + h * a1[j] for j in range(3)]
-        cur1 = self._current(u, h, x_pred, mean=True) if el else None
+        cur1 = motors.current(u, h, self._rim_speeds(x_pred), self.current, mean=True) \
+            if el else None
         a2, _ = self._accel(u, x_pred, regime, cur1)
         x_new = [0.0, 0.0, 0.0]
         for j in range(3):
@@ -225,7 +202,8 @@ class Plant:
             self.wheel_angle[i] += rim[i] / self.params.r * h
         self.x = x_new
         if el:
-            self.current = self._current(u, h, x_new, mean=False)
+            self.current = motors.current(u, h, self._rim_speeds(x_new), self.current,
+                                          mean=False)
 
     # -- interface -------------------------------------------------------
     def step(self, u, T: float | None = None) -> Measurement:
@@ -234,9 +212,7 @@ class Plant:
         ``u`` is saturated at +-u_max.  Non-finite voltages raise
         :class:`InputError`: a controller must never send them.
         """
-        u = np.asarray(u, dtype=float).reshape(-1)
-        if u.shape != (3,) or not np.all(np.isfinite(u)):
-            raise InputError(f"u = {u!r}: need 3 finite motor voltages [V]")
+        u = checked_voltages(u)
         T = self.params.T_s if T is None else float(T)
         if self.config.input_delay:
             u, self._u_pending = self._u_pending, u
@@ -250,18 +226,11 @@ class Plant:
         return self._measure(T, u_applied)
 
     def _measure(self, T: float, u_applied: np.ndarray) -> Measurement:
-        cpr = self.config.encoder_cpr
-        if cpr is None:
-            omega = np.array(self._rim_speeds(self.x)) / self.params.r
-        else:
-            q = 2.0 * math.pi / cpr
-            counts_now = [math.floor(a / q) for a in self.wheel_angle]
-            counts_then = [math.floor(a / q) for a in self._angle_at_sample]
-            omega = np.array([(counts_now[i] - counts_then[i]) * q / T for i in range(3)])
-        self._angle_at_sample = list(self.wheel_angle)
-        if self.config.noise_std > 0.0:
-            omega = omega + self._rng.normal(0.0, self.config.noise_std, 3)
-        exact = cpr is None and self.config.noise_std == 0.0
+        exact_speeds = None
+        if self.config.encoder_cpr is None:
+            exact_speeds = np.array(self._rim_speeds(self.x)) / self.params.r
+        omega = self.encoders.sample(self.wheel_angle, T, exact_speeds)
+        exact = self.config.encoder_cpr is None and self.config.noise_std == 0.0
         return Measurement(
             x=np.array(self.x) if exact else body_twist(self.params, omega),
             pose=self.pose.copy(),

@@ -93,12 +93,18 @@ class RobotEmulator:
         Per-period CSV log; one CSV row per injected fault.
     clock : callable
         Monotonic clock [s].
+    key : bytes or None
+        The link key (32 bytes, :func:`omnimpc.link.keys.load_key`): then only
+        signed, fresh commands of its holder are applied, every frame sent is
+        signed, a new session nonce is drawn at start-up and a SESSION follows
+        each PONG (docs/protocol.md section 8).  None: unauthenticated.
     """
 
     def __init__(self, transport, params: RobotParams = TABLE_I,
                  plant_config: PlantConfig = ROBOT, *, watchdog: float | None = None,
                  apply: str = "tick", faults: FaultConfig | None = None, log_path=None,
-                 fault_log_path=None, clock=time.monotonic, plant=None) -> None:
+                 fault_log_path=None, clock=time.monotonic, key: bytes | None = None,
+                 plant=None) -> None:
         self.T = params.T_s
         self.period_ms = round(self.T * 1000.0)
         if self.period_ms < 1 or abs(self.period_ms / 1000.0 - self.T) > 1e-12:
@@ -121,12 +127,13 @@ class RobotEmulator:
         self.plant = plant if plant is not None else Plant(params, plant_config)
         self.plant.reset()
         self.cpr = sensor.encoder_cpr
-        self._q = 2.0 * math.pi / self.cpr
-        # count edges as the plant's own encoder model puts them (MuJoCoPlant: half a count)
-        self._count_offset = float(getattr(self.plant, "COUNT_OFFSET", 0.0))
         self.clock = clock
         self.faults = FaultInjector(faults or FaultConfig(), fault_log_path)
-        self.decoder = codec.Decoder()
+        self.auth = None
+        if key is not None:
+            self.auth = codec.Auth(key, link_id=1)
+            self.auth.new_session()  # a robot (re)start is a new session
+        self.decoder = codec.Decoder(self.auth)
         self._seq = codec.SeqCounter()
         self._outq: deque[tuple[float, bytes]] = deque()
         self._arrivals: list[_Arrival] = []
@@ -208,7 +215,11 @@ class RobotEmulator:
                 self._send(codec.encode_pong(
                     self._seq.next(), msg.token, round(t * 1000.0) & 0xFFFFFFFF, self.period_ms,
                     min(round(self.watchdog * 1000.0), 0xFFFF), self.cpr,
-                    self.decoder.counters()), now)
+                    self.decoder.counters(), auth=self.auth), now)
+                if self.auth is not None:
+                    self._send(codec.encode_session(self._seq.next(), msg.token,
+                                                    self.auth.nonce, self.decoder.counters(),
+                                                    auth=self.auth), now)
             else:  # robot -> PC frames coming back: an echoing or crossed link
                 self.stats["unexpected"] += 1
 
@@ -282,16 +293,22 @@ class RobotEmulator:
             flags |= StatusFlag.STALE
         if self._period_info["saturated"]:
             flags |= StatusFlag.SATURATED
-        counts = [math.floor(a / self._q + self._count_offset)  # as the plant's _measure
-                  for a in self.plant.wheel_angle]
+        enc = getattr(self.plant, "encoders", None)  # the plant's own encoders
+        if enc is not None:
+            counts = enc.counts(self.plant.wheel_angle)
+        else:  # the MuJoCo robot: count edges half a count from rest, as its _measure
+            q = 2.0 * math.pi / self.cpr
+            counts = [math.floor(a / q + float(getattr(self.plant, "COUNT_OFFSET", 0.0)))
+                      for a in self.plant.wheel_angle]
         now = self.clock()
         self._status_seq = self._seq.next()
         cmd_seq = self._cmd.seq if self._cmd else 0
         self._send(codec.encode_status(self._status_seq, (k * self.period_ms) & 0xFFFFFFFF,
                                        [((c + 2**31) % 2**32) - 2**31 for c in counts],
-                                       self._applied(), cmd_seq, int(flags)), now)
-        self._send(codec.encode_pose(self._seq.next(), self.plant.pose, self.plant.state, k),
+                                       self._applied(), cmd_seq, int(flags), auth=self.auth),
                    now)
+        self._send(codec.encode_pose(self._seq.next(), self.plant.pose, self.plant.state, k,
+                                     auth=self.auth), now)
 
     # -- sending -------------------------------------------------------
     def _send(self, frame: bytes, now: float) -> None:
