@@ -117,7 +117,7 @@ static void not_pd_rejected(void)
     double F[9] = {0}, Mss[9] = {0}, Hr[9] = {1, 0, 0, 0, -1, 0, 0, 0, 1}, Gr[36] = {0};
     omc_config c;
     omc_controller *ctrl;
-    omc_data d = {F, Mss, Hr, Gr, NULL, NULL};
+    omc_data d = {F, Mss, Hr, Gr, NULL, NULL, NULL, NULL, NULL, NULL};
     omc_default_config(&c);
     c.hp = 1;
     c.hu = 1;
@@ -146,6 +146,105 @@ static void version_and_defaults(void)
     CHECK(3 * OMC_HU_MAX == OMQ_NMAX);
 }
 
+/* OMC_SIGN_ROBUST (docs/mpc.md sec. 11) with z = x (no S): motion above sign_on,
+ * hysteresis down to sign_off, the reference's sign at rest above sign_ref. */
+static void robust_sign(void)
+{
+    static double F[9], Mss[9], Hr[9], Gr[3 * 12];
+    omc_config c;
+    omc_controller *ctrl;
+    omc_data d;
+    omc_result r;
+    int i;
+    double x1[3] = {0.5, 0.0, 0.0}, x2[3] = {0.2, 0.2, 0.0}, x3[3] = {0.05, 0.0, 0.0};
+    double rest[3] = {0.0, 0.0, 0.0}, ref[3] = {-1.0, 0.2, 0.01};
+    omc_default_config(&c);
+    c.hp = c.hu = 1;
+    c.sign_mode = OMC_SIGN_ROBUST;
+    for (i = 0; i < 3; ++i) {
+        c.sign_on[i] = 0.3;
+        c.sign_off[i] = 0.1;
+        c.sign_ref[i] = 0.05;
+    }
+    memset(F, 0, sizeof F);
+    memset(Mss, 0, sizeof Mss);
+    memset(Hr, 0, sizeof Hr);
+    memset(Gr, 0, sizeof Gr);
+    memset(&d, 0, sizeof d);
+    for (i = 0; i < 3; ++i) {
+        F[4 * i] = 0.5;
+        Hr[4 * i] = 2.0;
+        Gr[12 * i + 6 + i] = -2.0;
+    }
+    CHECK(omc_assign(&c, mem, sizeof mem, &ctrl) == OMC_OK);
+    d.F = F;
+    d.Mss = Mss;
+    d.Hr = Hr;
+    d.Gr = Gr;
+    CHECK(omc_setup(ctrl, &d) == OMC_OK);
+    CHECK(omc_step(ctrl, x1, rest, NULL, &r) == OMC_STATUS_SOLVED);
+    CHECK(r.sgn[0] == 1.0 && r.sgn[1] == 0.0 && r.sgn[2] == 0.0);
+    CHECK(omc_step(ctrl, x2, rest, NULL, &r) == OMC_STATUS_SOLVED);
+    CHECK(r.sgn[0] == 1.0 && r.sgn[1] == 0.0); /* still moving; not yet moving */
+    CHECK(omc_step(ctrl, x3, ref, NULL, &r) == OMC_STATUS_SOLVED);
+    CHECK(r.sgn[0] == -1.0 && r.sgn[1] == 1.0 && r.sgn[2] == 0.0); /* at rest: reference */
+    CHECK(fabs(r.u_f[0] + 0.5) < 1e-15 && fabs(r.u_f[1] - 0.5) < 1e-15);
+    c.sign_off[0] = 0.4; /* off above on */
+    CHECK(omc_assign(&c, mem, sizeof mem, &ctrl) == OMC_ERR_DATA);
+}
+
+/* Observer (config observer = 1): a plant x+ = Ad x + Bd (u - u_f + d) with a
+ * constant d; the estimate converges to d and u = u_c + u_f - d_hat. */
+static void observer_offset_free(void)
+{
+    static double F[9], Mss[9], Hr[9], Gr[3 * 12], Ad[9], Bd[9], L[18];
+    omc_config c;
+    omc_controller *ctrl;
+    omc_data d;
+    omc_result r;
+    int i, k;
+    double x[3] = {0.0, 0.0, 0.0}, xbar[3] = {0.3, -0.2, 0.1}, dist[3] = {0.7, -0.4, 1.1};
+    omc_default_config(&c);
+    c.hp = c.hu = 1;
+    c.observer = 1;
+    c.d_max = 6.0;
+    memset(F, 0, sizeof F);
+    memset(Mss, 0, sizeof Mss);
+    memset(Hr, 0, sizeof Hr);
+    memset(Gr, 0, sizeof Gr);
+    memset(Ad, 0, sizeof Ad);
+    memset(Bd, 0, sizeof Bd);
+    memset(L, 0, sizeof L);
+    memset(&d, 0, sizeof d);
+    for (i = 0; i < 3; ++i) {
+        F[4 * i] = 0.5;
+        Hr[4 * i] = 2.0;
+        Gr[12 * i + 6 + i] = -2.0;
+        Ad[4 * i] = 0.5;
+        Bd[4 * i] = 1.0;
+        L[3 * (3 + i) + i] = 0.5; /* d_hat += 0.5 (x - x_pred) */
+    }
+    CHECK(omc_assign(&c, mem, sizeof mem, &ctrl) == OMC_OK);
+    d.F = F;
+    d.Mss = Mss;
+    d.Hr = Hr;
+    d.Gr = Gr;
+    CHECK(omc_setup(ctrl, &d) == OMC_ERR_NULL); /* the observer needs Ad, Bd, L */
+    d.Ad = Ad;
+    d.Bd = Bd;
+    d.L = L;
+    CHECK(omc_setup(ctrl, &d) == OMC_OK);
+    for (k = 0; k < 200; ++k) {
+        CHECK(omc_step(ctrl, x, xbar, NULL, &r) == OMC_STATUS_SOLVED);
+        for (i = 0; i < 3; ++i) {
+            CHECK(fabs(r.u[i]) <= 6.0);
+            CHECK(fabs(r.u[i] - (r.u_c[i] + r.u_f[i] - r.d_hat[i])) < 1e-12);
+            x[i] = 0.5 * x[i] + (r.u[i] - r.u_f[i] + dist[i]);
+        }
+    }
+    for (i = 0; i < 3; ++i) CHECK(fabs(r.d_hat[i] - dist[i]) < 1e-9);
+}
+
 int main(void)
 {
     version_and_defaults();
@@ -154,6 +253,8 @@ int main(void)
     fallback_and_bad_input();
     setup_errors();
     not_pd_rejected();
+    robust_sign();
+    observer_offset_free();
     printf("test_mpc: %d checks, %d failed\n", n_checks, n_failed);
     return n_failed ? 1 : 0;
 }
