@@ -49,6 +49,8 @@ class StepResult:
     def dual_res(self) -> float: ...
     @property
     def gap(self) -> float: ...
+    @property
+    def d_hat(self) -> tuple[float, float, float]: ...
     def _asdict(self) -> dict[str, Any]: ...
 
 class Controller:
@@ -73,6 +75,15 @@ class Controller:
         Pz: Any,
         Pp: Any,
         polish: int = ...,
+        sign_on: Any = ...,
+        sign_off: Any = ...,
+        sign_ref: Any = ...,
+        observer: bool = ...,
+        d_max: float = ...,
+        S: Any = ...,
+        Ad: Any = ...,
+        Bd: Any = ...,
+        L: Any = ...,
     ) -> None: ...
     def step(self, x: Any, xbar: Any, ubar: Any = None, /) -> StepResult: ...
     def step_into(self, out: Any, x: Any, xbar: Any, ubar: Any = None, /) -> int: ...

@@ -40,6 +40,10 @@ _FIELDS: tuple[tuple[str, str, str], ...] = (
     ("Cs_v", "N", "static (break-away) friction along v, >= C_v (plant only; not in Table I)"),
     ("Cs_vn", "N", "static (break-away) friction along v_n, >= C_vn (plant only)"),
     ("Cs_w", "N m", "static (break-away) friction about w, >= C_w (plant only)"),
+    ("u_max", "V", "motor voltage limit (A-max 22 nominal 6 V)"),
+    ("T_s", "s", "control sample time (the robot's 50 ms time base)"),
+    # friction at the wheels: last, so the fields before keep their order (and the
+    # firmware's C struct of them its layout)
     ("Cw1", "N m", "Coulomb friction at wheel 1 (after the gear), docs/model.md sec. 11"),
     ("Cw2", "N m", "Coulomb friction at wheel 2"),
     ("Cw3", "N m", "Coulomb friction at wheel 3"),
@@ -49,8 +53,6 @@ _FIELDS: tuple[tuple[str, str, str], ...] = (
     ("Csw1", "N m", "static (break-away) friction at wheel 1, >= Cw1 (plant only)"),
     ("Csw2", "N m", "static (break-away) friction at wheel 2, >= Cw2 (plant only)"),
     ("Csw3", "N m", "static (break-away) friction at wheel 3, >= Cw3 (plant only)"),
-    ("u_max", "V", "motor voltage limit (A-max 22 nominal 6 V)"),
-    ("T_s", "s", "control sample time (the robot's 50 ms time base)"),
 )
 
 # What a real kiwi-drive robot can be (SI): values outside make the model, its
@@ -150,6 +152,8 @@ class RobotParams:
     Cs_v: float = 1.5
     Cs_vn: float = 1.0
     Cs_w: float = 0.004375
+    u_max: float = _core.DEFAULT_U_MAX  # OMC_DEFAULT_U_MAX of mpc.h: the 6 V of Table I
+    T_s: float = 0.05
     Cw1: float = 0.0
     Cw2: float = 0.0
     Cw3: float = 0.0
@@ -159,8 +163,6 @@ class RobotParams:
     Csw1: float = 0.0
     Csw2: float = 0.0
     Csw3: float = 0.0
-    u_max: float = _core.DEFAULT_U_MAX  # OMC_DEFAULT_U_MAX of mpc.h: the 6 V of Table I
-    T_s: float = 0.05
 
     def __post_init__(self) -> None:
         for f in fields(self):
