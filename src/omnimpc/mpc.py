@@ -267,10 +267,11 @@ def observer_gain(model: DiscreteModel, params, tuning: MPCTuning) -> np.ndarray
     """Steady-state Kalman gain L (6 x 3, filter form) of the disturbance model.
 
     x(k+1) = A_d x + B_d (u + d) + K_d s, d(k+1) = d, y = x (docs/mpc.md
-    sec. 12).  Process noise: rim speeds with std sigma_x per sample (body
-    covariance T T' sigma_x^2, T = (G')^-1 r... in rim units), d with std sigma_d
-    per sample; measurement noise of the rim speeds sigma_y.  L = P C'
-    (C P C' + R)^-1 with P the prior covariance of the filter DARE.
+    sec. 12).  Process noise: independent rim speeds with std sigma_x per
+    sample (body covariance T T' sigma_x^2, T = (G')^-1 maps rim speeds to the
+    body twist), d with std sigma_d per sample; measurement noise of the rim
+    speeds sigma_y (covariance T T' sigma_y^2).  L = P C' (C P C' + R)^-1 with
+    P the prior covariance of the filter's discrete Riccati equation.
     """
     from scipy.linalg import solve_discrete_are
 

@@ -472,13 +472,20 @@ def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None 
 def _wheel_stage(res: Identification, data, params: RobotParams, level: float,
                  friction: str) -> None:
     """Per-wheel friction, the model comparison and the cross-axis warning (sec. 5.7)."""
-    from .wheels import compare_models, cross_axis_motion, fit_wheel_friction, wheel_steady_states
+    from .wheels import (
+        _quantum,
+        compare_models,
+        cross_axis_motion,
+        fit_wheel_friction,
+        wheel_steady_states,
+    )
 
     if friction not in ("auto", "axis", "wheel"):
         raise InputError(f"friction = {friction!r}: must be auto, axis or wheel")
     runs = split_runs(data, params, res.input_delay)
     pts = wheel_steady_states(runs, params, M=res.params.M)
-    moved = cross_axis_motion(pts, params)
+    ys = [r.y for r in runs if r.y.size]
+    moved = cross_axis_motion(pts, params, quantum=_quantum(np.vstack(ys), params) if ys else 0.0)
     if moved:
         res.warnings.append(
             f"{len(moved)} single-axis hold(s) also moved other axes ({moved[0]}): the "

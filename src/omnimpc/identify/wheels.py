@@ -197,14 +197,16 @@ def _max(e) -> float:
 
 
 def cross_axis_motion(points: list[WheelSteady], params: RobotParams, *,
-                      rel: float = 0.05, counts: float = 3.0) -> list[str]:
+                      rel: float = 0.05, counts: float = 3.0,
+                      quantum: float = 0.0) -> list[str]:
     """Single-axis holds that also moved other axes (rim-speed units: v, v_n, b w).
 
     A hold of an axis pattern moves only that axis under the paper's per-axis
-    friction; under friction at the wheels it also turns (or drifts).
+    friction; under friction at the wheels it also turns (or drifts).  Other
+    axes count as moved above ``rel`` of the excited one and ``counts`` encoder
+    counts (``quantum``: one count of wheel speed [rad/s], from the log).
     """
-    T = params.T_s
-    q_rim = params.r * 2.0 * math.pi / (1216 * T)  # one count of the default encoder
+    q_rim = params.r * quantum
     found = []
     for p in points:
         if p.axis is None:
@@ -213,7 +215,8 @@ def cross_axis_motion(points: list[WheelSteady], params: RobotParams, *,
         main = rim[p.axis]
         others = [j for j in range(3) if j != p.axis]
         worst = max(others, key=lambda j: rim[j])
-        if rim[worst] > max(rel * main, counts * q_rim):
+        seen = p.x_moving is None or bool(p.x_moving[worst])  # above the noise (4 s.e.)
+        if seen and rim[worst] > max(rel * main, counts * q_rim):
             name = ("v", "v_n", "w")[worst]
             unit = "rad/s" if worst == 2 else "m/s"
             found.append(f"t = {p.t0:.2f} s: a {('v', 'v_n', 'w')[p.axis]} hold also moved "
