@@ -197,13 +197,22 @@ def _report(per: dict, controllers, plant: PlantSpec = MODEL_PLANT) -> str:
         st = "not settled" if e["settling_time_s"] is None else f"{e['settling_time_s']:.2f} s"
         lines.append(f"| {e['goal']} | {e['heading_step_deg']:.0f} deg | {st} | "
                      f"{_deg(e['error_at_arrival_deg'])} | {e['overshoot_deg']:.2f} deg |")
-    lines += ["", "Why the times differ from the paper's: the simulated robot is the model",
-              "of Table I with stick-slip friction, so it covers each 1 m leg at v_nav",
-              "almost exactly (1 m / 0.2 m/s = 5 s, 1 m / 0.5 m/s = 2 s, less the 2 cm",
-              "arrival tolerance).  The paper's 6.45 / 2.3 / 6.25 / 2.3 s were measured on",
-              "the real robot over a radio link, with unmodelled carpet friction, wheel slip",
-              "and delays, and the paper does not say when a goal counted as reached.",
-              "The heading reference of eq. (31) is the error itself (a unit gain), so a",
+    if plant.physics:
+        lines += ["", "On the physics robot the friction sits at the wheels (docs/model.md",
+                  "sec. 11): the paper's per-axis compensation (MPC-COMP) compensates what its",
+                  "parameters carry per axis (nothing with a per-wheel parameter file), and",
+                  "one encoder count switches it on all three axes; MPC-COMP-W compensates",
+                  "each wheel from its own speed, MPC-COMP-OF also removes what is left",
+                  "(docs/mpc.md sec. 11-12).  The last column is the largest true |w| after",
+                  "the heading transitions: a robot that spins shows there."]
+    else:
+        lines += ["", "Why the times differ from the paper's: the simulated robot is the model",
+                  "of Table I with stick-slip friction, so it covers each 1 m leg at v_nav",
+                  "almost exactly (1 m / 0.2 m/s = 5 s, 1 m / 0.5 m/s = 2 s, less the 2 cm",
+                  "arrival tolerance).  The paper's 6.45 / 2.3 / 6.25 / 2.3 s were measured",
+                  "on the real robot over a radio link, with unmodelled carpet friction, wheel",
+                  "slip and delays, and the paper does not say when a goal counted as reached."]
+    lines += ["The heading reference of eq. (31) is the error itself (a unit gain), so a",
               "90 deg turn decays with a 1 s time constant and cannot settle within a 2 s",
               "leg: the error at arrival is about 90 deg x e^-2.", ""]
     return "\n".join(lines)
