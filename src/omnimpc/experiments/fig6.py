@@ -209,9 +209,9 @@ def _report(per: dict, controllers, plant: PlantSpec = MODEL_PLANT) -> str:
         lines += ["", "Why the times differ from the paper's: the simulated robot is the model",
                   "of Table I with stick-slip friction, so it covers each 1 m leg at v_nav",
                   "almost exactly (1 m / 0.2 m/s = 5 s, 1 m / 0.5 m/s = 2 s, less the 2 cm",
-                  "arrival tolerance).  The paper's 6.45 / 2.3 / 6.25 / 2.3 s were measured",
-                  "on the real robot over a radio link, with unmodelled carpet friction, wheel",
-                  "slip and delays, and the paper does not say when a goal counted as reached."]
+                  "arrival tolerance).  The paper's 6.45 / 2.3 / 6.25 / 2.3 s were measured on",
+                  "the real robot over a radio link, with unmodelled carpet friction, wheel slip",
+                  "and delays, and the paper does not say when a goal counted as reached."]
     lines += ["The heading reference of eq. (31) is the error itself (a unit gain), so a",
               "90 deg turn decays with a 1 s time constant and cannot settle within a 2 s",
               "leg: the error at arrival is about 90 deg x e^-2.", ""]
