@@ -494,3 +494,21 @@ def test_cli_plan_simulate_fit(tmp_path, capsys):
     bad.write_text("t_s,v\n0,0\n")
     assert main(["identify", "fit", str(bad)]) == 1
     assert "missing column" in capsys.readouterr().err
+
+
+def test_probe_finds_a_robot_four_times_the_friction_and_twice_the_time_constant():
+    """Issue 12 item 6: friction 4x and time constants 2x the prior (Table I), no hand
+    edits: probe -> plan --probe -> fit recovers the truth (B, C within 5 %, M, I_n 10 %)."""
+    from omnimpc.identify.probe import analyze_probe, design_probe
+
+    truth = TABLE_I.replace(C_v=4 * 1.2, C_vn=4 * 0.8, C_w=4 * 0.0035, Cs_v=4 * 1.5,
+                            Cs_vn=4 * 1.0, Cs_w=4 * 0.004375, M=3.0, I_n=0.05)
+    cfg = PlantConfig(electrical=True, encoder_cpr=CPR, noise_std=NOISE, seed=5)
+    probe = analyze_probe(simulate_plan(design_probe(TABLE_I), Plant(truth, cfg)), TABLE_I)
+    plan = design_plan(TABLE_I, probe=probe)
+    res = identify(simulate_plan(plan, Plant(truth, cfg)), TABLE_I)
+    assert res.friction_model == "axis"  # the plant's friction is per body axis
+    for key in FRICTION:
+        assert abs(res.estimates[key].value / getattr(truth, key) - 1) < 0.05, key
+    for key in ("M", "I_n"):
+        assert abs(res.estimates[key].value / getattr(truth, key) - 1) < 0.10, key
