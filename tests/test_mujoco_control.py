@@ -91,3 +91,24 @@ def test_identification_workflow_finds_the_wheel_friction(tmp_path):
     assert np.allclose(res.wheel.Bw, truth.viscous_Nms, rtol=0.10)
     assert any("also moved other axes" in w for w in res.warnings)
     assert res.params.C_v == 0.0 and res.params.Cw1 == pytest.approx(res.wheel.Cw[0])
+
+
+def test_cli_compare_on_the_mujoco_plant(tmp_path):
+    import json
+
+    from omnimpc import dump_params
+    from omnimpc.cli import main
+
+    params, _ = _truth_params(1.5)
+    f = tmp_path / "robot.toml"
+    f.write_text(dump_params(params))
+    out = tmp_path / "sq"
+    assert main(["compare", "--plant", "mujoco", "--breakaway", "1.5", "--params", str(f),
+                 "--controllers", "MPC-COMP-OF", "--experiment", "square", "--out",
+                 str(out)]) == 0
+    m = json.loads((out / "metrics.json").read_text())["fig6"]
+    assert m["completed"]["MPC-COMP-OF"]
+    assert "MuJoCo robot" in (out / "report.md").read_text()
+    # MuJoCo's options belong to the MuJoCo plant
+    assert main(["compare", "--plant", "model", "--breakaway", "1.5", "--controllers", "PID",
+                 "--out", str(tmp_path / "x")]) == 1
