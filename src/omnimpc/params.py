@@ -67,6 +67,9 @@ RANGES: dict[str, tuple[float, float]] = {
     "C_v": (0.0, 1e4), "C_vn": (0.0, 1e4), "C_w": (0.0, 1e3),
     "Cs_v": (0.0, 1e4), "Cs_vn": (0.0, 1e4), "Cs_w": (0.0, 1e3),
     "u_max": (0.1, 1e3), "T_s": (1e-3, 1.0),
+    "Cw1": (0.0, 1e3), "Cw2": (0.0, 1e3), "Cw3": (0.0, 1e3),
+    "Bw1": (0.0, 1e3), "Bw2": (0.0, 1e3), "Bw3": (0.0, 1e3),
+    "Csw1": (0.0, 1e3), "Csw2": (0.0, 1e3), "Csw3": (0.0, 1e3),
 }
 
 _UNITS = {name: unit for name, unit, _ in _FIELDS}
@@ -169,7 +172,11 @@ class RobotParams:
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
                 raise ParameterError(f.name, value, "must be a real number")
-            if not math.isfinite(value):
+            try:
+                finite = math.isfinite(value)
+            except OverflowError:  # an integer beyond any float
+                finite = False
+            if not finite:
                 raise ParameterError(f.name, value, "must be finite")
             object.__setattr__(self, f.name, float(value))
         for name in _POSITIVE:

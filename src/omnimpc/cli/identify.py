@@ -15,7 +15,18 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..params import dump_params, load_params
-from ._common import EXIT_OK, add_params, add_plant, dumps, info, plant_spec, warn, write_text
+from ._common import (
+    EXIT_OK,
+    add_params,
+    add_plant,
+    dumps,
+    info,
+    output_dir,
+    output_file,
+    plant_spec,
+    warn,
+    write_text,
+)
 
 __all__ = ["add_parsers"]
 
@@ -47,6 +58,7 @@ def _cmd_plan(args) -> int:
     from ..identify import design_plan, write_plan
 
     params = load_params(args.params)
+    output_file(args.out)
     probe = None
     if args.probe:
         from ..identify.probe import analyze_probe
@@ -72,6 +84,7 @@ def _cmd_simulate(args) -> int:
     from ..plant import PlantConfig
 
     params = load_params(args.params)
+    output_file(args.out)
     plan = read_plan(args.plan)
     if args.plant == "model":  # the identification defaults of the model plant
         if args.cpr is None:
@@ -90,6 +103,10 @@ def _cmd_fit(args) -> int:
     from ..identify import identify, plot_fit, report_dict, report_text
 
     params = load_params(args.params)
+    # every output is checked before the fit: nothing is written unless all can be
+    output_file(args.out)
+    output_dir(args.plot, "--plot")
+    output_file(args.json, "--json")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = identify(args.log, params, axes=_axes(args.axes), input_delay=args.input_delay,

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import importlib
-from pathlib import Path
 
 from ..errors import ParameterError
 from ..params import load_params
-from ._common import EXIT_OK, add_params, add_plant, info, plant_spec, write_text
+from ._common import EXIT_OK, add_params, add_plant, info, output_dir, plant_spec, write_text
 
 __all__ = ["add_parsers", "FIGURES"]
 
@@ -23,10 +22,9 @@ def _cmd_reproduce(args) -> int:
 
     params = load_params(args.params)
     plant = plant_spec(args)
-    out = Path(args.out)
+    out = output_dir(args.out)
     names = list(FIGURES) if args.figure == "all" else [args.figure]
     sections = ["# omnimpc reproduction of Barreto S. et al. (2014)", ""]
-    out.mkdir(parents=True, exist_ok=True)
     metrics_path = out / "metrics.json"
     if metrics_path.exists() and args.figure == "all":
         metrics_path.unlink()
@@ -58,7 +56,7 @@ def _cmd_compare(args) -> int:
     for n in names:
         if n not in CONTROLLERS:
             raise ParameterError("controllers", n, f"unknown; choose from {', '.join(CONTROLLERS)}")
-    out = Path(args.out)
+    out = output_dir(args.out)
     metrics, report = compare.run(out, names, args.experiment, params, args.waypoints,
                                   plant=plant_spec(args))
     write_metrics(out / "metrics.json", metrics)
