@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
+
 from .cascade import Cascade
 from .contracts import Controller, Guidance, Plant, RunResult
 from .log import CsvLog
