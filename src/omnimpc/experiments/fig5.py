@@ -167,8 +167,9 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
                         "deadzone_tolerance_mps": tol}}
     lines = ["## Fig. 5 - dead-zone compensation", "",
              f"vbar(t) = {AMPLITUDE} sin(2 pi t / {PERIOD:.0f} s) m/s for {DURATION:.0f} s, "
-             f"same robot ({plant.describe()}) and limits for every controller.  At rest "
-             f"means abs(v) <= {tol * 1e3:g} mm/s.", "",
+             + ("same robot and limits for every controller." if not plant.physics else
+                f"same robot ({plant.describe()}) and limits for every controller.  At "
+                f"rest means abs(v) <= {tol * 1e3:g} mm/s (a physics plant creeps)."), "",
              "| controller | dead-zone width (max stuck abs(vbar)) | dead-zone span | "
              "step time median / max |", "|---|---|---|---|"]
     for name in names:
