@@ -249,3 +249,12 @@ def test_first_measurement_is_a_measurement():
                     stop_when_done=False)
     assert np.array_equal(seen[0], np.zeros(3))
     assert abs(seen[1][0]) > 0.05  # the first sample's counts
+
+
+def test_fast_loop_leaves_the_new_variants_to_the_python_loop():
+    """The C batch loop's controller spec has no robust sign, wheel map or observer."""
+    from omnimpc.fastloop import supports
+
+    assert supports(make_controller("MPC-COMP", TABLE_I))
+    assert not supports(make_controller("MPC-COMP-W", WHEEL))
+    assert not supports(make_controller("MPC-COMP-OF", TABLE_I))

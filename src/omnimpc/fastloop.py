@@ -190,7 +190,12 @@ def _mpc_adapter(ctrl: MPCComp, keep: list) -> _Controller:
 
 #: type -> (test, adapter): how a controller object becomes an oms_controller.
 ADAPTERS = [
-    (lambda c: isinstance(c, MPCComp) and c.tuning.ubar != "given", _mpc_adapter),
+    # the robust sign, per-wheel compensation and the observer (MPC-COMP-W, MPC-COMP-OF;
+    # docs/mpc.md sec. 11-12) need omc_config/omc_data members _MPCSpec does not carry:
+    # those controllers run in the Python loop
+    (lambda c: isinstance(c, MPCComp) and c.tuning.ubar != "given"
+     and c.tuning.sign_at_rest != "robust" and not c.tuning.offset_free
+     and c.tuning.compensation_model == "axis", _mpc_adapter),
 ]
 
 
