@@ -190,6 +190,11 @@ static PyObject *SR_sgn(PyObject *o, void *c)
     (void)c;
     return triple(((StepResultObject *)o)->r.sgn);
 }
+static PyObject *SR_d_hat(PyObject *o, void *c)
+{
+    (void)c;
+    return triple(((StepResultObject *)o)->r.d_hat);
+}
 static PyObject *SR_fallback(PyObject *o, void *c)
 {
     (void)c;
@@ -201,6 +206,9 @@ static PyGetSetDef SR_getset[] = {
     {"u_c", SR_u_c, NULL, "MPC part u_c(k) [V] (tuple of 3)", NULL},
     {"u_f", SR_u_f, NULL, "friction compensation u_f(k), eq. (16) [V] (tuple of 3)", NULL},
     {"sgn", SR_sgn, NULL, "sign vector used for u_f (tuple of 3)", NULL},
+    {"d_hat", SR_d_hat, NULL,
+     "offset-free: estimated input disturbance [V] (tuple of 3; zeros without the observer)",
+     NULL},
     {"fallback", SR_fallback, NULL, "True if u is the fallback plan, not this step's solution",
      NULL},
     {NULL, NULL, NULL, NULL, NULL},
@@ -225,7 +233,7 @@ static PyMemberDef SR_members[] = {
 /* The fields in the order of repr() and _asdict(). */
 static const char *const SR_field_names[] = {"u",        "u_c",        "u_f",      "status",
                                              "iterations", "fallback", "solve_time", "sgn",
-                                             "prim_res", "dual_res",   "gap"};
+                                             "prim_res", "dual_res",   "gap",      "d_hat"};
 #define SR_NFIELDS ((Py_ssize_t)(sizeof SR_field_names / sizeof SR_field_names[0]))
 
 static PyObject *SR_asdict(PyObject *o, PyObject *noargs)
@@ -335,23 +343,32 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
 {
     static char *kwlist[] = {"hp", "hu", "bound_all", "compensate", "sign_mode", "ubar_mode",
                              "sign_threshold", "u_max", "method", "max_iter", "tol", "tau",
-                             "F", "Mss", "Hr", "Gr", "Pz", "Pp", "polish", NULL};
+                             "F", "Mss", "Hr", "Gr", "Pz", "Pp", "polish", "sign_on", "sign_off",
+                             "sign_ref", "observer", "d_max", "S", "Ad", "Bd", "L", NULL};
     omc_config c;
     PyObject *thr, *oF, *oM, *oH, *oG, *oPz, *oPp;
+    PyObject *oOn = Py_None, *oOff = Py_None, *oRef = Py_None, *oS = Py_None, *oAd = Py_None,
+             *oBd = Py_None, *oL = Py_None;
     omc_data data;
-    double *arr[6] = {NULL, NULL, NULL, NULL, NULL, NULL};
+    double *arr[10] = {NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL};
     void *mem = NULL;
     double *x = NULL;
     omc_controller *ctrl = NULL;
     int err, nz, nb, nf, np;
     size_t size;
     omc_default_config(&c);
-    if (!PyArg_ParseTupleAndKeywords(args, kw, "iippiiOdiiddOOOOOO|i", kwlist, &c.hp, &c.hu,
-                                     &c.bound_all, &c.compensate, &c.sign_mode, &c.ubar_mode,
-                                     &thr, &c.u_max, &c.qp.method, &c.qp.max_iter, &c.qp.tol,
-                                     &c.qp.tau, &oF, &oM, &oH, &oG, &oPz, &oPp, &c.qp.polish))
+    if (!PyArg_ParseTupleAndKeywords(args, kw, "iippiiOdiiddOOOOOO|iOOOpdOOOO", kwlist, &c.hp,
+                                     &c.hu, &c.bound_all, &c.compensate, &c.sign_mode,
+                                     &c.ubar_mode, &thr, &c.u_max, &c.qp.method, &c.qp.max_iter,
+                                     &c.qp.tol, &c.qp.tau, &oF, &oM, &oH, &oG, &oPz, &oPp,
+                                     &c.qp.polish, &oOn, &oOff, &oRef, &c.observer, &c.d_max,
+                                     &oS, &oAd, &oBd, &oL))
         return -1;
     if (read_doubles(thr, c.sign_threshold, 3, "sign_threshold") < 0) return -1;
+    if ((oOn != Py_None && read_doubles(oOn, c.sign_on, 3, "sign_on") < 0) ||
+        (oOff != Py_None && read_doubles(oOff, c.sign_off, 3, "sign_off") < 0) ||
+        (oRef != Py_None && read_doubles(oRef, c.sign_ref, 3, "sign_ref") < 0))
+        return -1;
     size = omc_calculate_size(&c);
     if (size == 0) {
         PyErr_Format(PyExc_ValueError, "horizons: hp = %d, hu = %d: need 1 <= hu <= %d, "
@@ -377,7 +394,11 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
         read_array(oH, &arr[2], nb * nb, "Hr") < 0 ||
         read_array(oG, &arr[3], nb * np, "Gr") < 0 ||
         read_array(oPz, &arr[4], nf * nb, "Pz") < 0 ||
-        read_array(oPp, &arr[5], nf * np, "Pp") < 0)
+        read_array(oPp, &arr[5], nf * np, "Pp") < 0 ||
+        (oS != Py_None && read_array(oS, &arr[6], 9, "S") < 0) ||
+        (c.observer && (read_array(oAd, &arr[7], 9, "Ad") < 0 ||
+                        read_array(oBd, &arr[8], 9, "Bd") < 0 ||
+                        read_array(oL, &arr[9], 18, "L") < 0)))
         goto fail;
     data.F = arr[0];
     data.Mss = arr[1];
@@ -385,12 +406,16 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
     data.Gr = arr[3];
     data.Pz = arr[4];
     data.Pp = arr[5];
+    data.S = arr[6];
+    data.Ad = arr[7];
+    data.Bd = arr[8];
+    data.L = arr[9];
     err = omc_setup(ctrl, &data);
     if (err != OMC_OK) {
         PyErr_Format(PyExc_ValueError, "controller setup rejected: %s", omc_error_string(err));
         goto fail;
     }
-    free_setup(arr, 6);
+    free_setup(arr, 10);
     PyMem_Free(self->mem);
     PyMem_Free(self->x);
     self->mem = mem;
@@ -401,7 +426,7 @@ static int Controller_init(ControllerObject *self, PyObject *args, PyObject *kw)
     self->cfg = c;
     return 0;
 fail:
-    free_setup(arr, 6);
+    free_setup(arr, 10);
     PyMem_Free(mem);
     PyMem_Free(x);
     return -1;
@@ -665,7 +690,7 @@ static const enum_entry omc_error_entries[] = {
     E(OMC_OK), E(OMC_ERR_DIMENSION), E(OMC_ERR_MEMORY), E(OMC_ERR_DATA), E(OMC_ERR_SOLVER),
     E(OMC_ERR_NULL), {NULL, 0}};
 static const enum_entry omc_sign_entries[] = {E(OMC_SIGN_ZERO), E(OMC_SIGN_REFERENCE),
-                                              {NULL, 0}};
+                                              E(OMC_SIGN_ROBUST), {NULL, 0}};
 static const enum_entry omc_ubar_entries[] = {E(OMC_UBAR_ZERO), E(OMC_UBAR_STEADY),
                                               E(OMC_UBAR_GIVEN), {NULL, 0}};
 static const enum_entry omq_status_entries[] = {

@@ -538,6 +538,7 @@ class MuJoCoPlant:
     """
 
     SETTLE_TIME = 0.2  # s of settling on the floor at construction
+    COUNT_OFFSET = 0.5  # encoder count edges half a count from the rest angle (_measure)
 
     def __init__(self, params: RobotParams = TABLE_I, config: MuJoCoConfig | None = None) -> None:
         mujoco = _mujoco()
@@ -659,6 +660,15 @@ class MuJoCoPlant:
         omega = enc.sample(angle, T, enc.mean_speeds(angle, T) if enc.cpr is None else None)
         return Measurement(x=body_twist(self.params, omega), pose=self.pose.copy(),
                            u_applied=u_applied, t=self.t, wheel_speeds=omega)
+
+    def initial_measurement(self) -> Measurement:
+        """What the encoders report before the first sample: no count has changed, 0."""
+        if self.config.encoder_cpr is None and self.config.noise_std == 0.0:
+            x = self.state
+        else:
+            x = np.zeros(3)
+        return Measurement(x=x, pose=self.pose.copy(), u_applied=np.zeros(3), t=self.t,
+                           wheel_speeds=wheel_speeds(self.params, x))
 
     @property
     def state(self) -> np.ndarray:

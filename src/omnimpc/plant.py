@@ -16,7 +16,10 @@ What it adds to the controller's model (eq. 13):
 * optional one-sample input delay (the radio link);
 * its own parameters, which may differ from the controller's.
 
-Friction acts per body axis, as in eqs. (4)-(6).  The integration step
+Friction acts per body axis, as in eqs. (4)-(6), and, if the parameters have
+it, at the wheels (docs/model.md sec. 11: Cw_i sgn(omega_i) + Bw_i omega_i as
+rim forces, kinetic only -- the wheels have no stick-slip of their own here;
+the MuJoCo robot has it).  The integration step
 ``dt`` is independent of T_s: velocities by Heun's method with the friction
 direction held over the step (convergence is tested), pose by the exact SE(2)
 flow of eq. (1) with the step's mean twist.
@@ -120,6 +123,11 @@ class Plant:
         self._B = (params.B_v, params.B_vn, params.B_w)
         self._C = (params.C_v, params.C_vn, params.C_w)
         self._Cs = (params.Cs_v, params.Cs_vn, params.Cs_w)
+        # friction at the wheels (docs/model.md sec. 11): kinetic Coulomb and viscous,
+        # as rim forces; only when the parameters have any (Table I: none)
+        self._wheel = params.has_wheel_friction
+        self._Cw = tuple(float(c) for c in params.C_wheel)
+        self._Bw = tuple(float(c) for c in params.B_wheel)
         self.reset()
 
     def reset(self, pose=(0.0, 0.0, 0.0), x=(0.0, 0.0, 0.0)) -> None:
@@ -141,7 +149,15 @@ class Plant:
 
     def _accel(self, u, x, regime, current):
         """Body accelerations with the friction direction ``regime`` held (0: stuck)."""
-        f = self.motors.forces(u, self._rim_speeds(x), current)
+        rim = self._rim_speeds(x)
+        f = self.motors.forces(u, rim, current)
+        if self._wheel:  # tau_i = Bw_i omega_i + Cw_i sgn(omega_i) at the rim: / r
+            r = self.params.r
+            f = list(f)
+            for i in range(3):
+                om = rim[i] / r
+                s = (om > 0.0) - (om < 0.0)
+                f[i] -= (self._Bw[i] * om + self._Cw[i] * s) / r
         G = self._G
         acc = [0.0, 0.0, 0.0]
         forces = [0.0, 0.0, 0.0]
@@ -222,6 +238,17 @@ class Plant:
             t=self.t,
             wheel_speeds=omega,
         )
+
+    def initial_measurement(self) -> Measurement:
+        """What the sensors report before the first sample (the runner's first x).
+
+        With encoders no sample has elapsed, so no count has changed: the
+        measured speeds are 0 (never the true state).  Without encoders and
+        noise the exact state is measured, as in :meth:`step`.
+        """
+        exact = self.config.encoder_cpr is None and self.config.noise_std == 0.0
+        return Measurement(x=np.array(self.x) if exact else np.zeros(3), pose=self.pose.copy(),
+                           u_applied=np.zeros(3), t=self.t, wheel_speeds=np.zeros(3))
 
     @property
     def state(self) -> np.ndarray:

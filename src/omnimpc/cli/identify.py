@@ -15,7 +15,18 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..params import dump_params, load_params
-from ._common import EXIT_OK, add_params, dumps, info, output_dir, output_file, warn, write_text
+from ._common import (
+    EXIT_OK,
+    add_params,
+    add_plant,
+    dumps,
+    info,
+    output_dir,
+    output_file,
+    plant_spec,
+    warn,
+    write_text,
+)
 
 __all__ = ["add_parsers"]
 
@@ -30,13 +41,33 @@ def _axes(text: str) -> tuple[str, ...]:
     return axes
 
 
+def _cmd_probe(args) -> int:
+    from ..identify import write_plan
+    from ..identify.probe import design_probe
+
+    params = load_params(args.params)
+    plan = design_probe(params, ramp_s=args.ramp, ramp_top=args.ramp_top)
+    write_text(args.out, write_plan(plan))
+    info(f"wrote {args.out} ({plan.t.size} rows, {plan.duration:.1f} s): break-away ramps per "
+         "axis and per wheel, a step per axis; play it (omnimpc run --plan, or identify "
+         "simulate), then omnimpc identify plan --probe LOG.csv")
+    return EXIT_OK
+
+
 def _cmd_plan(args) -> int:
     from ..identify import design_plan, write_plan
 
     params = load_params(args.params)
     output_file(args.out)
+    probe = None
+    if args.probe:
+        from ..identify.probe import analyze_probe
+
+        probe = analyze_probe(args.probe, params)
+        print(probe.summary(), file=sys.stderr)
     plan = design_plan(params, levels=args.levels, spacing=args.spacing, margin=args.margin,
-                       top=args.top, hold=args.hold, rest=args.rest, axes=_axes(args.axes))
+                       top=args.top, hold=args.hold, rest=args.rest, axes=_axes(args.axes),
+                       probe=probe)
     text = write_plan(plan)
     if args.out is None:
         sys.stdout.write(text)
@@ -50,15 +81,21 @@ def _cmd_plan(args) -> int:
 
 def _cmd_simulate(args) -> int:
     from ..identify import read_plan, simulate_plan
-    from ..plant import Plant, PlantConfig
+    from ..plant import PlantConfig
 
     params = load_params(args.params)
     output_file(args.out)
     plan = read_plan(args.plan)
-    cfg = PlantConfig(electrical=True, encoder_cpr=args.cpr if args.cpr > 0 else None,
-                      noise_std=args.noise, input_delay=args.input_delay, seed=args.seed)
-    simulate_plan(plan, Plant(params, cfg), args.out)
-    info(f"wrote {args.out} ({plan.t.size} rows, {plan.duration:.1f} s simulated)")
+    if args.plant == "model":  # the identification defaults of the model plant
+        if args.cpr is None:
+            args.cpr = 512 * 4 * 19
+        if args.noise is None:
+            args.noise = 0.02
+    args.plant_seed, args.plant_delay = args.seed, args.input_delay
+    spec = plant_spec(args, model_config=PlantConfig(electrical=True))
+    simulate_plan(plan, spec.make(params), args.out)
+    info(f"wrote {args.out} ({plan.t.size} rows, {plan.duration:.1f} s simulated on "
+         f"{spec.describe()})")
     return EXIT_OK
 
 
@@ -73,7 +110,8 @@ def _cmd_fit(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         res = identify(args.log, params, axes=_axes(args.axes), input_delay=args.input_delay,
-                       sampling=args.sampling, level=args.level, inertia=not args.no_inertia)
+                       sampling=args.sampling, level=args.level, inertia=not args.no_inertia,
+                       friction=args.friction)
     for w in caught:
         if not any(str(w.message) == r for r in res.warnings):
             warn(str(w.message))
@@ -99,6 +137,16 @@ def add_parsers(sub) -> None:
                        "(plan, simulate, fit)")
     isub = p.add_subparsers(dest="identify_command", required=True)
 
+    q = isub.add_parser("probe", help="write the break-away probe (a plan: slow ramps per axis "
+                        "and per wheel, a step per axis)")
+    add_params(q, "best knowledge of the robot (default Table I)")
+    q.add_argument("--out", required=True, metavar="probe.csv")
+    q.add_argument("--ramp", type=float, default=6.0, metavar="SECONDS",
+                   help="length of each ramp (6 s)")
+    q.add_argument("--ramp-top", type=float, default=0.6, metavar="FRACTION",
+                   help="ramps end at this fraction of saturation (0.6)")
+    q.set_defaults(func=_cmd_probe)
+
     q = isub.add_parser("plan", help="write the excitation sequence (CSV t_s,u1,u2,u3,segment,"
                         "axis, one row per control period)")
     add_params(q, "best guess of the robot (Table I)")
@@ -115,16 +163,18 @@ def add_parsers(sub) -> None:
     q.add_argument("--rest", type=float, default=1.0, metavar="SECONDS",
                    help="rest at the start (1 s)")
     q.add_argument("--axes", default="v,vn,w", help="axes to excite (v,vn,w)")
+    q.add_argument("--probe", metavar="PROBE-LOG.csv",
+                   help="log of the break-away probe (omnimpc identify probe): levels from the "
+                        "measured break-away, holds from the measured rise, and each wheel "
+                        "alone")
     q.set_defaults(func=_cmd_plan)
 
     q = isub.add_parser("simulate", help="play a plan on the simulated robot, write a log")
     q.add_argument("plan", metavar="PLAN.csv")
     q.add_argument("--out", required=True, metavar="LOG.csv")
     add_params(q, "the simulated robot's true parameters")
-    q.add_argument("--cpr", type=int, default=512 * 4 * 19,
-                   help="encoder counts per wheel revolution (38912; 0: exact velocities)")
-    q.add_argument("--noise", type=float, default=0.02,
-                   help="wheel-speed noise std [rad/s] (0.02)")
+    # --cpr, --noise: model plant 38912 counts/rev and 0.02 rad/s, MuJoCo 1216 and 0
+    add_plant(q, seed_delay=False)
     q.add_argument("--input-delay", type=int, default=0, choices=[0, 1])
     q.add_argument("--seed", type=int, default=0)
     q.set_defaults(func=_cmd_simulate)
@@ -146,4 +196,7 @@ def add_parsers(sub) -> None:
                    "or speeds at the instant")
     q.add_argument("--level", type=float, default=0.95, help="confidence level (0.95)")
     q.add_argument("--no-inertia", action="store_true", help="keep M and I_n as given")
+    q.add_argument("--friction", choices=["auto", "axis", "wheel"], default="auto",
+                   help="friction model written: per body axis (the paper), at the wheels, or "
+                        "whichever explains the steady states better (auto, default)")
     q.set_defaults(func=_cmd_fit)

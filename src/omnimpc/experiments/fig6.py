@@ -16,6 +16,9 @@ goal).  Metrics, each defined here and in the report:
   ``heading_transition`` gives, per leg, the 2 % settling time (null if not
   settled), the heading error at arrival, and the overshoot.
 * ``max_abs_u_V``: the largest |u_i| over the run.
+* ``max_abs_w_after_transition_radps``: the largest true |w| over the same
+  windows as the orientation error (after each heading transition settled):
+  a robot that spins while it should translate shows here.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ from ..controllers import make_controller
 from ..guidance import TABLE_II, GoalGuidance
 from ..loop import run_closed_loop
 from ..params import TABLE_I, RobotParams
-from .setup import robot
+from .setup import MODEL_PLANT, PlantSpec
 
 __all__ = ["run", "square_metrics", "segment_distance", "PAPER"]
 
@@ -54,7 +57,10 @@ def square_metrics(res, goals=TABLE_II, start=(0.0, 0.0, 0.0)) -> dict:
     u = np.column_stack([res["u1"], res["u2"], res["u3"]])
     arrivals = list(res.arrivals)
     bounds = [0.0, *arrivals]
-    peak_pos, post, transitions = 0.0, [], []
+    w_true = res["w_true"] if "w_true" in res.log else res["w"]
+    if not np.isfinite(w_true).any():  # a robot: no ground truth, the measured w
+        w_true = res["w"]
+    peak_pos, post, transitions, w_post = 0.0, [], [], []
     prev_heading = start[2]
     for i, g in enumerate(goals):
         t0 = bounds[i] if i < len(bounds) else math.inf
@@ -76,6 +82,7 @@ def square_metrics(res, goals=TABLE_II, start=(0.0, 0.0, 0.0)) -> dict:
         if settled.size:
             entry["settling_time_s"] = float(t[leg][settled[0]] - t0)
             post.append(float(np.abs(err[settled[0]:]).max()))
+            w_post.append(float(np.abs(w_true[leg][settled[0]:]).max()))
         transitions.append(entry)
         prev_heading = g.theta
     ttg = [round(b - a, 9) for a, b in zip(bounds, bounds[1:], strict=False)]
@@ -86,6 +93,7 @@ def square_metrics(res, goals=TABLE_II, start=(0.0, 0.0, 0.0)) -> dict:
         "max_orientation_error_deg": max(post) if post else None,
         "heading_transition": transitions,
         "max_abs_u_V": float(np.abs(u).max()),
+        "max_abs_w_after_transition_radps": max(w_post) if w_post else None,
     }
 
 
@@ -131,13 +139,13 @@ def _panels(out: Path, runs: dict) -> None:
     plots.save(fig, out / "fig6d_voltages.png")
 
 
-CONTROLLERS_FIG6 = ("MPC-COMP", "MPC-NOCOMP", "MPC-LMI", "PID")
+CONTROLLERS_FIG6 = ("MPC-COMP", "MPC-NOCOMP", "MPC-LMI", "PID", "MPC-COMP-W", "MPC-COMP-OF")
 METRICS = ("time_to_goal_s", "peak_position_error_m", "max_orientation_error_deg",
-           "max_abs_u_V", "completed", "heading_transition")
+           "max_abs_u_V", "completed", "heading_transition", "max_abs_w_after_transition_radps")
 
 
 def run(out_dir: str | Path, params: RobotParams = TABLE_I,
-        controllers=CONTROLLERS_FIG6) -> tuple[dict, str]:
+        controllers=CONTROLLERS_FIG6, plant: PlantSpec = MODEL_PLANT) -> tuple[dict, str]:
     """Run the square for each controller into ``out_dir``; return ``(metrics, report_md)``.
 
     ``metrics["fig6"][metric][controller]`` for each metric of :func:`square_metrics`.
@@ -146,31 +154,36 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     out.mkdir(parents=True, exist_ok=True)
     runs, per = {}, {}
     for name in controllers:
-        res = run_closed_loop(make_controller(name, params), GoalGuidance(TABLE_II),
-                              robot(params), 40.0, log_path=out / f"fig6_{name}.csv")
+        res = run_closed_loop(make_controller(name, params, **plant.controller_options()),
+                              GoalGuidance(TABLE_II), plant.make(params), 40.0,
+                              log_path=out / f"fig6_{name}.csv")
         runs[name] = res
         per[name] = square_metrics(res)
     _panels(out, runs)
     fig6 = {m: {name: per[name][m] for name in controllers} for m in METRICS}
-    return {"fig6": fig6}, _report(per, controllers)
+    return {"fig6": fig6}, _report(per, controllers, plant)
 
 
-def _report(per: dict, controllers) -> str:
+def _report(per: dict, controllers, plant: PlantSpec = MODEL_PLANT) -> str:
     fmt = ", ".join
+    robot_text = ("simulated robot (Table I, stick-slip)" if not plant.physics
+                  else plant.describe())
     lines = ["## Fig. 6 / Table II - the square", "",
-             "Every controller drives the same simulated robot (Table I, stick-slip) from",
+             f"Every controller drives the same {robot_text} from",
              "(0, 0, 0) at rest; arrival tolerance 2 cm; same voltage limit 6 V.", "",
              "| controller | time to goal G1..G4 [s] | peak position error | "
-             "max orientation error after transition | max abs(u) | completed |",
-             "|---|---|---|---|---|---|",
+             "max orientation error after transition | max abs(u) | completed | "
+             "max abs(w) after transition |",
+             "|---|---|---|---|---|---|---|",
              f"| paper (real robot, MPC-COMP) | {fmt(str(v) for v in PAPER['time_to_goal_s'])} "
-             "| < 5 cm | < 10 deg | 5 V | yes |"]
+             "| < 5 cm | < 10 deg | 5 V | yes | - |"]
     for name in controllers:
         m = per[name]
         lines.append(f"| {name} | {fmt(f'{v:.2f}' for v in m['time_to_goal_s'])} | "
                      f"{100 * m['peak_position_error_m']:.2f} cm | "
                      f"{_deg(m['max_orientation_error_deg'])} | {m['max_abs_u_V']:.2f} V | "
-                     f"{'yes' if m['completed'] else 'no'} |")
+                     f"{'yes' if m['completed'] else 'no'} | "
+                     f"{_radps(m['max_abs_w_after_transition_radps'])} |")
     main = controllers[0]
     lines += ["", "*Orientation error after transition*: the largest abs(thetabar - theta) "
               "once the heading transition after a goal switch has settled (the error first "
@@ -184,16 +197,29 @@ def _report(per: dict, controllers) -> str:
         st = "not settled" if e["settling_time_s"] is None else f"{e['settling_time_s']:.2f} s"
         lines.append(f"| {e['goal']} | {e['heading_step_deg']:.0f} deg | {st} | "
                      f"{_deg(e['error_at_arrival_deg'])} | {e['overshoot_deg']:.2f} deg |")
-    lines += ["", "Why the times differ from the paper's: the simulated robot is the model",
-              "of Table I with stick-slip friction, so it covers each 1 m leg at v_nav",
-              "almost exactly (1 m / 0.2 m/s = 5 s, 1 m / 0.5 m/s = 2 s, less the 2 cm",
-              "arrival tolerance).  The paper's 6.45 / 2.3 / 6.25 / 2.3 s were measured on",
-              "the real robot over a radio link, with unmodelled carpet friction, wheel slip",
-              "and delays, and the paper does not say when a goal counted as reached.",
-              "The heading reference of eq. (31) is the error itself (a unit gain), so a",
+    if plant.physics:
+        lines += ["", "On the physics robot the friction sits at the wheels (docs/model.md",
+                  "sec. 11): the paper's per-axis compensation (MPC-COMP) compensates what its",
+                  "parameters carry per axis (nothing with a per-wheel parameter file), and",
+                  "one encoder count switches it on all three axes; MPC-COMP-W compensates",
+                  "each wheel from its own speed, MPC-COMP-OF also removes what is left",
+                  "(docs/mpc.md sec. 11-12).  The last column is the largest true |w| after",
+                  "the heading transitions: a robot that spins shows there."]
+    else:
+        lines += ["", "Why the times differ from the paper's: the simulated robot is the model",
+                  "of Table I with stick-slip friction, so it covers each 1 m leg at v_nav",
+                  "almost exactly (1 m / 0.2 m/s = 5 s, 1 m / 0.5 m/s = 2 s, less the 2 cm",
+                  "arrival tolerance).  The paper's 6.45 / 2.3 / 6.25 / 2.3 s were measured on",
+                  "the real robot over a radio link, with unmodelled carpet friction, wheel slip",
+                  "and delays, and the paper does not say when a goal counted as reached."]
+    lines += ["The heading reference of eq. (31) is the error itself (a unit gain), so a",
               "90 deg turn decays with a 1 s time constant and cannot settle within a 2 s",
               "leg: the error at arrival is about 90 deg x e^-2.", ""]
     return "\n".join(lines)
+
+
+def _radps(v) -> str:
+    return "-" if v is None else f"{v:.3f} rad/s"
 
 
 def _deg(v) -> str:

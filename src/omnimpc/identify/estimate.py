@@ -157,6 +157,11 @@ class Identification:
     T: float = 0.05
     input_delay: int = 0
     delay_scores: dict = field(default_factory=dict)
+    wheel: object = None          # wheels.WheelFrictionFit (docs/identification.md sec. 5.7)
+    comparison: dict | None = None  # wheels.compare_models: which friction model fits better
+    friction_model: str = "axis"  # the model whose friction ``params`` carries
+    params_axis: RobotParams | None = None   # the per-axis result (friction on the body axes)
+    params_wheel: RobotParams | None = None  # the per-wheel result (friction at the wheels)
     ci_method: str = ("linearised (Jacobian, residual variance, Student t; B, C: robust "
                       "covariance floored at least squares); for M and I_n "
                       "cluster-robust over transients and widened by the B, C uncertainty")
@@ -301,6 +306,11 @@ def _hold_advice(name, counts):
     factor = 4.0 if name == "w" else 1.0
     default = max(15.0 * tau, 1.5) * factor  # design_plan's rule, with the log's tau
     rule = f"{15 * factor:g} tau, >= {1.5 * factor:g} s"
+    used = counts["hold_s"]
+    if default <= used * 1.05:  # the rule's hold was used and did not suffice: longer than it
+        default = math.ceil(2.0 * used * 10.0) / 10.0
+        rule = (f"twice the {used:.2f} s used: the response is slower than first order "
+                "(wheel slip, gearbox); or plan with a probe, identify plan --probe")
     if counts["short"]:
         return (f"the holds ({counts['hold_s']:.2f} s) are too short: the steady-state rule "
                 f"skips {counts['n_tau']:g} time constants (tau_{name} = {tau:.3g} s as the log "
@@ -336,7 +346,8 @@ def _fit_mass(trs, fits, damping, T, m0, sampling):
 def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None = None,
              sampling: str = "average", n_tau: float = N_TAU, min_window: int = MIN_WINDOW,
              min_segments: int = 4, min_transients: int = 3, n_fit_tau: float = 8.0,
-             level: float = 0.95, inertia: bool = True, max_passes: int = 4) -> Identification:
+             level: float = 0.95, inertia: bool = True, max_passes: int = 4,
+             friction: str = "auto") -> Identification:
     """Identify friction and inertia from a log of the identification plan.
 
     Parameters
@@ -374,6 +385,12 @@ def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None 
         Estimate M and I_n (else keep the given ones).
     max_passes : int
         Most repetitions of the segment-friction-inertia steps.
+    friction : {"auto", "axis", "wheel"}
+        Which friction model ``params`` of the result carries: the paper's
+        per body axis (B_*, C_*), at the wheels (Cw*, Bw*, Csw*; the body-axis
+        friction then 0: the same friction is not counted twice), or the one
+        whose steady-state residuals are lower (docs/identification.md sec. 5.7).
+        Both are always fitted when the log allows and reported.
 
     Returns
     -------
@@ -446,9 +463,59 @@ def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None 
         notes.append("input delay not chosen: no clear step from rest and no transient "
                      f"fitted; {res.input_delay} assumed")
     res.warnings = notes + res.warnings
+    _wheel_stage(res, data, params, level, friction)
     for n in res.warnings:
         warnings.warn(n, IdentificationWarning, stacklevel=2)
     return res
+
+
+def _wheel_stage(res: Identification, data, params: RobotParams, level: float,
+                 friction: str) -> None:
+    """Per-wheel friction, the model comparison and the cross-axis warning (sec. 5.7)."""
+    from .wheels import (
+        _quantum,
+        compare_models,
+        cross_axis_motion,
+        fit_wheel_friction,
+        wheel_steady_states,
+    )
+
+    if friction not in ("auto", "axis", "wheel"):
+        raise InputError(f"friction = {friction!r}: must be auto, axis or wheel")
+    runs = split_runs(data, params, res.input_delay)
+    pts = wheel_steady_states(runs, params, M=res.params.M)
+    ys = [r.y for r in runs if r.y.size]
+    moved = cross_axis_motion(pts, params, quantum=_quantum(np.vstack(ys), params) if ys else 0.0)
+    if moved:
+        res.warnings.append(
+            f"{len(moved)} single-axis hold(s) also moved other axes ({moved[0]}): the "
+            "friction is not per body axis (per-axis friction cannot turn a pure v, v_n or w "
+            "pattern); see the per-wheel fit")
+    res.params_axis = res.params
+    wfit = fit_wheel_friction(pts, params, level=level)
+    if wfit is None:
+        if friction == "wheel":
+            raise InputError("per-wheel friction: too few steady segments with each wheel "
+                             "moving both ways; plan with a probe (omnimpc identify plan "
+                             "--probe LOG.csv adds holds of each wheel alone)")
+        return
+    axis_BC = {AXES.index(a): (f.B, f.C) for a, f in res.friction.items()}
+    res.wheel = wfit
+    res.comparison = compare_models(pts, params, wfit, axis_BC if len(axis_BC) == 3 else None)
+    ratio = [params.Cs_wheel[i] / params.C_wheel[i] if params.C_wheel[i] > 0 else 1.0
+             for i in range(3)]
+    changes = {}
+    for i in range(3):
+        changes[f"Cw{i + 1}"] = float(wfit.Cw[i])
+        changes[f"Bw{i + 1}"] = float(wfit.Bw[i])
+        changes[f"Csw{i + 1}"] = float(wfit.Cw[i] * max(ratio[i], 1.0))
+    for a in AXES:
+        changes.update({f"B_{a}": 0.0, f"C_{a}": 0.0, f"Cs_{a}": 0.0})
+    res.params_wheel = res.params.replace(**changes)
+    better = res.comparison["better"]
+    res.friction_model = better if friction == "auto" else friction
+    if res.friction_model == "wheel":
+        res.params = res.params_wheel
 
 
 def _identify_with_delay(data, params, input_delay, *, idx, axes, sampling, n_tau, min_window,
@@ -465,7 +532,8 @@ def _identify_with_delay(data, params, input_delay, *, idx, axes, sampling, n_ta
                          "not a closed-loop run")
     mixed = sum(1 for r in runs if r.axis is None and not r.zero)
     if mixed:
-        notes.append(f"{mixed} constant-voltage segment(s) drive more than one axis; ignored")
+        notes.append(f"{mixed} constant-voltage segment(s) drive more than one axis; not used "
+                     "by the per-axis fit (the per-wheel fit uses every steady segment)")
     damping = _damping(params)
     # settling times: from the data's steps from rest first (the given inertia
     # may be far off), then from the identified model

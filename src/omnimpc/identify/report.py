@@ -51,6 +51,27 @@ def report_text(res: Identification) -> str:
         r = fit.fit.residuals
         lines.append(f"transient fit {name}: {len(fit.transients)} transients, {r.size} samples, "
                      f"rms residual {np.sqrt(np.mean(r**2)):.3g} (m/s or rad/s)")
+    if res.wheel is not None:
+        w = res.wheel
+        v = w.coulomb_V
+        lines.append("")
+        lines.append("friction at the wheels tau_i = Cw_i sgn(omega_i) + Bw_i omega_i "
+                     "(every steady segment, Coriolis removed; docs/identification.md 5.7):")
+        for i in range(3):
+            lines.append(f"  wheel {i + 1}: Cw = {w.Cw[i]:.5g} N m ({v[i]:.4g} V; CI "
+                         f"{w.Cw_ci[i, 0]:.4g}..{w.Cw_ci[i, 1]:.4g}), Bw = {w.Bw[i]:.4g} N m s/rad "
+                         f"(CI {w.Bw_ci[i, 0]:.3g}..{w.Bw_ci[i, 1]:.3g}), {w.fits[i].vel.size} "
+                         "points")
+    if res.comparison is not None:
+        c = res.comparison
+        lines.append("")
+        lines.append(f"friction model: residuals of the {c['segments']} steady segments as wheel "
+                     f"torque [{c['unit']}]:")
+        lines.append(f"  per wheel: rms {c['wheel']['rms']:.4g}, max {c['wheel']['max']:.4g}")
+        if c.get("axis"):
+            lines.append(f"  per axis:  rms {c['axis']['rms']:.4g}, max {c['axis']['max']:.4g}")
+        lines.append(f"  -> {c['better']} friction explains the data better; written: "
+                     f"{res.friction_model} (identify fit --friction axis|wheel chooses)")
     if res.warnings:
         lines.append("")
         lines += [f"warning: {w}" for w in res.warnings]
@@ -79,6 +100,12 @@ def report_dict(res: Identification) -> dict:
         "delay_scores": {str(d): v for d, v in res.delay_scores.items()},
         "passes": res.passes,
         "sample_time_s": res.T,
+        "friction_model": res.friction_model,
+        "model_comparison": res.comparison,
+        "wheel_friction": None if res.wheel is None else {
+            "Cw_Nm": res.wheel.Cw.tolist(), "Bw_Nms": res.wheel.Bw.tolist(),
+            "coulomb_V": res.wheel.coulomb_V.tolist(), "Cw_ci": res.wheel.Cw_ci.tolist(),
+            "Bw_ci": res.wheel.Bw_ci.tolist()},
     }
 
 
