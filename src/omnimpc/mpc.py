@@ -32,6 +32,7 @@ import numpy as np
 
 from . import _core
 from .contracts import Status
+from .design import BOUNDS, SIGN, SOLVERS, UBAR, controller_data
 from .discretize import DiscreteModel
 from .errors import ParameterError
 from .params import RobotParams, check_sample_time
@@ -41,12 +42,7 @@ __all__ = ["MPCTuning", "MPCComp", "Status", "StepResult"]
 StepResult = _core.StepResult
 
 
-_BOUNDS = {"first": 0, "horizon": 1}
-_UBAR = {n.removeprefix("OMC_UBAR_").lower(): v
-         for n, v in _core.ENUMS["omc_ubar_mode"].items()}
-_SIGN = {n.removeprefix("OMC_SIGN_").lower(): v
-         for n, v in _core.ENUMS["omc_sign_mode"].items()}
-_SOLVERS = {"ipm": _core.METHOD_IPM, "active_set": _core.METHOD_ACTIVE_SET}
+_BOUNDS, _UBAR, _SIGN, _SOLVERS = BOUNDS, UBAR, SIGN, SOLVERS
 
 
 def _weight(name: str, value) -> np.ndarray:
@@ -154,30 +150,6 @@ class MPCTuning:
             raise ParameterError("polish", self.polish, "must be 0, 1 or 2")
 
 
-def prediction_matrices(model: DiscreteModel, H_p: int, H_u: int):
-    """Phi (3H_p x 3) and Theta (3H_p x 3H_u) with X = Phi x(k) + Theta U (eq. 17).
-
-    Inputs after k+H_u-1 are held at u_c(k+H_u-1), so Theta's last block
-    column sums the powers that input feeds.
-    """
-    Ad, Bd = model.Ad, model.Bd
-    powers = [np.eye(3)]
-    for _ in range(H_p):
-        powers.append(Ad @ powers[-1])
-    Phi = np.vstack(powers[1:])
-    Theta = np.zeros((3 * H_p, 3 * H_u))
-    for i in range(1, H_p + 1):  # x(k+i)
-        for j in range(i):  # u(k+j) reaches x(k+i) through A_d^(i-1-j) B_d
-            m = min(j, H_u - 1)
-            Theta[3 * (i - 1) : 3 * i, 3 * m : 3 * m + 3] += powers[i - 1 - j] @ Bd
-    return Phi, Theta
-
-
-def _c_array(a):
-    """float64, C-contiguous (what the C setup reads), or None."""
-    return None if a is None else np.ascontiguousarray(a, dtype=float)
-
-
 class MPCComp:
     """The friction-compensated MPC of the paper (MPC-COMP), built once per robot.
 
@@ -231,57 +203,16 @@ class MPCComp:
         if not (math.isfinite(self.u_max) and self.u_max > 0):
             raise ParameterError("u_max", u_max, "must be a finite voltage > 0")
         self.H_p, self.H_u = t.H_p, t.H_u
-        if np.linalg.matrix_rank(model.Bd) < 3:
-            raise ParameterError("Bd", model.Bd.tolist(), "must have full rank (eq. 16)")
-
-        Bd_inv = np.linalg.inv(model.Bd)
-        self.F = -Bd_inv @ model.Kd  # u_f = F sgn(x), eq. (16)
-        self.Mss = Bd_inv @ (np.eye(3) - model.Ad)  # steady input of eq. (17)
-        Phi, Theta = prediction_matrices(model, t.H_p, t.H_u)
-        Qc = np.kron(np.eye(t.H_p), t.Qm)
-        Rc = np.kron(np.eye(t.H_u), t.Rm)
-        E0 = np.zeros((3 * t.H_u, 3))
-        E0[:3] = np.eye(3)
-        self.H = 2.0 * (Theta.T @ Qc @ Theta + Rc)  # eq. (20)
-        self.H = 0.5 * (self.H + self.H.T)
-        # g = Gp @ p, p = [x; u_f; Xbar; Ubar]  (eq. 21)
-        self.Gp = 2.0 * np.hstack([Theta.T @ Qc @ Phi, Rc @ E0, -Theta.T @ Qc, -Rc])
-        if np.min(np.linalg.eigvalsh(self.H)) <= 1e-12 * np.max(np.abs(self.H)):
-            raise ParameterError("Q", t.Q, "with this R the QP Hessian is not positive definite")
-
-        nz = 3 * t.H_u
-        nb = nz if t.bound == "horizon" else 3
-        Hbb, Hbf, Hff = self.H[:nb, :nb], self.H[:nb, nb:], self.H[nb:, nb:]
-        if nb < nz:  # condense the unbounded moves (their minimiser is linear)
-            K = np.linalg.solve(Hff, Hbf.T).T  # Hbf Hff^-1
-            Hr = Hbb - K @ Hbf.T
-            Gr = self.Gp[:nb] - K @ self.Gp[nb:]
-            Pz = -K.T  # U_f = Pz U_b + Pp p
-            Pp = -np.linalg.solve(Hff, self.Gp[nb:])
-        else:
-            Hr, Gr, Pz, Pp = Hbb, self.Gp, None, None
-        self.Hr = 0.5 * (Hr + Hr.T)
-        self.Gr, self.Pz, self.Pp = Gr, Pz, Pp
+        d = controller_data(model, t, u_max=self.u_max, compensation=self.compensation)
+        self.data = d
+        self.F, self.Mss, self.H, self.Gp = d.F, d.Mss, d.H, d.Gp
+        self.Hr, self.Gr, self.Pz, self.Pp = d.Hr, d.Gr, d.Pz, d.Pp
         self._ctrl = _core.Controller(
-            hp=t.H_p,
-            hu=t.H_u,
-            bound_all=nb == nz,
-            compensate=self.compensation,
-            sign_mode=_SIGN[t.sign_at_rest],
-            ubar_mode=_UBAR[t.ubar],
-            sign_threshold=np.asarray(t.sign_threshold, dtype=float),
-            u_max=self.u_max,
-            method=_SOLVERS[t.solver],
-            max_iter=t.max_iter,
-            tol=t.tol,
-            tau=t.tau,
-            F=_c_array(self.F),
-            Mss=_c_array(self.Mss),
-            Hr=_c_array(self.Hr),
-            Gr=_c_array(self.Gr),
-            Pz=_c_array(Pz),
-            Pp=_c_array(Pp),
-            polish=t.polish,
+            hp=d.hp, hu=d.hu, bound_all=d.bound_all, compensate=d.compensate,
+            sign_mode=d.sign_mode, ubar_mode=d.ubar_mode,
+            sign_threshold=np.asarray(d.sign_threshold, dtype=float), u_max=d.u_max,
+            method=d.method, max_iter=d.max_iter, tol=d.tol, tau=d.tau,
+            F=d.F, Mss=d.Mss, Hr=d.Hr, Gr=d.Gr, Pz=d.Pz, Pp=d.Pp, polish=d.polish,
         )
         # bound once: the per-step call is then one attribute load away from C
         self._step = self._ctrl.step

@@ -1,0 +1,181 @@
+"""The design of MPC-COMP as a pure function: (model, tuning, options) -> the C core's data.
+
+:func:`controller_data` does everything of docs/mpc.md that does not depend on
+x(k) and the references: u_f = F sgn(x) with F = -B_d^-1 K_d (eq. 16), the
+prediction (17), H and the gradient map of eqs. (20)-(21), and the
+condensation of the unbounded moves onto the bounded block.  Its result,
+:class:`ControllerData`, holds exactly what ``omc_config`` and ``omc_data``
+of ``core/include/omnimpc/mpc.h`` need, as plain arrays and scalars, and is
+shared by :class:`omnimpc.mpc.MPCComp` (which hands it to the C core through
+the binding) and ``omnimpc export`` (which writes it as C constants).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _core
+from .discretize import DiscreteModel
+from .errors import ParameterError
+
+__all__ = ["ControllerData", "controller_data", "prediction_matrices",
+           "CONFIG_FIELDS", "DATA_FIELDS"]
+
+BOUNDS = {"first": 0, "horizon": 1}
+UBAR = {n.removeprefix("OMC_UBAR_").lower(): v for n, v in _core.ENUMS["omc_ubar_mode"].items()}
+SIGN = {n.removeprefix("OMC_SIGN_").lower(): v for n, v in _core.ENUMS["omc_sign_mode"].items()}
+SOLVERS = {"ipm": _core.METHOD_IPM, "active_set": _core.METHOD_ACTIVE_SET}
+
+# omc_config members (mpc.h) and where ControllerData holds them: the exporter
+# writes one initialiser per entry, so a member added to omc_config is one line here.
+CONFIG_FIELDS = (
+    ("hp", "hp"), ("hu", "hu"), ("bound_all", "bound_all"), ("compensate", "compensate"),
+    ("sign_mode", "sign_mode"), ("ubar_mode", "ubar_mode"),
+    ("sign_threshold", "sign_threshold"), ("u_max", "u_max"),
+    ("qp.method", "method"), ("qp.max_iter", "max_iter"), ("qp.tol", "tol"),
+    ("qp.tau", "tau"), ("qp.warm_start", "warm_start"), ("qp.polish", "polish"),
+)
+# omc_data members (mpc.h), in order; None-valued arrays are NULL pointers.
+DATA_FIELDS = ("F", "Mss", "Hr", "Gr", "Pz", "Pp")
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerData:
+    """What the C core needs for one controller: ``omc_config`` and ``omc_data``.
+
+    Scalars are the members of ``omc_config`` (``method``..``polish`` those of
+    its ``omq_settings``); arrays are float64, C-contiguous, row-major as
+    ``omc_data`` reads them (``Pz``, ``Pp`` None when every move is bounded).
+    ``H`` and ``Gp`` (the uncondensed QP of eqs. 20-21) are kept for
+    references and peers; the core does not read them.
+    """
+
+    hp: int
+    hu: int
+    bound_all: int
+    compensate: int
+    sign_mode: int
+    ubar_mode: int
+    sign_threshold: tuple
+    u_max: float
+    method: int
+    max_iter: int
+    tol: float
+    tau: float
+    warm_start: int
+    polish: int
+    F: np.ndarray
+    Mss: np.ndarray
+    Hr: np.ndarray
+    Gr: np.ndarray
+    Pz: np.ndarray | None
+    Pp: np.ndarray | None
+    H: np.ndarray
+    Gp: np.ndarray
+
+    @property
+    def nz(self) -> int:
+        return 3 * self.hu
+
+    @property
+    def nb(self) -> int:
+        return self.Hr.shape[0]
+
+    @property
+    def np_(self) -> int:
+        return 6 + 3 * self.hp + 3 * self.hu
+
+    def arrays(self) -> dict:
+        """The ``omc_data`` arrays by member name (None for a NULL pointer)."""
+        return {name: getattr(self, name) for name in DATA_FIELDS}
+
+
+def prediction_matrices(model: DiscreteModel, H_p: int, H_u: int):
+    """Phi (3H_p x 3) and Theta (3H_p x 3H_u) with X = Phi x(k) + Theta U (eq. 17).
+
+    Inputs after k+H_u-1 are held at u_c(k+H_u-1), so Theta's last block
+    column sums the powers that input feeds.
+    """
+    Ad, Bd = model.Ad, model.Bd
+    powers = [np.eye(3)]
+    for _ in range(H_p):
+        powers.append(Ad @ powers[-1])
+    Phi = np.vstack(powers[1:])
+    Theta = np.zeros((3 * H_p, 3 * H_u))
+    for i in range(1, H_p + 1):  # x(k+i)
+        for j in range(i):  # u(k+j) reaches x(k+i) through A_d^(i-1-j) B_d
+            m = min(j, H_u - 1)
+            Theta[3 * (i - 1) : 3 * i, 3 * m : 3 * m + 3] += powers[i - 1 - j] @ Bd
+    return Phi, Theta
+
+
+def _c(a):
+    return None if a is None else np.ascontiguousarray(a, dtype=float)
+
+
+def controller_data(model: DiscreteModel, tuning, *, u_max: float = _core.DEFAULT_U_MAX,
+                    compensation: bool = True) -> ControllerData:
+    """The C core's data for MPC-COMP (or MPC-NOCOMP) of ``model`` and ``tuning``.
+
+    Parameters
+    ----------
+    model : DiscreteModel
+        A_d, B_d, K_d of eq. (15).
+    tuning : omnimpc.mpc.MPCTuning
+        Weights, horizons, bounds, options (validated by MPCTuning itself).
+    u_max : float
+        Voltage bound [V] when ``tuning.u_max`` is None.
+    compensation : bool
+        False: u_f = 0 (MPC-NOCOMP).
+
+    Raises
+    ------
+    ParameterError
+        A bad u_max, a rank-deficient B_d or a Hessian that is not positive
+        definite.
+    """
+    t = tuning
+    umax = float(t.u_max if t.u_max is not None else u_max)
+    if not (math.isfinite(umax) and umax > 0):
+        raise ParameterError("u_max", u_max, "must be a finite voltage > 0")
+    if np.linalg.matrix_rank(model.Bd) < 3:
+        raise ParameterError("Bd", model.Bd.tolist(), "must have full rank (eq. 16)")
+    Bd_inv = np.linalg.inv(model.Bd)
+    F = -Bd_inv @ model.Kd  # u_f = F sgn(x), eq. (16)
+    Mss = Bd_inv @ (np.eye(3) - model.Ad)  # steady input of eq. (17)
+    Phi, Theta = prediction_matrices(model, t.H_p, t.H_u)
+    Qc = np.kron(np.eye(t.H_p), t.Qm)
+    Rc = np.kron(np.eye(t.H_u), t.Rm)
+    E0 = np.zeros((3 * t.H_u, 3))
+    E0[:3] = np.eye(3)
+    H = 2.0 * (Theta.T @ Qc @ Theta + Rc)  # eq. (20)
+    H = 0.5 * (H + H.T)
+    # g = Gp @ p, p = [x; u_f; Xbar; Ubar]  (eq. 21)
+    Gp = 2.0 * np.hstack([Theta.T @ Qc @ Phi, Rc @ E0, -Theta.T @ Qc, -Rc])
+    if np.min(np.linalg.eigvalsh(H)) <= 1e-12 * np.max(np.abs(H)):
+        raise ParameterError("Q", t.Q, "with this R the QP Hessian is not positive definite")
+
+    nz = 3 * t.H_u
+    nb = nz if t.bound == "horizon" else 3
+    Hbb, Hbf, Hff = H[:nb, :nb], H[:nb, nb:], H[nb:, nb:]
+    if nb < nz:  # condense the unbounded moves (their minimiser is linear)
+        K = np.linalg.solve(Hff, Hbf.T).T  # Hbf Hff^-1
+        Hr = Hbb - K @ Hbf.T
+        Gr = Gp[:nb] - K @ Gp[nb:]
+        Pz = -K.T  # U_f = Pz U_b + Pp p
+        Pp = -np.linalg.solve(Hff, Gp[nb:])
+    else:
+        Hr, Gr, Pz, Pp = Hbb, Gp, None, None
+    Hr = 0.5 * (Hr + Hr.T)
+    return ControllerData(
+        hp=t.H_p, hu=t.H_u, bound_all=int(nb == nz), compensate=int(bool(compensation)),
+        sign_mode=SIGN[t.sign_at_rest], ubar_mode=UBAR[t.ubar],
+        sign_threshold=tuple(float(v) for v in t.sign_threshold), u_max=umax,
+        method=SOLVERS[t.solver], max_iter=int(t.max_iter), tol=float(t.tol),
+        tau=float(t.tau), warm_start=int(_core.CONSTANTS["OMQ_DEFAULT_WARM_START"]),
+        polish=int(t.polish),
+        F=_c(F), Mss=_c(Mss), Hr=_c(Hr), Gr=_c(Gr), Pz=_c(Pz), Pp=_c(Pp), H=_c(H), Gp=_c(Gp),
+    )
