@@ -7,10 +7,10 @@
 struct omc_controller {
     omc_config cfg;
     int nz, nb, nf, np;
-    double *F, *Mss, *Hr, *Gr, *Pz, *Pp;   /* setup data (copied in) */
-    double *p, *gr, *lb, *ub, *zb, *y;     /* per-step work */
-    double *p_last, *zb_last;              /* last solved step, for the fallback plan */
-    double *plan;                          /* u(k..k+hu-1) of the last solved step */
+    omc_real *F, *Mss, *Hr, *Gr, *Pz, *Pp;   /* setup data (copied in) */
+    omc_real *p, *gr, *lb, *ub, *zb, *y;     /* per-step work */
+    omc_real *p_last, *zb_last;              /* last solved step, for the fallback plan */
+    omc_real *plan;                          /* u(k..k+hu-1) of the last solved step */
     int have_plan;                         /* a solved step exists */
     int plan_fresh;                        /* plan[] matches p_last / zb_last */
     int plan_pos;                          /* index into plan of the last applied move */
@@ -55,7 +55,7 @@ size_t omc_calculate_size(const omc_config *c)
         doubles = (size_t)(9 + 9 + nb * nb + nb * np + nf * nb + nf * np) /* data */
                   + (size_t)(np + 5 * nb) + (size_t)(np + nb) + (size_t)nz;
     }
-    return align8(sizeof(struct omc_controller)) + doubles * sizeof(double) +
+    return align8(sizeof(struct omc_controller)) + doubles * sizeof(omc_real) +
            omq_calculate_size(nb);
 }
 
@@ -63,20 +63,20 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
 {
     int nz, nb, np, nf, err;
     omc_controller *m;
-    double *d;
+    omc_real *d;
     unsigned char *qp_mem;
     size_t need;
     if (!c || !out) return OMC_ERR_NULL;
     if (!dims(c, &nz, &nb, &np)) return OMC_ERR_DIMENSION;
     need = omc_calculate_size(c);
     if (!memory || size < need || ((size_t)memory & 7u)) return OMC_ERR_MEMORY;
-    if (!(c->u_max > 0.0) || !isfinite(c->u_max) || c->sign_mode < 0 || c->sign_mode > 1 ||
+    if (!(c->u_max > OMC_R(0.0)) || !isfinite(c->u_max) || c->sign_mode < 0 || c->sign_mode > 1 ||
         c->ubar_mode < 0 || c->ubar_mode > 2)
         return OMC_ERR_DATA;
     {
         int i;
         for (i = 0; i < 3; ++i)
-            if (!(c->sign_threshold[i] >= 0.0) || !isfinite(c->sign_threshold[i]))
+            if (!(c->sign_threshold[i] >= OMC_R(0.0)) || !isfinite(c->sign_threshold[i]))
                 return OMC_ERR_DATA;
     }
     nf = nz - nb;
@@ -87,7 +87,7 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
     m->nb = nb;
     m->nf = nf;
     m->np = np;
-    d = (double *)((unsigned char *)memory + align8(sizeof(struct omc_controller)));
+    d = (omc_real *)((unsigned char *)memory + align8(sizeof(struct omc_controller)));
     m->F = d; d += 9;
     m->Mss = d; d += 9;
     m->Hr = d; d += nb * nb;
@@ -110,7 +110,7 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
     return OMC_OK;
 }
 
-static int all_finite(const double *a, int n)
+static int all_finite(const omc_real *a, int n)
 {
     int i;
     for (i = 0; i < n; ++i)
@@ -130,13 +130,13 @@ int omc_setup(omc_controller *m, const omc_data *data)
         !all_finite(data->Gr, nb * np) || (nf > 0 && (!all_finite(data->Pz, nf * nb) ||
                                                       !all_finite(data->Pp, nf * np))))
         return OMC_ERR_DATA;
-    memcpy(m->F, data->F, 9 * sizeof(double));
-    memcpy(m->Mss, data->Mss, 9 * sizeof(double));
-    memcpy(m->Hr, data->Hr, (size_t)(nb * nb) * sizeof(double));
-    memcpy(m->Gr, data->Gr, (size_t)(nb * np) * sizeof(double));
+    memcpy(m->F, data->F, 9 * sizeof(omc_real));
+    memcpy(m->Mss, data->Mss, 9 * sizeof(omc_real));
+    memcpy(m->Hr, data->Hr, (size_t)(nb * nb) * sizeof(omc_real));
+    memcpy(m->Gr, data->Gr, (size_t)(nb * np) * sizeof(omc_real));
     if (nf > 0) {
-        memcpy(m->Pz, data->Pz, (size_t)(nf * nb) * sizeof(double));
-        memcpy(m->Pp, data->Pp, (size_t)(nf * np) * sizeof(double));
+        memcpy(m->Pz, data->Pz, (size_t)(nf * nb) * sizeof(omc_real));
+        memcpy(m->Pp, data->Pp, (size_t)(nf * np) * sizeof(omc_real));
     }
     {
         int err = omq_setup(m->qp, m->Hr, &m->cfg.qp);
@@ -154,22 +154,23 @@ void omc_reset(omc_controller *m)
     m->have_plan = 0;
     m->plan_fresh = 0;
     m->plan_pos = 0;
-    memset(m->plan, 0, (size_t)m->nz * sizeof(double));
+    memset(m->plan, 0, (size_t)m->nz * sizeof(omc_real));
 }
 
-static double sgn(double a) { return (double)((a > 0.0) - (a < 0.0)); }
+static omc_real sgn(omc_real a) { return (omc_real)((a > OMC_R(0.0)) - (a < OMC_R(0.0))); }
 
-static double clip(double a, double lim) { return a > lim ? lim : (a < -lim ? -lim : a); }
+static omc_real clip(omc_real a, omc_real lim) { return a > lim ? lim : (a < -lim ? -lim : a); }
 
 /* gr = G[:, :ncol] p[:ncol] for the nb x ld row-major G.  Three rows at a time
  * with two partial sums each: six independent add chains instead of one long
  * chain per row (the latency of the adds, not their number, is the cost). */
-static void gradient(const double *G, int ld, int nb, int ncol, const double *p, double *gr)
+static void gradient(const omc_real *G, int ld, int nb, int ncol, const omc_real *p, omc_real *gr)
 {
     int i = 0, j;
     for (; i + 3 <= nb; i += 3) {
-        const double *r0 = G + i * ld, *r1 = r0 + ld, *r2 = r1 + ld;
-        double a0 = 0.0, b0 = 0.0, a1 = 0.0, b1 = 0.0, a2 = 0.0, b2 = 0.0;
+        const omc_real *r0 = G + i * ld, *r1 = r0 + ld, *r2 = r1 + ld;
+        omc_real a0 = OMC_R(0.0), b0 = OMC_R(0.0), a1 = OMC_R(0.0), b1 = OMC_R(0.0);
+        omc_real a2 = OMC_R(0.0), b2 = OMC_R(0.0);
         for (j = 0; j + 2 <= ncol; j += 2) {
             a0 += r0[j] * p[j];
             b0 += r0[j + 1] * p[j + 1];
@@ -188,18 +189,18 @@ static void gradient(const double *G, int ld, int nb, int ncol, const double *p,
         gr[i + 2] = a2 + b2;
     }
     for (; i < nb; ++i) {
-        const double *r = G + i * ld;
-        double a = 0.0;
+        const omc_real *r = G + i * ld;
+        omc_real a = OMC_R(0.0);
         for (j = 0; j < ncol; ++j) a += r[j] * p[j];
         gr[i] = a;
     }
 }
 
-static int inputs_ok(const double *a, int n)
+static int inputs_ok(const omc_real *a, int n)
 {
     int i;
     for (i = 0; i < n; ++i)
-        if (!(fabs(a[i]) <= OMC_INPUT_LIMIT)) return 0; /* also false for NaN */
+        if (!(OMC_FABS(a[i]) <= OMC_INPUT_LIMIT)) return 0; /* also false for NaN */
     return 1;
 }
 
@@ -211,8 +212,8 @@ static void refresh_plan(omc_controller *m)
     for (i = 0; i < 3; ++i) m->plan[i] = m->zb_last[i] + m->p_last[3 + i]; /* + u_f */
     for (i = 3; i < nb; ++i) m->plan[i] = m->zb_last[i];
     for (i = 0; i < m->nf; ++i) {
-        const double *pp = m->Pp + i * np, *pz = m->Pz + i * nb;
-        double acc = 0.0;
+        const omc_real *pp = m->Pp + i * np, *pz = m->Pz + i * nb;
+        omc_real acc = OMC_R(0.0);
         for (j = 0; j < np; ++j) acc += pp[j] * m->p_last[j];
         for (j = 0; j < nb; ++j) acc += pz[j] * m->zb_last[j];
         m->plan[nb + i] = acc;
@@ -220,7 +221,7 @@ static void refresh_plan(omc_controller *m)
     m->plan_fresh = 1;
 }
 
-const double *omc_plan(omc_controller *m)
+const omc_real *omc_plan(omc_controller *m)
 {
     if (!m) return NULL;
     refresh_plan(m);
@@ -238,21 +239,21 @@ static void apply_fallback(omc_controller *m, omc_result *r, int status)
         refresh_plan(m);
         for (i = 0; i < 3; ++i) r->u[i] = clip(m->plan[3 * m->plan_pos + i], m->cfg.u_max);
     } else {
-        for (i = 0; i < 3; ++i) r->u[i] = 0.0;
+        for (i = 0; i < 3; ++i) r->u[i] = OMC_R(0.0);
     }
     for (i = 0; i < 3; ++i) {
-        if (!isfinite(r->u[i])) r->u[i] = 0.0;
+        if (!isfinite(r->u[i])) r->u[i] = OMC_R(0.0);
         r->u_c[i] = r->u[i];
-        r->u_f[i] = 0.0;
+        r->u_f[i] = OMC_R(0.0);
     }
 }
 
-int omc_step(omc_controller *m, const double *x, const double *xbar, const double *ubar,
+int omc_step(omc_controller *m, const omc_real *x, const omc_real *xbar, const omc_real *ubar,
              omc_result *r)
 {
     const omc_config *c;
     int i, j, nb, np, hp, hu, qs;
-    double *p;
+    omc_real *p;
     omq_info info;
     if (!m || !r) return OMC_STATUS_INVALID_INPUT;
     memset(r, 0, sizeof(*r));
@@ -274,32 +275,32 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
     p = m->p;
     /* sgn(x(k)), with the paper's sgn(0) = 0 or the reference's sign at rest */
     for (i = 0; i < 3; ++i) {
-        double s = sgn(x[i]);
-        if (c->sign_mode == OMC_SIGN_REFERENCE && fabs(x[i]) <= c->sign_threshold[i])
+        omc_real s = sgn(x[i]);
+        if (c->sign_mode == OMC_SIGN_REFERENCE && OMC_FABS(x[i]) <= c->sign_threshold[i])
             s = sgn(xbar[i]);
         r->sgn[i] = s;
     }
     /* u_f = -Bd^-1 Kd sgn(x) (eq. 16) */
     for (i = 0; i < 3; ++i) {
-        double uf = 0.0;
+        omc_real uf = OMC_R(0.0);
         if (c->compensate)
             uf = m->F[3 * i] * r->sgn[0] + m->F[3 * i + 1] * r->sgn[1] + m->F[3 * i + 2] * r->sgn[2];
         p[i] = x[i];
         p[3 + i] = uf;
         r->u_f[i] = uf;
     }
-    memcpy(p + 6, xbar, (size_t)(3 * hp) * sizeof(double));
+    memcpy(p + 6, xbar, (size_t)(3 * hp) * sizeof(omc_real));
     {
-        double *pu = p + 6 + 3 * hp;
+        omc_real *pu = p + 6 + 3 * hp;
         if (c->ubar_mode == OMC_UBAR_GIVEN) {
-            memcpy(pu, ubar, (size_t)(3 * hu) * sizeof(double));
+            memcpy(pu, ubar, (size_t)(3 * hu) * sizeof(omc_real));
         } else if (c->ubar_mode == OMC_UBAR_STEADY) {
             /* ubar(k+j) holds xbar(k+j+1) in steady state; for j = 0 it is the total
              * input u(k), so it carries the friction term when compensating */
             for (j = 0; j < hu; ++j) {
-                const double *xr = xbar + 3 * j;
+                const omc_real *xr = xbar + 3 * j;
                 for (i = 0; i < 3; ++i) {
-                    double a = m->Mss[3 * i] * xr[0] + m->Mss[3 * i + 1] * xr[1] +
+                    omc_real a = m->Mss[3 * i] * xr[0] + m->Mss[3 * i + 1] * xr[1] +
                                m->Mss[3 * i + 2] * xr[2];
                     if (j == 0 && c->compensate)
                         a += m->F[3 * i] * sgn(xr[0]) + m->F[3 * i + 1] * sgn(xr[1]) +
@@ -308,7 +309,7 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
                 }
             }
         } else {
-            memset(pu, 0, (size_t)(3 * hu) * sizeof(double));
+            memset(pu, 0, (size_t)(3 * hu) * sizeof(omc_real));
         }
     }
     /* reduced gradient (eq. 21 condensed) and bounds (eq. 23); with ubar = 0
@@ -342,8 +343,8 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
         apply_fallback(m, r, OMC_STATUS_NUMERICAL);
         return r->status;
     }
-    memcpy(m->p_last, p, (size_t)np * sizeof(double));
-    memcpy(m->zb_last, m->zb, (size_t)nb * sizeof(double));
+    memcpy(m->p_last, p, (size_t)np * sizeof(omc_real));
+    memcpy(m->zb_last, m->zb, (size_t)nb * sizeof(omc_real));
     m->have_plan = 1;
     m->plan_fresh = 0;
     m->plan_pos = 0;

@@ -23,10 +23,36 @@
 #ifndef OMNIMPC_BOXQP_H
 #define OMNIMPC_BOXQP_H
 
+#include <float.h>
 #include <stddef.h>
 
 #ifdef __cplusplus
 extern "C" {
+#endif
+
+/* The core's one real type: double, or float with OMC_FLOAT defined (single
+ * precision throughout, for single-precision FPUs such as the Cortex-M4F's;
+ * README "Export").  OMC_R(c) types a constant, OMC_FABS / OMC_SQRT pick the
+ * function of that precision; OMC_AS_DTOL and OMC_SYM_TOL are the relative
+ * thresholds of boxqp.c (negative multiplier, asymmetric H) at that precision. */
+#ifdef OMC_FLOAT
+typedef float omc_real;
+#define OMC_R(c) c##f
+#define OMC_FABS fabsf
+#define OMC_SQRT sqrtf
+#define OMC_REAL_MAX FLT_MAX
+#define OMC_REAL_EPSILON FLT_EPSILON
+#define OMC_AS_DTOL 1e-5f
+#define OMC_SYM_TOL 1e-6f
+#else
+typedef double omc_real;
+#define OMC_R(c) c
+#define OMC_FABS fabs
+#define OMC_SQRT sqrt
+#define OMC_REAL_MAX DBL_MAX
+#define OMC_REAL_EPSILON DBL_EPSILON
+#define OMC_AS_DTOL 1e-12
+#define OMC_SYM_TOL 1e-12
 #endif
 
 /* Largest problem supported (3 inputs x control horizon 16). */
@@ -36,8 +62,8 @@ extern "C" {
  * omq_setup.  The Python binding exports these; omnimpc.mpc reads them. */
 #define OMQ_DEFAULT_MAX_ITER 50      /* IPM Newton steps */
 #define OMQ_MAX_ITER_LIMIT 10000     /* omq_setup rejects max_iter outside 1..this */
-#define OMQ_DEFAULT_TOL 1e-10        /* KKT tolerance; omq_setup needs 0 < tol < 1 */
-#define OMQ_DEFAULT_TAU 0.995        /* fraction to the boundary (eq. 29); 0 < tau < 1 */
+#define OMQ_DEFAULT_TOL OMC_R(1e-10)        /* KKT tolerance; omq_setup needs 0 < tol < 1 */
+#define OMQ_DEFAULT_TAU OMC_R(0.995)        /* fraction to the boundary (eq. 29); 0 < tau < 1 */
 #define OMQ_DEFAULT_WARM_START 1
 #define OMQ_DEFAULT_POLISH 2         /* 0..2, see omq_settings.polish */
 
@@ -69,8 +95,8 @@ typedef struct {
     int method;          /* omq_method; default OMQ_METHOD_IPM */
     int max_iter;        /* default OMQ_DEFAULT_MAX_ITER (IPM) - active set uses
                           * max(max_iter, 4n) */
-    double tol;          /* KKT tolerance (inf-norm, scaled), default OMQ_DEFAULT_TOL */
-    double tau;          /* fraction to the boundary, eq. (29); default OMQ_DEFAULT_TAU */
+    omc_real tol;          /* KKT tolerance (inf-norm, scaled), default OMQ_DEFAULT_TOL */
+    omc_real tau;          /* fraction to the boundary, eq. (29); default OMQ_DEFAULT_TAU */
     int warm_start;      /* active set: start from the previous active set; default 1 */
     int polish;          /* IPM: 0 none (eqs. 24-29 only), 1 crossover to the active set
                           * after convergence, 2 also try the guessed active set early
@@ -80,10 +106,10 @@ typedef struct {
 typedef struct {
     int status;          /* omq_status */
     int iterations;      /* IPM Newton steps, or active-set changes */
-    double prim_res;     /* max bound violation of the returned z (>= 0) */
-    double dual_res;     /* inf-norm of H z + g - y_l + y_u with the returned multipliers */
-    double gap;          /* complementarity: max_i (y_l,i (z-lb)_i, y_u,i (ub-z)_i) */
-    double obj;          /* 1/2 z'Hz + g'z */
+    omc_real prim_res;     /* max bound violation of the returned z (>= 0) */
+    omc_real dual_res;     /* inf-norm of H z + g - y_l + y_u with the returned multipliers */
+    omc_real gap;          /* complementarity: max_i (y_l,i (z-lb)_i, y_u,i (ub-z)_i) */
+    omc_real obj;          /* 1/2 z'Hz + g'z */
 } omq_info;
 
 typedef struct omq_solver omq_solver;
@@ -102,14 +128,14 @@ int omq_assign(int n, void *memory, size_t size, omq_solver **solver);
 
 /* Factor and store H (column-major or row-major: H is symmetric) and the
  * settings.  May be called again to change H or settings. */
-int omq_setup(omq_solver *solver, const double *H, const omq_settings *settings);
+int omq_setup(omq_solver *solver, const omc_real *H, const omq_settings *settings);
 
 /* Solve for this g, lb, ub (length n each; +-INFINITY allowed in lb / ub).
  * z (length n) receives the solution; y (length n, may be NULL) receives the
  * bound multipliers as y = y_l - y_u (so H z + g - y = 0 at the solution).
  * Returns the status (also in info->status).  info may be NULL. */
-int omq_solve(omq_solver *solver, const double *g, const double *lb, const double *ub,
-              double *z, double *y, omq_info *info);
+int omq_solve(omq_solver *solver, const omc_real *g, const omc_real *lb, const omc_real *ub,
+              omc_real *z, omc_real *y, omq_info *info);
 
 /* Names for the enums ("solved", "max_iter", ...); never NULL. */
 const char *omq_status_string(int status);

@@ -33,7 +33,7 @@ extern "C" {
 #define OMC_HU_MAX 16
 #define OMC_HP_MAX 64
 /* |x|, |xbar|, |ubar| above this are rejected as absurd (OMC_STATUS_INVALID_INPUT). */
-#define OMC_INPUT_LIMIT 1e6
+#define OMC_INPUT_LIMIT OMC_R(1e6)
 
 /* Defaults of omc_default_config: the paper's tuning (Sec. IV, H_p = H_u = 3)
  * and the motor limit of its robot (6 V).  The sign thresholds [m/s, m/s,
@@ -41,10 +41,10 @@ extern "C" {
  * these; omnimpc.mpc and omnimpc.params read them. */
 #define OMC_DEFAULT_HP 3
 #define OMC_DEFAULT_HU 3
-#define OMC_DEFAULT_U_MAX 6.0
-#define OMC_DEFAULT_SIGN_THRESHOLD_V 0.01
-#define OMC_DEFAULT_SIGN_THRESHOLD_VN 0.01
-#define OMC_DEFAULT_SIGN_THRESHOLD_W 0.05
+#define OMC_DEFAULT_U_MAX OMC_R(6.0)
+#define OMC_DEFAULT_SIGN_THRESHOLD_V OMC_R(0.01)
+#define OMC_DEFAULT_SIGN_THRESHOLD_VN OMC_R(0.01)
+#define OMC_DEFAULT_SIGN_THRESHOLD_W OMC_R(0.05)
 
 typedef enum {
     OMC_SIGN_ZERO = 0,       /* sgn(0) = 0: the paper; no compensation at rest */
@@ -83,32 +83,32 @@ typedef struct {
     int compensate;          /* 1: MPC-COMP (eq. 16); 0: u_f = 0 (MPC-NOCOMP) */
     int sign_mode;           /* omc_sign_mode */
     int ubar_mode;           /* omc_ubar_mode */
-    double sign_threshold[3];/* [m/s, m/s, rad/s], used by OMC_SIGN_REFERENCE */
-    double u_max;            /* [V] */
+    omc_real sign_threshold[3];/* [m/s, m/s, rad/s], used by OMC_SIGN_REFERENCE */
+    omc_real u_max;            /* [V] */
     omq_settings qp;         /* solver settings (method, tolerances) */
 } omc_config;
 
 /* Arrays computed at setup (row-major).  nz = 3 hu; nb = 3 or nz; nf = nz - nb;
  * np = 6 + 3 hp + 3 hu. */
 typedef struct {
-    const double *F;         /* 3x3: u_f = F sgn(x), F = -Bd^-1 Kd (eq. 16) */
-    const double *Mss;       /* 3x3: steady input of the linear model, Bd^-1 (I - Ad) */
-    const double *Hr;        /* nb x nb reduced Hessian */
-    const double *Gr;        /* nb x np reduced gradient map */
-    const double *Pz;        /* nf x nb (NULL if nf = 0) */
-    const double *Pp;        /* nf x np (NULL if nf = 0) */
+    const omc_real *F;         /* 3x3: u_f = F sgn(x), F = -Bd^-1 Kd (eq. 16) */
+    const omc_real *Mss;       /* 3x3: steady input of the linear model, Bd^-1 (I - Ad) */
+    const omc_real *Hr;        /* nb x nb reduced Hessian */
+    const omc_real *Gr;        /* nb x np reduced gradient map */
+    const omc_real *Pz;        /* nf x nb (NULL if nf = 0) */
+    const omc_real *Pp;        /* nf x np (NULL if nf = 0) */
 } omc_data;
 
 typedef struct {
-    double u[3];             /* applied voltage u(k) = u_c(k) + u_f(k) [V] */
-    double u_c[3];           /* [V] */
-    double u_f[3];           /* [V] */
-    double sgn[3];           /* the sign vector used for u_f */
+    omc_real u[3];             /* applied voltage u(k) = u_c(k) + u_f(k) [V] */
+    omc_real u_c[3];           /* [V] */
+    omc_real u_f[3];           /* [V] */
+    omc_real sgn[3];           /* the sign vector used for u_f */
     int status;              /* omc_status */
     int qp_status;           /* omq_status of the solve (or -1 if not solved) */
     int iterations;
     int fallback;            /* 1 if u is the fallback, not this step's solution */
-    double prim_res, dual_res, gap;
+    omc_real prim_res, dual_res, gap;
 } omc_result;
 
 typedef struct omc_controller omc_controller;
@@ -124,7 +124,7 @@ void omc_reset(omc_controller *ctrl);
  * ubar: 3 hu, read only with OMC_UBAR_GIVEN (may be NULL otherwise).
  * Fallback (status other than SOLVED / MAX_ITER): the previous plan shifted
  * by one step, clipped to +-u_max; zero volts once the plan is used up. */
-int omc_step(omc_controller *ctrl, const double *x, const double *xbar, const double *ubar,
+int omc_step(omc_controller *ctrl, const omc_real *x, const omc_real *xbar, const omc_real *ubar,
              omc_result *result);
 
 int omc_nz(const omc_controller *ctrl);
@@ -134,7 +134,7 @@ int omc_np(const omc_controller *ctrl);
  * until the next omc_step / omc_reset.  Not a const controller: the moves
  * after the bounded block are computed here on demand (U_f = Pp p + Pz U_b),
  * off the per-step path, and cached. */
-const double *omc_plan(omc_controller *ctrl);
+const omc_real *omc_plan(omc_controller *ctrl);
 
 const char *omc_status_string(int status);
 const char *omc_error_string(int error);
