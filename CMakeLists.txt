@@ -24,3 +24,9 @@ install(TARGETS _core DESTINATION omnimpc)
 Python_add_library(_link MODULE WITH_SOABI src/omnimpc/_link.c)
 target_link_libraries(_link PRIVATE omnimpc_core)
 install(TARGETS _link DESTINATION omnimpc)
+
+# The core's sources beside the extension: `omnimpc export` copies them into
+# the files it writes (src/omnimpc/export.py; an editable install reads core/).
+install(FILES core/include/omnimpc/boxqp.h core/include/omnimpc/mpc.h
+        DESTINATION omnimpc/csrc/include/omnimpc)
+install(FILES core/src/boxqp.c core/src/mpc.c DESTINATION omnimpc/csrc/src)

@@ -7,7 +7,9 @@
 struct omc_controller {
     omc_config cfg;
     int nz, nb, nf, np;
-    omc_real *F, *Mss, *Hr, *Gr, *Pz, *Pp;   /* setup data (copied in) */
+    const omc_real *F, *Mss, *Hr, *Gr, *Pz, *Pp; /* setup data (copied in, or the caller's
+                                                 * with data_in_place) */
+    omc_real *store;                       /* where copied data go (NULL: in place) */
     omc_real *p, *gr, *lb, *ub, *zb, *y;     /* per-step work */
     omc_real *p_last, *zb_last;              /* last solved step, for the fallback plan */
     omc_real *plan;                          /* u(k..k+hu-1) of the last solved step */
@@ -33,6 +35,7 @@ void omc_default_config(omc_config *c)
     c->sign_threshold[1] = OMC_DEFAULT_SIGN_THRESHOLD_VN;
     c->sign_threshold[2] = OMC_DEFAULT_SIGN_THRESHOLD_W;
     c->u_max = OMC_DEFAULT_U_MAX;
+    c->data_in_place = 0;
     omq_default_settings(&c->qp);
 }
 
@@ -52,10 +55,12 @@ size_t omc_calculate_size(const omc_config *c)
     if (!dims(c, &nz, &nb, &np)) return 0;
     {
         int nf = nz - nb;
-        doubles = (size_t)(9 + 9 + nb * nb + nb * np + nf * nb + nf * np) /* data */
+        doubles = (c->data_in_place ? 0u : (size_t)(9 + 9 + nb * nb + nb * np + nf * nb +
+                                                    nf * np)) /* data */
                   + (size_t)(np + 5 * nb) + (size_t)(np + nb) + (size_t)nz;
     }
-    return align8(sizeof(struct omc_controller)) + doubles * sizeof(omc_real) +
+    /* the solver's block starts 8-aligned (an odd count of floats with OMC_FLOAT) */
+    return align8(sizeof(struct omc_controller)) + align8(doubles * sizeof(omc_real)) +
            omq_calculate_size(nb);
 }
 
@@ -71,7 +76,7 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
     need = omc_calculate_size(c);
     if (!memory || size < need || ((size_t)memory & 7u)) return OMC_ERR_MEMORY;
     if (!(c->u_max > OMC_R(0.0)) || !isfinite(c->u_max) || c->sign_mode < 0 || c->sign_mode > 1 ||
-        c->ubar_mode < 0 || c->ubar_mode > 2)
+        c->ubar_mode < 0 || c->ubar_mode > 2 || c->data_in_place < 0 || c->data_in_place > 1)
         return OMC_ERR_DATA;
     {
         int i;
@@ -88,12 +93,10 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
     m->nf = nf;
     m->np = np;
     d = (omc_real *)((unsigned char *)memory + align8(sizeof(struct omc_controller)));
-    m->F = d; d += 9;
-    m->Mss = d; d += 9;
-    m->Hr = d; d += nb * nb;
-    m->Gr = d; d += nb * np;
-    m->Pz = d; d += nf * nb;
-    m->Pp = d; d += nf * np;
+    if (!c->data_in_place) {
+        m->store = d;
+        d += 9 + 9 + nb * nb + nb * np + nf * nb + nf * np;
+    }
     m->p = d; d += np;
     m->gr = d; d += nb;
     m->lb = d; d += nb;
@@ -102,8 +105,8 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
     m->y = d; d += nb;
     m->p_last = d; d += np;
     m->zb_last = d; d += nb;
-    m->plan = d; d += nz;
-    qp_mem = (unsigned char *)d;
+    m->plan = d;
+    qp_mem = (unsigned char *)memory + (need - omq_calculate_size(nb));
     err = omq_assign(nb, qp_mem, omq_calculate_size(nb), &m->qp);
     if (err != OMQ_OK) return OMC_ERR_MEMORY;
     *out = m;
@@ -130,13 +133,29 @@ int omc_setup(omc_controller *m, const omc_data *data)
         !all_finite(data->Gr, nb * np) || (nf > 0 && (!all_finite(data->Pz, nf * nb) ||
                                                       !all_finite(data->Pp, nf * np))))
         return OMC_ERR_DATA;
-    memcpy(m->F, data->F, 9 * sizeof(omc_real));
-    memcpy(m->Mss, data->Mss, 9 * sizeof(omc_real));
-    memcpy(m->Hr, data->Hr, (size_t)(nb * nb) * sizeof(omc_real));
-    memcpy(m->Gr, data->Gr, (size_t)(nb * np) * sizeof(omc_real));
-    if (nf > 0) {
-        memcpy(m->Pz, data->Pz, (size_t)(nf * nb) * sizeof(omc_real));
-        memcpy(m->Pp, data->Pp, (size_t)(nf * np) * sizeof(omc_real));
+    if (m->store) {
+        omc_real *d = m->store;
+        memcpy(d, data->F, 9 * sizeof(omc_real));
+        m->F = d; d += 9;
+        memcpy(d, data->Mss, 9 * sizeof(omc_real));
+        m->Mss = d; d += 9;
+        memcpy(d, data->Hr, (size_t)(nb * nb) * sizeof(omc_real));
+        m->Hr = d; d += nb * nb;
+        memcpy(d, data->Gr, (size_t)(nb * np) * sizeof(omc_real));
+        m->Gr = d; d += nb * np;
+        m->Pz = d;
+        m->Pp = d + nf * nb;
+        if (nf > 0) {
+            memcpy(d, data->Pz, (size_t)(nf * nb) * sizeof(omc_real));
+            memcpy(d + nf * nb, data->Pp, (size_t)(nf * np) * sizeof(omc_real));
+        }
+    } else { /* data_in_place: the caller's arrays (e.g. const data in flash) */
+        m->F = data->F;
+        m->Mss = data->Mss;
+        m->Hr = data->Hr;
+        m->Gr = data->Gr;
+        m->Pz = data->Pz;
+        m->Pp = data->Pp;
     }
     {
         int err = omq_setup(m->qp, m->Hr, &m->cfg.qp);

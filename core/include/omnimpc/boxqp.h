@@ -32,14 +32,20 @@ extern "C" {
 
 /* The core's one real type: double, or float with OMC_FLOAT defined (single
  * precision throughout, for single-precision FPUs such as the Cortex-M4F's;
- * README "Export").  OMC_R(c) types a constant, OMC_FABS / OMC_SQRT pick the
+ * README "Export").  OMC_R(c) types a constant, OMC_FABS picks the
  * function of that precision; OMC_AS_DTOL and OMC_SYM_TOL are the relative
  * thresholds of boxqp.c (negative multiplier, asymmetric H) at that precision. */
+#if defined(__GNUC__) /* inline even when freestanding (no libm call) */
+#define OMC_FABSF_ __builtin_fabsf
+#define OMC_FABSD_ __builtin_fabs
+#else
+#define OMC_FABSF_ fabsf
+#define OMC_FABSD_ fabs
+#endif
 #ifdef OMC_FLOAT
 typedef float omc_real;
 #define OMC_R(c) c##f
-#define OMC_FABS fabsf
-#define OMC_SQRT sqrtf
+#define OMC_FABS OMC_FABSF_
 #define OMC_REAL_MAX FLT_MAX
 #define OMC_REAL_EPSILON FLT_EPSILON
 #define OMC_AS_DTOL 1e-5f
@@ -47,8 +53,7 @@ typedef float omc_real;
 #else
 typedef double omc_real;
 #define OMC_R(c) c
-#define OMC_FABS fabs
-#define OMC_SQRT sqrt
+#define OMC_FABS OMC_FABSD_
 #define OMC_REAL_MAX DBL_MAX
 #define OMC_REAL_EPSILON DBL_EPSILON
 #define OMC_AS_DTOL 1e-12

@@ -86,6 +86,10 @@ typedef struct {
     omc_real sign_threshold[3];/* [m/s, m/s, rad/s], used by OMC_SIGN_REFERENCE */
     omc_real u_max;            /* [V] */
     omq_settings qp;         /* solver settings (method, tolerances) */
+    int data_in_place;       /* 0 (default): omc_setup copies omc_data into the controller's
+                              * memory; 1: it keeps the caller's pointers (const data in
+                              * flash, omnimpc export), which must outlive the controller and
+                              * omc_calculate_size leaves them out */
 } omc_config;
 
 /* Arrays computed at setup (row-major).  nz = 3 hu; nb = 3 or nz; nf = nz - nb;

@@ -7,6 +7,7 @@ module         verbs
 ``reproduce``  ``reproduce``, ``compare``
 ``link``       ``robot-sim``, ``run``, ``link-test``
 ``identify``   ``identify plan|simulate|fit``
+``export``     ``export``
 =============  ==========================================
 
 Every user error -- a bad value, file, line or option, an unreadable or
@@ -21,7 +22,7 @@ import argparse
 import sys
 
 from ..errors import InputError, ParameterError
-from . import identify, link, model, reproduce
+from . import export, identify, link, model, reproduce
 from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, error, shorten
 
 __all__ = ["main", "build_parser"]
@@ -35,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
                "130 interrupted",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    for group in (model, reproduce, link, identify):
+    for group in (model, reproduce, link, identify, export):
         group.add_parsers(sub)
     return parser
 

@@ -1,0 +1,38 @@
+"""``omnimpc export``: a controller of omnimpc.controllers as a C99 header + source."""
+
+from __future__ import annotations
+
+import hashlib
+
+from ._common import EXIT_OK, add_params, add_tuning, info
+
+
+def _cmd_export(args) -> int:
+    from ..export import design_for, export_controller
+    from ..params import dump_params, load_params
+
+    params = load_params(args.params)
+    tuning = {"Q": args.q, "R": args.r, "H_p": args.hp, "H_u": args.hu, "u_max": args.umax,
+              "bound": args.bound, "solver": args.solver}
+    d = design_for(args.controller, params, tuning, compensation=not args.no_compensation)
+    digest = hashlib.sha256(dump_params(params).encode()).hexdigest()[:16]
+    summary = (f"controller {args.controller}: H_p = {d.hp}, H_u = {d.hu}, Q = {args.q} I, "
+               f"R = {args.r} I, u_max = {d.u_max} V,\n"
+               f"bound {args.bound}, solver {args.solver}, T_s = {params.T_s} s; robot "
+               f"parameters sha256 {digest}... (omnimpc params)")
+    files = export_controller(args.out, d, args.controller, args.prefix, summary)
+    info(f"wrote {files.header} ({files.header_bytes} bytes), {files.source} "
+         f"({files.source_bytes} bytes)")
+    return EXIT_OK
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser("export", help="a controller as self-contained C99 (header + source)")
+    add_params(p)
+    p.add_argument("--controller", default="MPC-COMP",
+                   help="a controller that runs in the C core (default MPC-COMP)")
+    add_tuning(p)
+    p.add_argument("--prefix", default="omnimpc_robot",
+                   help="C name prefix and file name (default omnimpc_robot)")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for PREFIX.h, PREFIX.c")
+    p.set_defaults(func=_cmd_export)

@@ -1,0 +1,251 @@
+"""``omnimpc export``: a controller as one self-contained C99 header + source pair.
+
+The source holds the C core (``core/include/omnimpc/{boxqp,mpc}.h`` and
+``core/src/{boxqp,mpc}.c``, verbatim, their external names prefixed by
+macros so that two exported controllers, or one and the core, link side by
+side), the data of :func:`omnimpc.design.controller_data` as ``const``
+arrays (flash on a microcontroller; the controller reads them in place,
+``omc_config.data_in_place``), a static buffer of exactly
+``omc_calculate_size`` bytes, and two functions::
+
+    int PREFIX_setup(void);    /* omc_error: 0 ok */
+    int PREFIX_step(const double x[3], const double xbar[], double u[3]);   /* omc_status */
+
+Compile it as C99 with ``-DOMC_FLOAT`` for single precision (the same file;
+constants are typed by ``OMC_R``).  The text depends only on the inputs: no
+time stamps, no paths, numbers with 17 significant digits, so a re-export is
+byte-identical.  README "Export" and docs/mpc.md describe the data.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import _core
+from .controllers import CONTROLLERS
+from .design import ControllerData, controller_data
+from .discretize import discretize
+from .errors import ParameterError
+from .model import continuous_model
+from .mpc import MPCTuning
+from .params import RobotParams
+
+__all__ = ["EXPORTABLE", "ExportedFiles", "design_for", "export_controller", "render",
+           "core_sources"]
+
+# Controllers of omnimpc.controllers that run in the C core, and what each
+# changes from the tuning given on the command line (MPCTuning fields, and
+# "compensation").  A controller the friction work adds is one entry here.
+EXPORTABLE = {
+    "MPC-COMP": {},
+    "MPC-COMP-REF": {"sign_at_rest": "reference"},
+    "MPC-NOCOMP": {"compensation": False},
+}
+
+_CORE_FILES = ("include/omnimpc/boxqp.h", "include/omnimpc/mpc.h", "src/boxqp.c", "src/mpc.c")
+_PREFIX_RULE = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,40}\Z")
+
+
+def core_sources() -> dict:
+    """The C core's text by path: the repository's core/ (editable install) or the
+    copy CMake installs next to the extension (``omnimpc/csrc``)."""
+    here = Path(__file__).resolve().parent
+    for root in (here.parents[1] / "core", Path(_core.__file__).resolve().parent / "csrc"):
+        if all((root / f).is_file() for f in _CORE_FILES):
+            return {f: (root / f).read_text(encoding="utf-8") for f in _CORE_FILES}
+    raise ParameterError("core sources", str(here), "not found: reinstall omnimpc")
+
+
+def design_for(name: str, params: RobotParams, tuning: dict | None = None,
+               compensation: bool = True) -> ControllerData:
+    """The C data of controller ``name`` for ``params``: ``tuning`` holds MPCTuning
+    fields (the command line's), the controller's own entry of EXPORTABLE wins."""
+    if name not in CONTROLLERS:
+        raise ParameterError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
+    if name not in EXPORTABLE:
+        raise ParameterError("controller", name, "does not run in the C core; exportable: "
+                             + ", ".join(EXPORTABLE))
+    fields = dict(tuning or {})
+    fields.update({k: v for k, v in EXPORTABLE[name].items() if k != "compensation"})
+    comp = EXPORTABLE[name].get("compensation", compensation)
+    t = MPCTuning(**fields)
+    if t.ubar == "given":
+        raise ParameterError("ubar", t.ubar, "the exported step takes no ubar: use zero or steady")
+    return controller_data(discretize(continuous_model(params)), t, u_max=params.u_max,
+                           compensation=comp)
+
+
+def _num(v: float) -> str:
+    v = float(v)
+    if not np.isfinite(v):
+        raise ParameterError("data", v, "must be finite")
+    text = repr(v) if v != 0.0 else "0.0"
+    if "e" not in text and "." not in text:
+        text += ".0"
+    # repr is the shortest round-trip text; OMC_R adds f for single precision
+    return f"OMC_R({text})"
+
+
+def _array(prefix: str, name: str, a) -> str:
+    flat = np.ravel(np.asarray(a, dtype=float))
+    rows = []
+    line = "   "
+    for v in flat:
+        item = f" {_num(v)},"
+        if len(line) + len(item) > 96:
+            rows.append(line)
+            line = "   "
+        line += item
+    rows.append(line)
+    body = "\n".join(rows)
+    return f"static const omc_real {prefix}_{name}[{flat.size}] = {{\n{body}\n}};\n"
+
+
+def _public_names(headers: str) -> list:
+    names = sorted(set(re.findall(r"\b(om[cq]_[a-z_]+)\s*\(", headers)))
+    return names
+
+
+def _strip_includes(text: str) -> str:
+    return re.sub(r'^#include "omnimpc/[a-z_]+\.h"\n', "", text, flags=re.M)
+
+
+def _qp_reals(n: int) -> int:
+    """Reals omq_calculate_size(n) reserves after the solver struct (boxqp.c layout())."""
+    nn = n * n
+    return 4 * nn + ((1 << n) * nn if n <= 4 else 0) + 27 * n
+
+
+def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
+           summary: str = "") -> tuple[str, str]:
+    """(header, source) text for the controller data ``d``."""
+    if not _PREFIX_RULE.match(prefix):
+        raise ParameterError("prefix", prefix, "must be a C identifier of at most 41 characters")
+    P, U = prefix, prefix.upper()
+    src = core_sources()
+    headers = src["include/omnimpc/boxqp.h"] + src["include/omnimpc/mpc.h"]
+    nb, nz, nf, np_ = d.nb, d.nz, d.nz - d.nb, d.np_
+    version = _core.VERSION
+    head_comment = (f"/*\n * {P} - {name} for one robot, exported by `omnimpc export` "
+                    f"(omnimpc {version}).\n"
+                    + "".join(f" * {line}\n" for line in summary.splitlines())
+                    + " * Generated file: re-export instead of editing it.\n */\n")
+    guard = f"{U}_H"
+    header = (
+        head_comment
+        + f"#ifndef {guard}\n#define {guard}\n\n"
+        + "#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
+        + f"#define {U}_HP {d.hp}          /* prediction horizon H_p [samples] */\n"
+        + f"#define {U}_HU {d.hu}          /* control horizon H_u [samples] */\n"
+        + f"#define {U}_XBAR_LEN {3 * d.hp}   /* xbar: H_p rows of [v, v_n, w] */\n"
+        + f"#define {U}_U_MAX {d.u_max!r}  /* [V] */\n\n"
+        + "/* Once, before the first step: 0 (OMC_OK) or an omc_error of\n"
+        + " * omnimpc/mpc.h (1 dimension, 2 memory, 3 data, 4 solver). */\n"
+        + f"int {P}_setup(void);\n\n"
+        + "/* One control step (Barreto S. et al. 2014, eqs. 16-23): x = [v, v_n, w]\n"
+        + " * measured [m/s, m/s, rad/s], xbar = x(k+1..k+H_p) row by row; u [V] is\n"
+        + " * always finite and within +-U_MAX.  Returns the omc_status: 0 solved,\n"
+        + " * 1 max_iter (u from the last iterate), 2..4 fallback (the previous plan\n"
+        + " * shifted, or 0 V).  No allocation, no I/O. */\n"
+        + f"int {P}_step(const double x[3], const double xbar[], double u[3]);\n\n"
+        + "/* Forget the stored plan (after the robot was stopped). */\n"
+        + f"void {P}_reset(void);\n\n"
+        + "#ifdef __cplusplus\n}\n#endif\n\n"
+        + f"#endif /* {guard} */\n"
+    )
+    renames = "".join(f"#define {n} {P}_{n}\n" for n in _public_names(headers))
+    core = "".join(f"/* ---- core/{f} ---- */\n{_strip_includes(src[f])}\n" for f in _CORE_FILES)
+    arrays = "".join(_array(P, k, v) for k, v in d.arrays().items() if v is not None)
+    data_ptrs = ", ".join(f"{P}_{k}" if v is not None else "NULL"
+                          for k, v in d.arrays().items())
+    cfg_lines = [
+        f"    c.hp = {d.hp};", f"    c.hu = {d.hu};", f"    c.bound_all = {d.bound_all};",
+        f"    c.compensate = {d.compensate};", f"    c.sign_mode = {d.sign_mode};",
+        f"    c.ubar_mode = {d.ubar_mode};",
+        *(f"    c.sign_threshold[{i}] = {_num(v)};" for i, v in enumerate(d.sign_threshold)),
+        f"    c.u_max = {_num(d.u_max)};",
+        f"    c.qp.method = {d.method};", f"    c.qp.max_iter = {d.max_iter};",
+        f"    c.qp.tol = {U}_TOL;", f"    c.qp.tau = {_num(d.tau)};",
+        f"    c.qp.warm_start = {d.warm_start};", f"    c.qp.polish = {d.polish};",
+        "    c.data_in_place = 1;",
+    ]
+    # the KKT tolerance of the interior point: single precision cannot reach 1e-10
+    # (its rounding is ~1e-7); the polish still makes the answer exact to rounding
+    tol_float = max(d.tol, 1e-5)
+    ctrl_reals = (np_ + 5 * nb) + (np_ + nb) + nz
+    source = (
+        head_comment
+        + f'#include "{P}.h"\n\n#include <float.h>\n#include <math.h>\n#include <stddef.h>\n'
+        + "#include <string.h>\n\n"
+        + "/* The core's external names, prefixed (this file links beside the core). */\n"
+        + renames + "\n" + core
+        + f"/* ---- the controller's data (omnimpc.design.controller_data) ---- */\n"
+        + f"#ifdef OMC_FLOAT\n#define {U}_TOL {_num(tol_float)}\n#else\n"
+        + f"#define {U}_TOL {_num(d.tol)}\n#endif\n\n"
+        + arrays + "\n"
+        + "/* omc_calculate_size of this configuration (mpc.c, boxqp.c layout()) as a\n"
+        + " * constant: the controller struct, its work vectors, the solver. */\n"
+        + f"#define {U}_A8(x) (((x) + 7u) & ~(size_t)7u)\n"
+        + f"#define {U}_MEM_BYTES ({U}_A8(sizeof(struct omc_controller)) + "
+        + f"{U}_A8({ctrl_reals}u * sizeof(omc_real)) + \\\n"
+        + f"    {U}_A8(sizeof(struct omq_solver)) + {_qp_reals(nb)}u * sizeof(omc_real) + "
+        + f"6u * {U}_A8({nb}u * sizeof(int)))\n\n"
+        + f"static union {{\n    double align;\n    unsigned char bytes[{U}_MEM_BYTES];\n}} {P}_mem;\n"
+        + f"static omc_controller *{P}_ctrl;\n\n"
+        + f"int {P}_setup(void)\n{{\n"
+        + "    omc_config c;\n    omc_data d;\n    int err;\n"
+        + f"    {P}_ctrl = NULL;\n    omc_default_config(&c);\n"
+        + "\n".join(cfg_lines) + "\n"
+        + f"    err = omc_assign(&c, {P}_mem.bytes, sizeof {P}_mem.bytes, &{P}_ctrl);\n"
+        + "    if (err != OMC_OK) return err;\n"
+        + "    {\n"
+        + f"        static const omc_data data = {{{data_ptrs}}};\n"
+        + "        d = data;\n    }\n"
+        + f"    err = omc_setup({P}_ctrl, &d);\n"
+        + f"    if (err != OMC_OK) {P}_ctrl = NULL;\n    return err;\n}}\n\n"
+        + f"int {P}_step(const double x[3], const double xbar[], double u[3])\n{{\n"
+        + "    omc_result r;\n    int i, status;\n"
+        + f"    if (!{P}_ctrl || !x || !xbar) {{\n"
+        + "        if (u) u[0] = u[1] = u[2] = 0.0;\n"
+        + "        return OMC_STATUS_INVALID_INPUT;\n    }\n"
+        + "#ifdef OMC_FLOAT\n    {\n"
+        + f"        omc_real xr[3], xb[{3 * d.hp}];\n"
+        + "        for (i = 0; i < 3; ++i) xr[i] = (omc_real)x[i];\n"
+        + f"        for (i = 0; i < {3 * d.hp}; ++i) xb[i] = (omc_real)xbar[i];\n"
+        + f"        status = omc_step({P}_ctrl, xr, xb, NULL, &r);\n"
+        + "    }\n#else\n"
+        + f"    status = omc_step({P}_ctrl, x, xbar, NULL, &r);\n"
+        + "#endif\n"
+        + "    for (i = 0; i < 3; ++i) u[i] = (double)r.u[i];\n"
+        + "    return status;\n}\n\n"
+        + f"void {P}_reset(void)\n{{\n    if ({P}_ctrl) omc_reset({P}_ctrl);\n}}\n"
+    )
+    return header, source
+
+
+@dataclass(frozen=True)
+class ExportedFiles:
+    header: Path
+    source: Path
+    header_bytes: int
+    source_bytes: int
+
+
+def export_controller(out_dir, d: ControllerData, name: str, prefix: str = "omnimpc_robot",
+                      summary: str = "", write=None) -> ExportedFiles:
+    """Write ``PREFIX.h`` and ``PREFIX.c`` into ``out_dir`` (atomically, via ``write``)."""
+    from .cli._common import write_text
+
+    write = write or write_text
+    header, source = render(d, name, prefix, summary)
+    out = Path(out_dir)
+    h, c = out / f"{prefix}.h", out / f"{prefix}.c"
+    write(h, header)
+    write(c, source)
+    for f in (h, c):  # sources, not secrets (the atomic writer's temporary file is 0600)
+        f.chmod(0o644)
+    return ExportedFiles(h, c, len(header.encode()), len(source.encode()))
