@@ -128,7 +128,7 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
     P, U = prefix, prefix.upper()
     src = core_sources()
     headers = src["include/omnimpc/boxqp.h"] + src["include/omnimpc/mpc.h"]
-    nb, nz, nf, np_ = d.nb, d.nz, d.nz - d.nb, d.np_
+    nb, nz, np_ = d.nb, d.nz, d.np_
     version = _core.VERSION
     head_comment = (f"/*\n * {P} - {name} for one robot, exported by `omnimpc export` "
                     f"(omnimpc {version}).\n"
@@ -183,7 +183,7 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
         + "#include <string.h>\n\n"
         + "/* The core's external names, prefixed (this file links beside the core). */\n"
         + renames + "\n" + core
-        + f"/* ---- the controller's data (omnimpc.design.controller_data) ---- */\n"
+        + "/* ---- the controller's data (omnimpc.design.controller_data) ---- */\n"
         + f"#ifdef OMC_FLOAT\n#define {U}_TOL {_num(tol_float)}\n#else\n"
         + f"#define {U}_TOL {_num(d.tol)}\n#endif\n\n"
         + arrays + "\n"
@@ -194,7 +194,8 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
         + f"{U}_A8({ctrl_reals}u * sizeof(omc_real)) + \\\n"
         + f"    {U}_A8(sizeof(struct omq_solver)) + {_qp_reals(nb)}u * sizeof(omc_real) + "
         + f"6u * {U}_A8({nb}u * sizeof(int)))\n\n"
-        + f"static union {{\n    double align;\n    unsigned char bytes[{U}_MEM_BYTES];\n}} {P}_mem;\n"
+        + "static union {\n    double align;\n"
+        + f"    unsigned char bytes[{U}_MEM_BYTES];\n}} {P}_mem;\n"
         + f"static omc_controller *{P}_ctrl;\n\n"
         + f"int {P}_setup(void)\n{{\n"
         + "    omc_config c;\n    omc_data d;\n    int err;\n"
