@@ -40,7 +40,7 @@ $(STAMP): pyproject.toml CMakeLists.txt core/CMakeLists.txt $(C_SOURCES) $(PY_FI
 demo: $(STAMP)
 	$(VENV)/bin/omnimpc reproduce all --out results/
 
-test: test-c test-c-asan fuzz-short cortex-m lint test-py firmware-test firmware-qemu
+test: test-c test-c-asan fuzz-short cortex-m export-check lint test-py firmware-test firmware-qemu
 
 test-c: $(STAMP)
 	cmake -S core -B $(CORE_BUILD) -DCMAKE_BUILD_TYPE=Release -DOMNIMPC_BUILD_TESTS=ON

@@ -6,6 +6,9 @@
 #   make firmware-qemu                cross build + end to end on mps2-an386 and mps2-an500
 #   make firmware-qemu-run BOARD=B    the emulated board B, UART0 on a pty (path on stdout)
 #   make firmware-size                text/data/bss, worst stack depth, what libc is linked
+#   make footprint                    the exported controller on Cortex-M4F (float) / M7 (double):
+#                                     flash, RAM, stack, instructions per step under QEMU -icount
+#   make export-check                 the exported controller: freestanding -Werror, nm -u
 
 FW_OUT    := build/firmware
 FW_WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion
@@ -32,7 +35,7 @@ FW_ELF     = $(FW_OUT)/$(1)/omnimpc-robot-$(1).elf
 FW_PKGS   := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
 
 .PHONY: firmware firmware-test firmware-qemu firmware-qemu-build firmware-qemu-run \
-        firmware-toolchain firmware-size
+        firmware-toolchain firmware-size footprint export-check
 
 firmware: $(FW_HOST)
 
@@ -81,3 +84,10 @@ firmware-qemu: firmware-qemu-build $(STAMP)
 
 firmware-size: firmware-qemu-build
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)))
+
+# The exported controller (omnimpc export) on the emulated boards: firmware/tools/footprint.py.
+footprint: firmware-toolchain $(STAMP)
+	$(PY) firmware/tools/footprint.py --out $(FW_OUT)/footprint
+
+export-check: firmware-toolchain $(STAMP)
+	$(PY) firmware/tools/footprint.py --check --out $(FW_OUT)/export-check
