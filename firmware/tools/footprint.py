@@ -22,6 +22,10 @@ FPv4-SP) and the Cortex-M7 in double (FPv5-D16):
   (benchmarks/bench.py make_instances), median and max; the u it returns
   against MPCComp.step in double (max |u_target - u_double|).
 
+The square of Table II (fig. 6, simulated robot) is also run in-process with
+the exported controller compiled for the host as a shared library, in double
+and in float (-DOMC_FLOAT), beside MPCComp: the float build's metrics.
+
 Prints a table and writes OUT/footprint.json.
 """
 
@@ -192,6 +196,59 @@ def instances_c(path: Path, inst) -> None:
                     f"const double bench_xbar[][{inst.xbar.shape[1] * 3}] = {{\n{rows_b}\n}};\n")
 
 
+class HostExported:
+    """An exported controller compiled for the host (ctypes), as an omnimpc Controller."""
+
+    def __init__(self, src_dir: Path, out: Path, single: bool, name: str, H_p: int = 3):
+        import ctypes
+
+        import numpy as np
+
+        lib = out / f"libctrl_{'f' if single else 'd'}.so"
+        run(["cc", "-std=c99", "-O2", "-fPIC", "-shared", *(["-DOMC_FLOAT"] if single else []),
+             "-I", src_dir, src_dir / "omnimpc_robot.c", "-o", lib, "-lm"])
+        self._lib = ctypes.CDLL(str(lib))
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._lib.omnimpc_robot_step.argtypes = [dp, dp, dp]
+        self._np, self._dp = np, dp
+        self.name, self.H_p, self.T_s = name, H_p, None
+        self.reset()
+
+    def reset(self) -> None:
+        if self._lib.omnimpc_robot_setup() != 0:
+            raise SystemExit("footprint: setup of the host build failed")
+
+    def step(self, x, xbar):
+        from omnimpc.contracts import ControlResult
+
+        np = self._np
+        xa = np.ascontiguousarray(x, dtype=float)
+        xb = np.ascontiguousarray(xbar, dtype=float).ravel()
+        u = np.zeros(3)
+        st = self._lib.omnimpc_robot_step(xa.ctypes.data_as(self._dp),
+                                          xb.ctypes.data_as(self._dp), u.ctypes.data_as(self._dp))
+        return ControlResult(u=tuple(u), u_c=tuple(u), status=int(st), fallback=st > 1)
+
+
+def float_square(out: Path) -> dict:
+    """fig. 6's square with MPCComp, the exported double and the exported float build."""
+    from omnimpc import TABLE_I
+    from omnimpc.controllers import make_controller
+    from omnimpc.experiments.fig6 import square_metrics
+    from omnimpc.experiments.setup import robot
+    from omnimpc.guidance import TABLE_II, GoalGuidance
+    from omnimpc.loop import run_closed_loop
+
+    ctrls = {"MPCComp (Python, double)": make_controller("MPC-COMP", TABLE_I),
+             "exported, double": HostExported(out / "ipm" / "src", out, False, "MPC-COMP"),
+             "exported, float": HostExported(out / "ipm" / "src", out, True, "MPC-COMP")}
+    res = {}
+    for key, c in ctrls.items():
+        r = run_closed_loop(c, GoalGuidance(TABLE_II), robot(TABLE_I), 40.0)
+        res[key] = square_metrics(r)
+    return res
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=str(ROOT / "build" / "footprint"))
@@ -262,6 +319,16 @@ def main(argv=None) -> int:
         print(f"{key}: stack path {r['stack_step_path']}; {r['steps']} steps, "
               f"{r['status_nonzero']} not solved; {r['ticks_per_insn']:.2f} SysTick ticks "
               f"per instruction")
+    sq = float_square(out)
+    print()
+    print("| the square (Table II), in process | time to goal G1..G4 [s] | peak position error "
+          "| max orientation error after transition | max abs(u) |")
+    print("|---|---|---|---|---|")
+    for key, m in sq.items():
+        print(f"| {key} | {', '.join(f'{v:.2f}' for v in m['time_to_goal_s'])} | "
+              f"{m['peak_position_error_m'] * 1000:.3f} mm | "
+              f"{m['max_orientation_error_deg']:.2f}° | {m['max_abs_u_V']:.2f} V |")
+    report["square"] = sq
     (out / "footprint.json").write_text(json.dumps(report, indent=2) + "\n")
     return 0
 
