@@ -132,6 +132,52 @@ static void not_pd_rejected(void)
  * is the paper's tuning (Sec. IV: H_p = H_u = 3, 6 V). */
 #define STR2(x) #x
 #define STR(x) STR2(x)
+/* data_in_place: the controller reads the caller's arrays (const data in
+ * flash, omnimpc export); its memory is smaller by exactly the data. */
+static void data_in_place(void)
+{
+    static double mem2[4096];
+    static double F[9], Mss[9], Hr[9], Gr[3 * 12];
+    omc_config c;
+    omc_controller *a, *b;
+    omc_data d;
+    omc_result ra, rb;
+    double x[3] = {0.2, 0.0, -1.0}, xbar[3] = {1.0, -9.0, 4.0};
+    size_t copied, in_place;
+    int i;
+    omc_default_config(&c);
+    CHECK(c.data_in_place == 0);
+    c.hp = 1;
+    c.hu = 1;
+    for (i = 0; i < 3; ++i) {
+        F[4 * i] = 0.5;
+        Hr[4 * i] = 2.0;
+        Gr[12 * i + 6 + i] = -2.0;
+    }
+    d.F = F;
+    d.Mss = Mss;
+    d.Hr = Hr;
+    d.Gr = Gr;
+    d.Pz = NULL;
+    d.Pp = NULL;
+    copied = omc_calculate_size(&c);
+    CHECK(omc_assign(&c, mem, sizeof mem, &a) == OMC_OK && omc_setup(a, &d) == OMC_OK);
+    c.data_in_place = 1;
+    in_place = omc_calculate_size(&c);
+    /* 9 + 9 + 9 + 36 doubles of data, the work block rounded to 8 bytes */
+    CHECK(copied - in_place == (9 + 9 + 9 + 36) * sizeof(double));
+    CHECK(omc_assign(&c, mem2, in_place, &b) == OMC_OK && omc_setup(b, &d) == OMC_OK);
+    CHECK(omc_step(a, x, xbar, NULL, &ra) == OMC_STATUS_SOLVED);
+    CHECK(omc_step(b, x, xbar, NULL, &rb) == OMC_STATUS_SOLVED);
+    for (i = 0; i < 3; ++i) CHECK(ra.u[i] == rb.u[i]);
+    F[0] = 1.0; /* read in place: b sees the change, a (a copy) does not */
+    CHECK(omc_step(a, x, xbar, NULL, &ra) == OMC_STATUS_SOLVED);
+    CHECK(omc_step(b, x, xbar, NULL, &rb) == OMC_STATUS_SOLVED);
+    CHECK(ra.u_f[0] == 0.5 && rb.u_f[0] == 1.0);
+    c.data_in_place = 2;
+    CHECK(omc_assign(&c, mem2, sizeof mem2, &b) == OMC_ERR_DATA);
+}
+
 static void version_and_defaults(void)
 {
     omc_config c;
@@ -154,6 +200,7 @@ int main(void)
     fallback_and_bad_input();
     setup_errors();
     not_pd_rejected();
+    data_in_place();
     printf("test_mpc: %d checks, %d failed\n", n_checks, n_failed);
     return n_failed ? 1 : 0;
 }
