@@ -4,8 +4,9 @@
  *
  * QEMU runs with -icount: the virtual clock advances a fixed time per
  * instruction, so SysTick (free running on the core clock, no interrupt)
- * counts ticks in proportion to instructions.  The ratio is measured here on
- * a block of NOPs, the cost of the two SysTick reads on an empty interval;
+ * counts ticks in proportion to instructions.  The ratio is measured here as
+ * the difference between blocks of 2 000 and 1 000 NOPs, the cost of the two
+ * SysTick reads on an empty interval;
  * per step: (ticks - empty) / (ticks per instruction).  Each step's status,
  * ticks and u (IEEE-754 bits, hex) go out on UART0; semihosting ends QEMU.
  * With -DFOOTPRINT_MINIMAL: one setup and one step only, for the sizes.
@@ -96,7 +97,7 @@ static void semihost_exit(void)
 
 int main(void)
 {
-    uint32_t t0, t1, empty, nops;
+    uint32_t t0, t1, empty, nops1, nops2;
     double u[3];
     long k;
     int err;
@@ -111,10 +112,16 @@ int main(void)
     t0 = SYST_CVR;
     __asm volatile(NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100);
     t1 = SYST_CVR;
-    nops = (t0 - t1) & 0xFFFFFFu;
+    nops1 = (t0 - t1) & 0xFFFFFFu;
+    t0 = SYST_CVR;
+    __asm volatile(NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100
+                   NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100 NOP100);
+    t1 = SYST_CVR;
+    nops2 = (t0 - t1) & 0xFFFFFFu;
     put("calib ", 6);
     put_dec(empty);
-    put_dec(nops);
+    put_dec(nops1);
+    put_dec(nops2);
     put("\n", 1);
     err = omnimpc_robot_setup();
     put("setup ", 6);

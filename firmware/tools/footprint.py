@@ -172,8 +172,8 @@ def qemu_steps(board: str, elf: Path):
                          capture_output=True, text=True, timeout=600, check=False)
     lines = res.stdout.splitlines()
     calib = next(ln for ln in lines if ln.startswith("calib")).split()
-    empty, nops = int(calib[1]), int(calib[2])
-    per_insn = (nops - empty) / 1000.0
+    empty, nops1, nops2 = int(calib[1]), int(calib[2]), int(calib[3])
+    per_insn = (nops2 - nops1) / 1000.0
     setup = next(ln for ln in lines if ln.startswith("setup")).split()
     if setup[1] != "0":
         raise SystemExit(f"footprint: setup failed on {board}: {setup[1]}")
