@@ -1,4 +1,4 @@
-"""``omnimpc robot-sim``, ``run`` and ``link-test``: the robot link (docs/protocol.md).
+"""``omnimpc robot-sim``, ``run``, ``link-test`` and ``keygen``: the robot link (docs/protocol.md).
 
 Exit status as every verb (omnimpc.cli._common): 1 also when a run finished
 without completing (a goal not reached in time, replies lost in link-test).
@@ -16,6 +16,7 @@ from ._common import (
     StopFlag,
     add_params,
     dumps,
+    error,
     nonneg_float,
     positive_float,
     positive_int,
@@ -25,6 +26,17 @@ from ._common import (
 __all__ = ["add_parsers"]
 
 TRAJECTORIES = ("square", "circle", "figure8", "waypoints")
+
+
+def _key(args, command: str) -> bytes | None:
+    """The key of ``--key FILE``, or None after saying once that the link is unauthenticated."""
+    if args.key is None:
+        print(f"omnimpc {command}: no --key: the link is unauthenticated, anyone on the radio "
+              "channel can command the robot (docs/protocol.md section 9)", file=sys.stderr)
+        return None
+    from ..link.keys import load_key
+
+    return load_key(args.key)
 
 
 # ---- robot-sim ---------------------------------------------------------
@@ -37,10 +49,12 @@ def _cmd_robot_sim(args) -> int:
     params = load_params(args.params)
     faults = FaultConfig(drop=args.drop, corrupt=args.corrupt, delay=args.delay,
                          delay_jitter=args.delay_jitter, drop_rx=args.drop_rx, seed=args.seed)
+    key = _key(args, "robot-sim")
     transport = open_transport(args.port, args.baud)  # a LinkError: exit 3 (omnimpc.cli)
     stop = StopFlag()
     emu = RobotEmulator(transport, params, watchdog=args.watchdog, apply=args.apply,
-                        faults=faults, log_path=args.log, fault_log_path=args.fault_log)
+                        faults=faults, log_path=args.log, fault_log_path=args.fault_log,
+                        key=key)
     if args.port == "pty":
         print(transport.port, flush=True)  # the one line on stdout: where to connect
     print(f"omnimpc robot-sim: on {transport.port}, period {emu.period_ms} ms, watchdog "
@@ -125,10 +139,11 @@ def _cmd_run(args) -> int:
     else:
         controller = make_controller(args.controller, params)
         guidance, default_duration = _guidance(args, params)
+    key = _key(args, "run")
     transport = SerialTransport(args.port, args.baud)
     stop = StopFlag()
     live = _LiveLine(args.quiet)
-    sup = Supervisor(LinkSession(transport), controller, guidance, params,
+    sup = Supervisor(LinkSession(transport, key=key), controller, guidance, params,
                      duration=args.duration or default_duration, settle_time=args.settle,
                      pose_source=args.pose, link_loss=args.link_loss, window=args.window,
                      log_path=args.log, on_period=live, should_stop=stop,
@@ -145,7 +160,16 @@ def _cmd_run(args) -> int:
     write_json(args.summary, summary)
     if result.reason == "interrupted":
         return stop.exit_code
-    if result.reason in ("link-lost", "link-error"):
+    if result.reason == "link-error":
+        error(f"the link failed: {result.summary.get('link_error')}")
+        return EXIT_LINK
+    if result.reason == "foreign-commands":
+        error(f"another transmitter is commanding the robot: {result.summary.get('foreign')}; "
+              f"stopped after {result.summary.get('foreign_detected_period')} periods"
+              + ("" if args.key else " (a link key keeps it out: omnimpc keygen, --key)"))
+        return EXIT_LINK
+    if result.reason == "link-lost":
+        error(f"the robot stopped answering: no STATUS for {args.link_loss} periods in a row")
         return EXIT_LINK
     return EXIT_OK if result.completed else EXIT_FAILED
 
@@ -156,9 +180,10 @@ def _cmd_link_test(args) -> int:
     from ..link.session import LinkSession
     from ..link.transport import SerialTransport
 
+    key = _key(args, "link-test")
     transport = SerialTransport(args.port, args.baud)
     try:
-        rep = link_test(LinkSession(transport), count=args.count, interval=args.interval,
+        rep = link_test(LinkSession(transport, key=key), count=args.count, interval=args.interval,
                         timeout=args.timeout)
     finally:
         transport.close()
@@ -182,6 +207,20 @@ def _cmd_link_test(args) -> int:
     return EXIT_OK if errors == 0 else EXIT_FAILED
 
 
+# ---- keygen --------------------------------------------------------------
+def _cmd_keygen(args) -> int:
+    from ..link.keys import generate_key_file
+
+    path = generate_key_file(args.out, overwrite=args.force)
+    print(f"omnimpc keygen: wrote a new 32-byte link key to {path} (mode 0600); copy it to "
+          "the robot over a trusted channel, never over the radio", file=sys.stderr)
+    return EXIT_OK
+
+
+_KEY_HELP = ("link key file (omnimpc keygen): sign every frame, accept only the peer's signed, "
+             "fresh frames (docs/protocol.md section 8)")
+
+
 # ---- parsers -------------------------------------------------------------
 def _add_port(p, help_: str = "serial device of the robot's radio") -> None:
     from ..link.transport import DEFAULT_BAUD
@@ -189,10 +228,16 @@ def _add_port(p, help_: str = "serial device of the robot's radio") -> None:
     p.add_argument("--port", required=True, metavar="DEVICE", help=help_)
     p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD,
                    help=f"line rate [b/s] (default {DEFAULT_BAUD})")
+    p.add_argument("--key", metavar="FILE", help=_KEY_HELP)
 
 
 def add_parsers(sub) -> None:
     """Add the link's subcommands to the ``omnimpc`` parser's ``sub``."""
+
+    p = sub.add_parser("keygen", help="make a link key file (32 random bytes, mode 0600)")
+    p.add_argument("--out", required=True, metavar="FILE")
+    p.add_argument("--force", action="store_true", help="replace an existing key file")
+    p.set_defaults(func=_cmd_keygen)
 
     p = sub.add_parser("robot-sim", help="robot emulator: the simulated plant behind the link "
                                          "protocol, on its own time base")
