@@ -41,8 +41,13 @@ def header_defines() -> dict[str, object]:
     out: dict[str, object] = {}
     for name in HEADERS:
         text = _strip_comments((INCLUDE / name).read_text())
+        # the double build (what the binding is): drop the OMC_FLOAT branch
+        text = re.sub(r"#ifdef OMC_FLOAT\n.*?#else\n", "", text, flags=re.S)
         for m in re.finditer(r"^[ \t]*#define[ \t]+(\w+)[ \t]+(\S[^\n]*?)[ \t]*$", text, re.M):
             key, val = m.group(1), m.group(2)
+            val = re.sub(r"^OMC_R\((.*)\)$", r"\1", val)  # a typed constant: its number
+            if re.fullmatch(r"[A-Za-z_]\w*", val):  # an alias (OMC_FABS, OMC_REAL_MAX)
+                continue
             if val.startswith('"'):
                 out[key] = val.strip('"')
             elif re.fullmatch(r"[-+]?\d+", val):

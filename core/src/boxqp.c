@@ -31,8 +31,16 @@ enum { W_FREE = 0, W_LOWER = 1, W_UPPER = 2, W_FIXED = 3 };
 /* n <= TABLE_NMAX: H_FF^-1 of every free set F is computed at setup (2^n
  * small matrices), so an active-set step is a mat-vec, not a factorisation. */
 #define TABLE_NMAX 4
-/* Active set: a multiplier counts as negative below -AS_DTOL * scale. */
-#define AS_DTOL OMC_AS_DTOL
+/* Active set: a multiplier counts as negative below -AS_DTOL * scale;
+ * omq_setup: H is asymmetric beyond SYM_TOL * max |H_ij|.  Relative to the
+ * precision of omc_real (README "Export": the float build). */
+#ifdef OMC_FLOAT
+#define AS_DTOL 1e-5f
+#define SYM_TOL 1e-6f
+#else
+#define AS_DTOL 1e-12
+#define SYM_TOL 1e-12
+#endif
 /* IPM start point: fraction of the box width (or of 1 + distance) by which
  * -H^-1 g is pulled inside; start multipliers y = max(+-grad, 0) +
  * IPM_Y0 (1 + |grad|).  Tuned on the random problems of the tests. */
@@ -266,7 +274,7 @@ int omq_setup(omq_solver *S, const omc_real *H, const omq_settings *settings)
     if (chk != OMC_R(0.0) || !(hmax > OMC_R(0.0))) return OMQ_ERR_NOT_PD;
     for (i = 0; i < n; ++i)
         for (j = 0; j < i; ++j)
-            if (OMC_FABS(H[i * n + j] - H[j * n + i]) > OMC_SYM_TOL * hmax) return OMQ_ERR_NOT_PD;
+            if (OMC_FABS(H[i * n + j] - H[j * n + i]) > SYM_TOL * hmax) return OMQ_ERR_NOT_PD;
     /* factor a symmetrised copy in the work matrix first: on failure the
      * previous setup stays valid */
     for (i = 0; i < n; ++i)

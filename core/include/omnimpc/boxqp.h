@@ -33,8 +33,7 @@ extern "C" {
 /* The core's one real type: double, or float with OMC_FLOAT defined (single
  * precision throughout, for single-precision FPUs such as the Cortex-M4F's;
  * README "Export").  OMC_R(c) types a constant, OMC_FABS picks the
- * function of that precision; OMC_AS_DTOL and OMC_SYM_TOL are the relative
- * thresholds of boxqp.c (negative multiplier, asymmetric H) at that precision. */
+ * function of that precision. */
 #if defined(__GNUC__) /* inline even when freestanding (no libm call) */
 #define OMC_FABSF_ __builtin_fabsf
 #define OMC_FABSD_ __builtin_fabs
@@ -48,16 +47,12 @@ typedef float omc_real;
 #define OMC_FABS OMC_FABSF_
 #define OMC_REAL_MAX FLT_MAX
 #define OMC_REAL_EPSILON FLT_EPSILON
-#define OMC_AS_DTOL 1e-5f
-#define OMC_SYM_TOL 1e-6f
 #else
 typedef double omc_real;
 #define OMC_R(c) c
 #define OMC_FABS OMC_FABSD_
 #define OMC_REAL_MAX DBL_MAX
 #define OMC_REAL_EPSILON DBL_EPSILON
-#define OMC_AS_DTOL 1e-12
-#define OMC_SYM_TOL 1e-12
 #endif
 
 /* Largest problem supported (3 inputs x control horizon 16). */
