@@ -105,6 +105,12 @@ def samples():
                                              70001 % 65536, 2, 3)),
          {"seq": 3, "token": 0xCAFEBABE, "nonce": bytes(range(1, 9)),
           "rx_bad_signature": 70001 % 65536, "rx_stale": 2, "rx_unsigned": 3}),
+        # onboard mode: 0.1 mm/s and 1 mrad/s, half away from zero, the last row held
+        (codec.encode_reference(4, [[0.30004, -0.12345, 1.2345], [-3.2767, 3.2767, -32.767]]),
+         ref_frame(c.REFERENCE, 4, struct.pack("<12hB", 3000, -1235, 1235, -32767, 32767,
+                                               -32767, -32767, 32767, -32767, -32767, 32767,
+                                               -32767, 1)),
+         {"seq": 4, "raw": (3000, -1235, 1235, *(-32767, 32767, -32767) * 3), "flags": 1}),
     ]
     return out
 

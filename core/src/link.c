@@ -51,6 +51,8 @@ static const type_info TYPES[] = {
     {OML_MSG_SESSION, 0xD0, "SESSION",
      "omnimpc-link/1 SESSION uint32 token uint8 nonce[8] uint16 rx_bad_signature "
      "uint16 rx_stale uint16 rx_unsigned zero[7]"},
+    {OML_MSG_REFERENCE, 0x30, "REFERENCE",
+     "omnimpc-link/1 REFERENCE int16 xbar[4][3] uint8 flags"},
 };
 
 #define N_TYPES (sizeof(TYPES) / sizeof(TYPES[0]))
@@ -270,6 +272,8 @@ int oml_frame_validate(const oml_frame *f)
         return OML_OK;
     case OML_MSG_SESSION:
         return zero_from(p, 18) ? OML_OK : OML_ERR_RESERVED;
+    case OML_MSG_REFERENCE:
+        return (p[24] & OML_REF_RESERVED) ? OML_ERR_RESERVED : OML_OK;
     default:
         return OML_ERR_TYPE;
     }
@@ -310,6 +314,53 @@ int oml_unpack_command(const oml_frame *f, oml_command *m)
     m->status_seq = get_u16(f->payload + 6);
     m->flags = f->payload[8];
     return OML_OK;
+}
+
+int oml_pack_reference(const oml_reference *m, oml_frame *f)
+{
+    int i, j;
+    if (!m || begin(f, OML_MSG_REFERENCE)) return OML_ERR_NULL;
+    for (i = 0; i < OML_REF_ROWS; ++i)
+        for (j = 0; j < 3; ++j) put_u16(f->payload + 6 * i + 2 * j, (uint16_t)m->xbar[i][j]);
+    f->payload[24] = m->flags;
+    return oml_frame_validate(f);
+}
+
+int oml_unpack_reference(const oml_frame *f, oml_reference *m)
+{
+    int i, j, err = check_unpack(f, m, OML_MSG_REFERENCE);
+    if (err) return err;
+    for (i = 0; i < OML_REF_ROWS; ++i)
+        for (j = 0; j < 3; ++j) m->xbar[i][j] = get_i16(f->payload + 6 * i + 2 * j);
+    m->flags = f->payload[24];
+    return OML_OK;
+}
+
+static double ref_lsb(int j) { return j < 2 ? OML_REF_V_PER_LSB : OML_REF_W_PER_LSB; }
+
+int oml_reference_row_set(oml_reference *m, int row, const double x[3])
+{
+    int j, err = OML_OK;
+    if (!m || !x) return OML_ERR_NULL;
+    if (row < 0 || row >= OML_REF_ROWS) return OML_ERR_RANGE;
+    for (j = 0; j < 3; ++j) {
+        double c = x[j] / ref_lsb(j);
+        if (!(c >= -32767.5 && c < 32767.5)) { /* also NaN */
+            err = OML_ERR_RANGE;
+            break;
+        }
+        m->xbar[row][j] = (int16_t)(c < 0.0 ? -floor(-c + 0.5) : floor(c + 0.5));
+    }
+    if (err)
+        for (j = 0; j < 3; ++j) m->xbar[row][j] = 0;
+    return err;
+}
+
+void oml_reference_row_get(const oml_reference *m, int row, double x[3])
+{
+    int j;
+    if (!m || !x || row < 0 || row >= OML_REF_ROWS) return;
+    for (j = 0; j < 3; ++j) x[j] = (double)m->xbar[row][j] * ref_lsb(j);
 }
 
 int oml_pack_ping(const oml_ping *m, oml_frame *f)
@@ -439,7 +490,8 @@ int oml_unpack_session(const oml_frame *f, oml_session *m)
 
 int oml_type_in_session(int type)
 {
-    return type == OML_MSG_COMMAND || type == OML_MSG_STATUS || type == OML_MSG_POSE;
+    return type == OML_MSG_COMMAND || type == OML_MSG_STATUS || type == OML_MSG_POSE ||
+           type == OML_MSG_REFERENCE;
 }
 
 int oml_auth_init(oml_auth *a, const uint8_t *key, size_t key_len, uint8_t link_id)

@@ -19,8 +19,8 @@
 
 /* ---------------------------------------------------------------- helpers */
 static const int TYPES[] = {OML_MSG_COMMAND, OML_MSG_PING, OML_MSG_STATUS, OML_MSG_PONG,
-                            OML_MSG_POSE, OML_MSG_SESSION};
-#define N_TYPES 6
+                            OML_MSG_POSE, OML_MSG_REFERENCE, OML_MSG_SESSION};
+#define N_TYPES 7
 
 /* Is this 32-byte frame valid by the document (independent of link.c's CRC)? */
 static int frame_ok_by_spec(const unsigned char *b)
@@ -58,6 +58,10 @@ static void sample_frame(int type, uint16_t seq, uint8_t out[OML_FRAME_SIZE])
     } else if (type == OML_MSG_SESSION) {
         oml_session m = {0xC0FFEEu ^ seq, {1, 2, 3, 4, 5, 6, 7, (uint8_t)seq}, 1, 2, seq};
         err = oml_pack_session(&m, &f);
+    } else if (type == OML_MSG_REFERENCE) {
+        oml_reference m = {{{3000, -2000, 1500}, {3001, -2001, 1501}, {-32767, 32767, 0},
+                            {(int16_t)seq, 0, -1}}, OML_REF_ENABLE};
+        err = oml_pack_reference(&m, &f);
     }
     CHECK(err == OML_OK);
     CHECK(oml_frame_encode(&f, out) == OML_OK);
@@ -668,11 +672,49 @@ static void test_session_message(void)
     CHECK(oml_frame_validate(&f) == OML_ERR_RESERVED);
 }
 
+/* REFERENCE by the document: 12 int16 LE row by row, flags at 24; units 0.1 mm/s and
+ * 1 mrad/s, rounded half away from zero; out of range and NaN refused. */
+static void reference_layout(void)
+{
+    oml_reference m, back;
+    oml_frame f;
+    const double row0[3] = {0.30004, -0.12345, 1.2345}, big[3] = {3.3, 0.0, 0.0};
+    double got[3], nan3[3];
+    int i, j;
+    memset(&m, 0, sizeof m);
+    CHECK(oml_reference_row_set(&m, 0, row0) == OML_OK);
+    CHECK(m.xbar[0][0] == 3000 && m.xbar[0][1] == -1235 && m.xbar[0][2] == 1235);
+    CHECK(oml_reference_row_set(&m, 1, big) == OML_ERR_RANGE && m.xbar[1][0] == 0);
+    nan3[0] = 0.0;
+    nan3[1] = (double)NAN;
+    nan3[2] = 0.0;
+    CHECK(oml_reference_row_set(&m, 2, nan3) == OML_ERR_RANGE);
+    CHECK(oml_reference_row_set(&m, OML_REF_ROWS, row0) == OML_ERR_RANGE);
+    m.xbar[3][2] = -32768;
+    m.flags = OML_REF_ENABLE;
+    CHECK(oml_pack_reference(&m, &f) == OML_OK && f.type == OML_MSG_REFERENCE);
+    for (i = 0; i < 4; ++i)
+        for (j = 0; j < 3; ++j)
+            CHECK((int16_t)(f.payload[6 * i + 2 * j] | (f.payload[6 * i + 2 * j + 1] << 8)) ==
+                  m.xbar[i][j]);
+    CHECK(f.payload[24] == 1);
+    CHECK(oml_unpack_reference(&f, &back) == OML_OK && back.flags == 1);
+    CHECK(memcmp(back.xbar, m.xbar, sizeof m.xbar) == 0);
+    oml_reference_row_get(&back, 0, got);
+    CHECK(fabs(got[0] - 0.3) < 1e-15 && fabs(got[1] + 0.1235) < 1e-15 &&
+          fabs(got[2] - 1.235) < 1e-15);
+    m.flags = 0x02;
+    CHECK(oml_pack_reference(&m, &f) == OML_ERR_RESERVED);
+    CHECK(oml_type_in_session(OML_MSG_REFERENCE));
+    CHECK(strcmp(oml_type_string(OML_MSG_REFERENCE), "REFERENCE") == 0);
+}
+
 int main(void)
 {
     test_crc();
     test_types();
     test_layout_by_hand();
+    reference_layout();
     test_round_trip();
     test_validation();
     test_volts();

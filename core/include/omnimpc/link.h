@@ -76,13 +76,22 @@ typedef enum {
     OML_MSG_STATUS = 0xC3,  /* robot -> PC: time, encoders, applied voltages, flags */
     OML_MSG_PONG = 0xA5,    /* robot -> PC: echo reply + robot description + rx counters */
     OML_MSG_POSE = 0x96,    /* robot -> PC: the robot's pose and twist estimate */
-    OML_MSG_SESSION = 0x69  /* robot -> PC: after each PONG when signing: session nonce,
+    OML_MSG_SESSION = 0x69, /* robot -> PC: after each PONG when signing: session nonce,
                                reject counters */
+    OML_MSG_REFERENCE = 0x66 /* PC -> robot (onboard mode): body-velocity references for
+                               the robot's own controller */
 } oml_msg_type;
 
 /* COMMAND.flags */
 #define OML_CMD_ENABLE 0x01u      /* 1: drive u; 0: motors off (u ignored) */
 #define OML_CMD_RESERVED 0xFEu
+
+/* REFERENCE: rows, units and flags (docs/protocol.md, REFERENCE) */
+#define OML_REF_ROWS 4            /* x(k+1..k+4) of the STATUS it was computed from */
+#define OML_REF_V_PER_LSB 1e-4    /* v, v_n: 0.1 mm/s per count (+-3.2767 m/s) */
+#define OML_REF_W_PER_LSB 1e-3    /* w: 1 mrad/s per count (+-32.767 rad/s) */
+#define OML_REF_ENABLE 0x01u      /* 1: track the references; 0: motors off */
+#define OML_REF_RESERVED 0xFEu
 
 /* STATUS.flags: about the control period that ended at t_ms */
 #define OML_ST_ENABLED 0x01u      /* motors were driven (not zeroed) */
@@ -133,6 +142,12 @@ typedef struct {
     uint16_t status_seq;    /* seq of the STATUS frame this command was computed from */
     uint8_t flags;          /* OML_CMD_* */
 } oml_command;              /* payload: 0 u_mV[3], 6 status_seq, 8 flags, 9..24 zero */
+
+typedef struct {
+    int16_t xbar[OML_REF_ROWS][3]; /* [v, v_n, w] of x(k+1..k+4), wire units: v, v_n in
+                                      OML_REF_V_PER_LSB, w in OML_REF_W_PER_LSB */
+    uint8_t flags;          /* OML_REF_* */
+} oml_reference;            /* payload: 0 xbar[4][3] row by row, 24 flags */
 
 typedef struct {
     uint32_t token;         /* opaque, echoed in PONG (e.g. the PC's clock [us]) */
@@ -268,6 +283,13 @@ int oml_pack_pose(const oml_pose *m, oml_frame *f);
 int oml_unpack_pose(const oml_frame *f, oml_pose *m);
 int oml_pack_session(const oml_session *m, oml_frame *f);
 int oml_unpack_session(const oml_frame *f, oml_session *m);
+int oml_pack_reference(const oml_reference *m, oml_frame *f);
+int oml_unpack_reference(const oml_frame *f, oml_reference *m);
+/* One row [v, v_n, w] (m/s, m/s, rad/s) -> wire units, rounded half away from
+ * zero; OML_ERR_RANGE (and the row zeroed) for NaN, inf or out of range. */
+int oml_reference_row_set(oml_reference *m, int row, const double x[3]);
+/* Wire units -> [v, v_n, w] of one row. */
+void oml_reference_row_get(const oml_reference *m, int row, double x[3]);
 
 /* volts -> mV, rounded half away from zero; OML_ERR_RANGE (and *mV = 0) for
  * NaN, inf or |volts| > 32.767 V.  mV -> volts is mV / 1000.0. */

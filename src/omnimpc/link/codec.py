@@ -6,7 +6,8 @@ sha256.c, the files the robot's firmware compiles), called through
 only place the values going to the wire are checked (three finite voltages,
 integer ranges, reserved flag bits), then it fills the C structs; decoded
 messages are the named tuples :class:`Command`, :class:`Ping`,
-:class:`Status`, :class:`Pong`, :class:`Pose`, :class:`Session`.
+:class:`Status`, :class:`Pong`, :class:`Pose`, :class:`Session`,
+:class:`Reference` (onboard mode: body-velocity references instead of voltages).
 
 Signing (docs/protocol.md, "Signed frames"): an :class:`Auth` holds one end's
 key, link id, session nonce and timestamps; pass it as ``auth=`` to the
@@ -34,7 +35,8 @@ __all__ = [
     "crc16", "crc_extra", "schema", "type_name", "decode_frame", "volts_to_mV",
     "SeqCounter", "check_voltages", "quantize_voltages",
     "encode_command", "encode_stop", "encode_ping", "encode_status", "encode_pong",
-    "encode_pose", "encode_session", "timestamp_now",
+    "encode_pose", "encode_session", "timestamp_now", "Reference", "encode_reference",
+    "REF_ROWS", "quantize_reference",
 ]
 
 PROTOCOL_VERSION = lib.OML_PROTOCOL_VERSION
@@ -46,6 +48,7 @@ NONCE_SIZE = lib.OML_NONCE_SIZE
 STX0 = lib.OML_STX0
 STX1 = lib.OML_STX1
 STX1_SIGNED = lib.OML_STX1_SIGNED
+REF_ROWS = lib.OML_REF_ROWS
 
 
 class MsgType(IntEnum):
@@ -57,6 +60,7 @@ class MsgType(IntEnum):
     PONG = lib.OML_MSG_PONG
     POSE = lib.OML_MSG_POSE
     SESSION = lib.OML_MSG_SESSION
+    REFERENCE = lib.OML_MSG_REFERENCE
 
 
 class StatusFlag(IntFlag):
@@ -154,6 +158,16 @@ class Session(NamedTuple):
     rx_bad_signature: int
     rx_stale: int
     rx_unsigned: int
+    sig: Signature | None = None
+
+
+class Reference(NamedTuple):
+    """PC -> robot (onboard mode): references x(k+1..k+4) for the robot's own controller."""
+
+    seq: int
+    xbar: tuple  # 4 rows of (v [m/s], v_n [m/s], w [rad/s]), as the robot reads them
+    raw: tuple  # the wire values (12 int16)
+    flags: int
     sig: Signature | None = None
 
 
@@ -385,6 +399,45 @@ def encode_stop(seq: int, status_seq: int = 0, auth: Auth | None = None) -> byte
     return encode_command(seq, (0.0, 0.0, 0.0), status_seq, enable=False, auth=auth)
 
 
+def _reference(xbar, enable: bool = True):
+    """The oml_reference of rows ``xbar`` (at most REF_ROWS of 3; fewer: the last held)."""
+    try:
+        rows = [tuple(float(v) for v in row) for row in xbar]
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"xbar = {xbar!r}: need rows of [v, v_n, w]") from exc
+    if not rows or any(len(r) != 3 for r in rows):
+        raise InputError(f"xbar = {xbar!r}: need 1..{REF_ROWS} rows of [v, v_n, w]")
+    rows = (rows + [rows[-1]] * REF_ROWS)[:REF_ROWS]
+    m = ffi.new("oml_reference *")
+    for i, r in enumerate(rows):
+        if lib.oml_reference_row_set(m, i, r) != lib.OML_OK:
+            raise InputError(f"xbar[{i}] = {r!r}: not finite or outside +-3.2767 m/s, "
+                             "+-32.767 rad/s (int16 on the wire)")
+    m.flags = lib.OML_REF_ENABLE if enable else 0
+    return m
+
+
+def _rows(m) -> tuple:
+    out, x = [], ffi.new("double[3]")
+    for i in range(REF_ROWS):
+        lib.oml_reference_row_get(m, i, x)
+        out.append((x[0], x[1], x[2]))
+    return tuple(out)
+
+
+def quantize_reference(xbar) -> tuple:
+    """The REF_ROWS rows the robot reads for ``xbar`` after the frame's quantisation."""
+    return _rows(_reference(xbar))
+
+
+def encode_reference(seq: int, xbar, enable: bool = True, auth: Auth | None = None) -> bytes:
+    """REFERENCE frame: body-velocity references x(k+1..) [m/s, m/s, rad/s] (up to 4 rows,
+    the last held), checked finite and in range."""
+    m = _reference(xbar, enable)
+    f = ffi.new("oml_frame *")
+    return _finish(f, lib.oml_pack_reference(m, f), seq, auth)
+
+
 def encode_ping(seq: int, token: int, auth: Auth | None = None) -> bytes:
     """PING frame; ``token`` (taken mod 2^32) comes back in the PONG (and SESSION)."""
     m = ffi.new("oml_ping *")
@@ -483,6 +536,11 @@ def _message(f):
         m = ffi.new("oml_pose *")
         lib.oml_unpack_pose(f, m)
         return Pose(f.seq, tuple(m.pose), tuple(m.twist), m.tick, _sig(f))
+    if t == lib.OML_MSG_REFERENCE:
+        m = ffi.new("oml_reference *")
+        lib.oml_unpack_reference(f, m)
+        raw = tuple(v for row in m.xbar for v in row)
+        return Reference(f.seq, _rows(m), raw, m.flags, _sig(f))
     if t == lib.OML_MSG_PING:
         m = ffi.new("oml_ping *")
         lib.oml_unpack_ping(f, m)

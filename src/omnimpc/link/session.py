@@ -45,6 +45,12 @@ class LinkSession:
         self.send(codec.encode_command(seq, u, status_seq, enable, auth=self.auth))
         return seq
 
+    def send_reference(self, xbar, enable: bool = True) -> int:
+        """REFERENCE with the rows ``xbar`` [m/s, m/s, rad/s] (onboard mode); returns its seq."""
+        seq = self.seq.next()
+        self.send(codec.encode_reference(seq, xbar, enable, auth=self.auth))
+        return seq
+
     def send_stop(self, status_seq: int = 0) -> int:
         """COMMAND with the motors off; returns its seq."""
         seq = self.seq.next()
