@@ -39,6 +39,24 @@ FW_PKGS   := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
 
 firmware: $(FW_HOST)
 
+# Onboard mode (README "Onboard mode"): the same firmware with an exported controller
+# (omnimpc export, MPC-COMP of Table I) run in its tick: -DFW_ONBOARD; the M4F in float.
+FW_ONB_DIR  := $(FW_OUT)/onboard
+FW_ONB_SRC  := $(FW_ONB_DIR)/omnimpc_robot.c
+FW_HOST_ONB := $(FW_OUT)/omnimpc-robot-host-onboard
+FW_ELF_ONB   = $(FW_OUT)/$(1)/omnimpc-robot-$(1)-onboard.elf
+ONB_mps2-an386 := -DOMC_FLOAT
+ONB_mps2-an500 :=
+
+$(FW_ONB_SRC): $(STAMP) core/src/boxqp.c core/src/mpc.c core/include/omnimpc/boxqp.h \
+               core/include/omnimpc/mpc.h src/omnimpc/export.py src/omnimpc/design.py
+	$(VENV)/bin/omnimpc export --controller MPC-COMP --out $(FW_ONB_DIR)
+
+$(FW_HOST_ONB): $(FW_APP) $(FW_SIM) $(FW_LINK) firmware/boards/host/hal_host.c $(FW_HDRS) \
+                $(FW_ONB_SRC)
+	$(FW_CC) $(FW_CFLAGS) -DFW_ONBOARD -I$(FW_ONB_DIR) $(FW_APP) $(FW_SIM) $(FW_LINK) \
+	  firmware/boards/host/hal_host.c $(FW_ONB_SRC) -o $@ -lm
+
 $(FW_HOST): $(FW_APP) $(FW_SIM) $(FW_LINK) firmware/boards/host/hal_host.c $(FW_HDRS)
 	@mkdir -p $(FW_OUT)
 	$(FW_CC) $(FW_CFLAGS) $(FW_APP) $(FW_SIM) $(FW_LINK) firmware/boards/host/hal_host.c -o $@ -lm
@@ -68,6 +86,17 @@ $(call FW_ELF,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boards/m
 	  $(ARM_LDFLAGS) -Wl,-Map=$(FW_OUT)/$(1)/omnimpc-robot-$(1).map -o $$@ -lm
 endef
 $(foreach b,$(FW_BOARDS),$(eval $(call FW_ELF_RULE,$(b))))
+
+define FW_ELF_ONB_RULE
+$(call FW_ELF_ONB,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boards/mps2/mps2.ld \
+                         $(FW_HDRS) $(FW_ONB_SRC)
+	@mkdir -p $(FW_OUT)/$(1)/onboard
+	cd $(FW_OUT)/$(1)/onboard && $(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS:-I%=-I$(CURDIR)/%) \
+	  $(ONB_$(1)) -DFW_ONBOARD -I$(CURDIR)/$(FW_ONB_DIR) \
+	  $(addprefix $(CURDIR)/,$(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) $(FW_ONB_SRC)) \
+	  $(ARM_LDFLAGS:-T%=-T$(CURDIR)/%) -Wl,-Map=omnimpc-robot-$(1)-onboard.map -o $(CURDIR)/$$@ -lm
+endef
+$(foreach b,$(FW_BOARDS),$(eval $(call FW_ELF_ONB_RULE,$(b))))
 
 firmware-qemu-build: firmware-toolchain
 	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b))) >&2

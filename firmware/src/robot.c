@@ -5,6 +5,10 @@
 #include "omnimpc_fw/hal.h"
 #include "omnimpc_fw/robot.h"
 
+#ifdef FW_ONBOARD
+#include "omnimpc_robot.h" /* omnimpc export: the controller of onboard mode */
+#endif
+
 static void send_frame(fw_robot *r, oml_frame *f)
 {
     uint8_t bytes[OML_FRAME_SIZE];
@@ -67,6 +71,15 @@ void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3])
     r->missed = 0;
     r->pings = 0;
     r->unexpected = 0;
+#ifdef FW_ONBOARD
+    r->onboard = 0;
+    r->ctrl_ok = (uint8_t)(omnimpc_robot_setup() == 0);
+    r->ref_tick = 0;
+    r->steps = 0;
+    r->step_errors = 0;
+    for (i = 0; i < 3; i++)
+        r->x[i] = 0.0;
+#endif
     motors_zero(r);
 }
 
@@ -83,6 +96,9 @@ static void on_command(fw_robot *r, const oml_frame *f)
     r->fresh = 1;
     r->missed = 0;
     r->cmd_seq = f->seq; /* echoed in STATUS.cmd_seq */
+#ifdef FW_ONBOARD
+    r->onboard = 0; /* voltages again */
+#endif
     if (m.flags & OML_CMD_ENABLE) {
         r->cmd_saturated = (uint8_t)motors_drive(r, m.u_mV);
         r->saturated |= r->cmd_saturated;
@@ -93,6 +109,59 @@ static void on_command(fw_robot *r, const oml_frame *f)
         r->state = FW_OFF;
     }
 }
+
+#ifdef FW_ONBOARD
+/* The controller's step for period `tick`: x measured at the tick, the rows of
+ * the last REFERENCE shifted by the ticks since (docs/protocol.md sec. 6). */
+static void onboard_step(fw_robot *r, uint32_t tick)
+{
+    double xbar[OMNIMPC_ROBOT_XBAR_LEN], u[3];
+    int16_t mV[3];
+    uint32_t age = tick - r->ref_tick;
+    unsigned i, j;
+    for (i = 0; i < (unsigned)OMNIMPC_ROBOT_HP; i++) {
+        uint32_t row = age + i;
+        if (row >= OML_REF_ROWS)
+            row = OML_REF_ROWS - 1; /* the last row held */
+        for (j = 0; j < 3; j++)
+            xbar[3 * i + j] = r->xbar[row][j];
+    }
+    if (omnimpc_robot_step(r->x, xbar, u) > 1) /* not solved: u is the fallback */
+        r->step_errors++;
+    r->steps++;
+    for (i = 0; i < 3; i++)
+        if (oml_volts_to_mV(u[i], &mV[i]) != OML_OK) /* u is finite, |u| <= u_max */
+            mV[i] = 0;
+    r->cmd_saturated = (uint8_t)motors_drive(r, mV);
+    r->saturated |= r->cmd_saturated;
+}
+
+static void on_reference(fw_robot *r, const oml_frame *f)
+{
+    oml_reference m;
+    unsigned i;
+    if (oml_unpack_reference(f, &m) != OML_OK)
+        return;
+    r->fresh = 1; /* feeds the watchdog like a COMMAND */
+    r->missed = 0;
+    r->cmd_seq = f->seq;
+    if (!(m.flags & OML_REF_ENABLE) || !r->ctrl_ok) {
+        motors_zero(r);
+        r->cmd_saturated = 0;
+        r->onboard = 0;
+        r->state = FW_OFF;
+        return;
+    }
+    if (!r->onboard || r->state != FW_DRIVE)
+        omnimpc_robot_reset(); /* a new run: no plan from an old one */
+    for (i = 0; i < OML_REF_ROWS; i++)
+        oml_reference_row_get(&m, (int)i, r->xbar[i]);
+    r->ref_tick = r->tick; /* computed from the STATUS of this tick */
+    r->onboard = 1;
+    r->state = FW_DRIVE;
+    onboard_step(r, r->tick); /* this period, at once */
+}
+#endif
 
 static void on_ping(fw_robot *r, const oml_frame *f)
 {
@@ -129,6 +198,11 @@ void fw_robot_rx_byte(fw_robot *r, uint8_t byte)
     case OML_MSG_PING:
         on_ping(r, &f);
         break;
+#ifdef FW_ONBOARD
+    case OML_MSG_REFERENCE:
+        on_reference(r, &f);
+        break;
+#endif
     default: /* robot -> PC frames coming back: an echoing or crossed link */
         r->unexpected++;
         break;
@@ -184,4 +258,15 @@ void fw_robot_tick(fw_robot *r, uint32_t k, const uint16_t raw[3])
     r->fresh = 0;
     r->saturated = (uint8_t)(r->state == FW_DRIVE && r->cmd_saturated);
     r->tick = k;
+#ifdef FW_ONBOARD
+    /* onboard mode: the controller closes the velocity loop at every tick */
+    {
+        double w[3];
+        for (i = 0; i < 3; i++)
+            w[i] = (double)r->wheel_speed[i];
+        omnimpc_robot_body_twist(w, r->x); /* x(k): the mean twist over period k-1 */
+    }
+    if (r->onboard && r->state == FW_DRIVE)
+        onboard_step(r, k);
+#endif
 }

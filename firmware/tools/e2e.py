@@ -16,6 +16,10 @@ The robot command must print its pty path on the first line of stdout (as
    measures the wall-clock time from its last COMMAND to the period in which
    the motors were zeroed (reported, not asserted: wall-clock timing).
 
+With ``--onboard`` (a firmware built with an exported controller, README
+"Onboard mode") the supervisor runs ``omnimpc run --onboard`` (REFERENCE
+frames instead of COMMANDs) and check 3 drives the robot with REFERENCEs.
+
 Prints one JSON object (arrivals, per-goal times, watchdog numbers) on stdout
 and exits 1 on a failed check.
 """
@@ -87,10 +91,14 @@ def read_frames(fd, seconds, dec):
     return out
 
 
+ONBOARD = []  # ["--onboard"] with --onboard
+
+
 def run_square(port, tmp):
     summary = tmp / "run.json"
     summary.unlink(missing_ok=True)
-    p = subprocess.run([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
+    p = subprocess.run([OMNIMPC, "run", *ONBOARD, "--port", port, "--trajectory", "square",
+                        "--quiet",
                         "--link-loss", "20", "--summary", str(summary),
                         "--log", str(tmp / "run.csv")],
                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=120)
@@ -102,8 +110,8 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms):
     """Kill ``omnimpc run`` mid-square; read what the robot does after (robot time)."""
     log = tmp / "kill.csv"
     log.unlink(missing_ok=True)  # a previous run's log would end the wait at once
-    sup = subprocess.Popen([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
-                            "--link-loss", "20", "--log", str(log)],
+    sup = subprocess.Popen([OMNIMPC, "run", *ONBOARD, "--port", port, "--trajectory", "square",
+                            "--quiet", "--link-loss", "20", "--log", str(log)],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:  # 40 periods driven (the log is flushed per row)
@@ -171,7 +179,8 @@ def measured_watchdog(port):
         while n < 20 and time.monotonic() < end:  # 20 periods driven, one COMMAND per STATUS
             for _t, m in read_frames(fd, 0.06, dec):
                 if isinstance(m, codec.Status):
-                    os.write(fd, codec.encode_command(seq, (0.0, 1.0, -1.0), m.seq))
+                    os.write(fd, codec.encode_reference(seq, [(0.0, 0.1, -0.5)]) if ONBOARD
+                             else codec.encode_command(seq, (0.0, 1.0, -1.0), m.seq))
                     last_cmd, seq, n = time.monotonic(), seq + 1, n + 1
         for t, m in read_frames(fd, 1.0, dec):
             if isinstance(m, codec.Status) and m.flags & StatusFlag.WATCHDOG:
@@ -190,9 +199,13 @@ def main():
     ap.add_argument("--name", default="robot")
     ap.add_argument("--out", default=None, help="JSON result file")
     ap.add_argument("--no-kill", action="store_true", help="square only")
+    ap.add_argument("--onboard", action="store_true",
+                    help="the robot runs the controller: omnimpc run --onboard")
     ap.add_argument("cmd", nargs=argparse.REMAINDER)
     args = ap.parse_args()
     cmd = args.cmd[1:] if args.cmd[:1] == ["--"] else args.cmd
+    if args.onboard:
+        ONBOARD.append("--onboard")
     tmp = ROOT / "build" / "firmware" / f"e2e-{args.name}"
     tmp.mkdir(parents=True, exist_ok=True)
     with open(tmp / "robot.err", "w") as log:

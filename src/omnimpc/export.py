@@ -121,8 +121,10 @@ def _qp_reals(n: int) -> int:
 
 
 def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
-           summary: str = "") -> tuple[str, str]:
-    """(header, source) text for the controller data ``d``."""
+           summary: str = "", wheel_to_body=None) -> tuple[str, str]:
+    """(header, source) text for the controller data ``d``; ``wheel_to_body`` (3x3,
+    x = W omega: eq. 3 inverted, :func:`omnimpc.model.body_twist`) adds
+    ``PREFIX_body_twist`` for firmware that measures wheel speeds."""
     if not _PREFIX_RULE.match(prefix):
         raise ParameterError("prefix", prefix, "must be a C identifier of at most 41 characters")
     P, U = prefix, prefix.upper()
@@ -154,6 +156,10 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
         + f"int {P}_step(const double x[3], const double xbar[], double u[3]);\n\n"
         + "/* Forget the stored plan (after the robot was stopped). */\n"
         + f"void {P}_reset(void);\n\n"
+        + ("/* Body twist x = [v, v_n, w] from the wheel speeds omega [rad/s] (eq. 3\n"
+           " * inverted, the robot's r, b, delta). */\n"
+           f"void {P}_body_twist(const double omega[3], double x[3]);\n\n"
+           if wheel_to_body is not None else "")
         + "#ifdef __cplusplus\n}\n#endif\n\n"
         + f"#endif /* {guard} */\n"
     )
@@ -224,8 +230,26 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
         + "    for (i = 0; i < 3; ++i) u[i] = (double)r.u[i];\n"
         + "    return status;\n}\n\n"
         + f"void {P}_reset(void)\n{{\n    if ({P}_ctrl) omc_reset({P}_ctrl);\n}}\n"
+        + (_body_twist(P, wheel_to_body) if wheel_to_body is not None else "")
     )
     return header, source
+
+
+def _body_twist(P: str, W) -> str:
+    return ("\n" + _array(P, "W2B", W)
+            + f"\nvoid {P}_body_twist(const double omega[3], double x[3])\n{{\n"
+            + "    int i;\n    omc_real w[3];\n"
+            + "    for (i = 0; i < 3; ++i) w[i] = (omc_real)omega[i];\n"
+            + "    for (i = 0; i < 3; ++i)\n"
+            + f"        x[i] = (double)({P}_W2B[3 * i] * w[0] + {P}_W2B[3 * i + 1] * w[1] +\n"
+            + f"                        {P}_W2B[3 * i + 2] * w[2]);\n}}\n")
+
+
+def wheel_to_body(params: RobotParams) -> np.ndarray:
+    """W with body_twist(params, omega) = W omega (omnimpc.model.body_twist)."""
+    from .model import body_twist
+
+    return np.column_stack([body_twist(params, e) for e in np.eye(3)])
 
 
 @dataclass(frozen=True)
@@ -237,12 +261,15 @@ class ExportedFiles:
 
 
 def export_controller(out_dir, d: ControllerData, name: str, prefix: str = "omnimpc_robot",
-                      summary: str = "", write=None) -> ExportedFiles:
-    """Write ``PREFIX.h`` and ``PREFIX.c`` into ``out_dir`` (atomically, via ``write``)."""
+                      summary: str = "", write=None, params: RobotParams | None = None
+                      ) -> ExportedFiles:
+    """Write ``PREFIX.h`` and ``PREFIX.c`` into ``out_dir`` (atomically, via ``write``);
+    with ``params`` also ``PREFIX_body_twist`` (the robot's wheel geometry)."""
     from .cli._common import write_text
 
     write = write or write_text
-    header, source = render(d, name, prefix, summary)
+    header, source = render(d, name, prefix, summary,
+                            wheel_to_body(params) if params is not None else None)
     out = Path(out_dir)
     h, c = out / f"{prefix}.h", out / f"{prefix}.c"
     write(h, header)

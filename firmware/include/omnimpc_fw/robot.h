@@ -106,13 +106,25 @@ typedef struct {
     uint8_t dir[3];           /* direction pins as set */
     uint32_t pings, unexpected;
     float wheel_speed[3];     /* mean wheel speeds over the last period [rad/s] */
+#ifdef FW_ONBOARD
+    /* onboard mode (docs/protocol.md REFERENCE): the exported controller runs here */
+    uint8_t onboard;          /* the last enabling frame was a REFERENCE */
+    uint8_t ctrl_ok;          /* omnimpc_robot_setup() succeeded */
+    uint32_t ref_tick;        /* the tick before the last REFERENCE arrived */
+    double xbar[OML_REF_ROWS][3]; /* its rows x(ref_tick+1..ref_tick+4) */
+    double x[3];              /* body twist measured at the last tick */
+    uint32_t steps, step_errors; /* controller steps run, and those not solved */
+#endif
 } fw_robot;
 
 /* Start-up: motors off (watchdog state until an ENABLE command), encoders
  * zeroed at the counters' present values. */
 void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3]);
 /* One received byte: a COMMAND drives the motors at once (docs/protocol.md
- * sec. 6, "--apply arrival"), a PING is answered by a PONG. */
+ * sec. 6, "--apply arrival"), a PING is answered by a PONG.  Built with
+ * FW_ONBOARD (an exported controller, omnimpc_robot.h), a REFERENCE switches
+ * to onboard mode: the controller's step runs at once for the current period
+ * and again at every tick (fw_robot_tick) with the references shifted. */
 void fw_robot_rx_byte(fw_robot *r, uint8_t byte);
 /* Tick k (k = 0 at start-up): end period k-1, send STATUS (t_ms = k period)
  * and POSE, then apply the watchdog to period k. */

@@ -20,7 +20,8 @@ def _cmd_export(args) -> int:
                f"R = {args.r} I, u_max = {d.u_max} V,\n"
                f"bound {args.bound}, solver {args.solver}, T_s = {params.T_s} s; robot "
                f"parameters sha256 {digest}... (omnimpc params)")
-    files = export_controller(args.out, d, args.controller, args.prefix, summary)
+    files = export_controller(args.out, d, args.controller, args.prefix, summary,
+                              params=params)
     info(f"wrote {files.header} ({files.header_bytes} bytes), {files.source} "
          f"({files.source_bytes} bytes)")
     return EXIT_OK

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from ..errors import InputError
+from ..errors import InputError, ParameterError
 from ._common import (
     EXIT_FAILED,
     EXIT_LINK,
@@ -128,6 +128,9 @@ def _cmd_run(args) -> int:
     from ..params import load_params
 
     params = load_params(args.params)
+    if args.onboard and args.plan:
+        raise ParameterError("--onboard", "--plan", "a plan plays voltages: run it without "
+                             "--onboard")
     if args.plan:  # identification: play the plan's voltages, log what the robot does
         from ..guidance import VelocityProfile
         from ..identify.plan import PlanPlayer, read_plan
@@ -136,6 +139,11 @@ def _cmd_run(args) -> int:
         controller = PlanPlayer(plan)
         guidance = VelocityProfile(lambda t: (0.0, 0.0, 0.0), params.T_s)  # unused
         default_duration = float(plan.t[-1]) + 2 * params.T_s
+    elif args.onboard:  # the robot runs the controller; the name is only the log's
+        from ..link.supervisor import OnboardReference
+
+        controller = OnboardReference(args.controller)
+        guidance, default_duration = _guidance(args, params)
     else:
         controller = make_controller(args.controller, params)
         guidance, default_duration = _guidance(args, params)
@@ -147,7 +155,7 @@ def _cmd_run(args) -> int:
                      duration=args.duration or default_duration, settle_time=args.settle,
                      pose_source=args.pose, link_loss=args.link_loss, window=args.window,
                      log_path=args.log, on_period=live, should_stop=stop,
-                     connect_timeout=args.connect_timeout)
+                     connect_timeout=args.connect_timeout, onboard=args.onboard)
     try:
         result = sup.run()
     finally:
@@ -277,6 +285,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--controller", default="MPC-COMP", metavar="NAME",
                    help="a controller of omnimpc.controllers (default MPC-COMP)")
     p.add_argument("--trajectory", choices=TRAJECTORIES, default="square")
+    p.add_argument("--onboard", action="store_true",
+                   help="the robot runs the controller (firmware with an exported one): send "
+                        "body-velocity references (REFERENCE) instead of voltages")
     p.add_argument("--plan", metavar="PLAN.csv",
                    help="play an identification plan (omnimpc identify plan) instead of a "
                         "controller; the log is what omnimpc identify fit reads")

@@ -25,6 +25,12 @@ same log row), with the plant replaced by the link:
    sent, with its voltages: else another transmitter is commanding the robot
    (signed or not) and the run stops ("foreign-commands").  The log records
    the voltages the robot reports it applied next to those sent.
+Onboard mode (``onboard=True``, README "Onboard mode"): the robot runs the
+controller itself (firmware built with an exported controller); each period
+sends a REFERENCE with the guidance's rows x(k+1..k+4) instead of a
+COMMAND, and the log's u is what the robot reports it applied in the period
+that ended.  Watchdog, signing and the foreign-command check apply
+unchanged (a STATUS must report a REFERENCE this supervisor sent).
 5. Stop - trajectory done (+ settle time), duration, ``should_stop()`` (Ctrl-C,
    SIGTERM), link loss, a link error or foreign commands: motor-off commands are sent three
    times, one period apart (the robot's watchdog is the backstop).
@@ -56,6 +62,29 @@ from .transport import LinkError
 
 __all__ = ["Supervisor", "SupervisorResult", "SUPERVISOR_COLUMNS", "HandshakeError"]
 
+
+
+class OnboardReference:
+    """The controller's place in the cascade in onboard mode: takes the guidance's
+    references (``H_p`` = the REFERENCE frame's rows) and answers with the voltages the
+    robot reported (its own controller's), for the log."""
+
+    T_s = None
+
+    def __init__(self, name: str) -> None:
+        self.name = f"{name} (onboard)"
+        self.H_p = codec.REF_ROWS
+        self.xbar = None
+        self.applied = (0.0, 0.0, 0.0)
+
+    def reset(self) -> None:
+        self.xbar = None
+
+    def step(self, x, xbar):
+        from ..contracts import ControlResult
+
+        self.xbar = [tuple(float(v) for v in row) for row in xbar]
+        return ControlResult(u=tuple(self.applied), u_c=tuple(self.applied))
 
 
 def _spread(values) -> dict:
@@ -121,7 +150,7 @@ class Supervisor:
                  pose_source: str = "odometry", link_loss: int = 5, window: float = 0.5,
                  log_path=None, on_period=None, should_stop=None,
                  connect_timeout: float = 3.0, start_pose=(0.0, 0.0, 0.0),
-                 sleep=time.sleep) -> None:
+                 sleep=time.sleep, onboard: bool = False) -> None:
         if not (math.isfinite(duration) and duration > 0):
             raise ParameterError("duration", duration, "must be > 0 s")
         if pose_source not in ("odometry", "robot"):
@@ -133,6 +162,10 @@ class Supervisor:
         for what, part in (("controller T_s", controller), ("guidance T_s", guidance)):
             if getattr(part, "T_s", None) is not None:  # params own T_s
                 check_sample_time(what, part.T_s, params)
+        self.onboard = bool(onboard)
+        if self.onboard and not isinstance(controller, OnboardReference):
+            # the robot's own controller: the cascade only makes references
+            controller = OnboardReference(getattr(controller, "name", str(controller)))
         self.session, self.controller, self.guidance = session, controller, guidance
         self.params, self.T = params, params.T_s
         self.duration, self.stop_when_done, self.settle_time = duration, stop_when_done, settle_time
@@ -219,11 +252,11 @@ class Supervisor:
         another transmitter is commanding the robot."""
         if not self._sent or not m.flags & StatusFlag.ENABLED:
             return  # nothing sent yet, or motors off / zeroed by the watchdog
-        mine = self._sent.get(m.cmd_seq)
-        if mine is None:
+        mine = self._sent.get(m.cmd_seq, ())
+        if mine == ():
             why = f"STATUS {m.seq} reports command seq {m.cmd_seq}, which this supervisor " \
                   f"did not send (applied {tuple(round(v, 3) for v in m.u)} V)"
-        elif not m.flags & StatusFlag.SATURATED and any(
+        elif mine is not None and not m.flags & StatusFlag.SATURATED and any(
                 abs(a - b) > 1 for a, b in zip(mine, m.u_mV, strict=True)):
             why = f"STATUS {m.seq} reports {tuple(round(v, 3) for v in m.u)} V applied for " \
                   f"command seq {m.cmd_seq}, which carried {tuple(v / 1e3 for v in mine)} V"
@@ -234,7 +267,8 @@ class Supervisor:
             self._foreign_why, self._foreign_t_ms = why, m.t_ms
 
     def _remember(self, seq: int, u) -> None:
-        self._sent[seq] = tuple(codec.volts_to_mV(v) for v in u)
+        """A frame sent: its voltages in mV, or None for a REFERENCE (the robot's own)."""
+        self._sent[seq] = None if u is None else tuple(codec.volts_to_mV(v) for v in u)
         if len(self._sent) > 512:  # seq wraps at 2^16; keep the recent ones
             self._sent.pop(next(iter(self._sent)))
 
@@ -306,12 +340,17 @@ class Supervisor:
             ready = clock()
             # the robot's own pose and twist (the emulator's ground truth), if they came
             truth_twist = robot_pose.twist if robot_pose is not None else NAN3
+            if self.onboard:
+                ctrl.applied = self._status.u
             p = cascade.step(t, pose, x, truth_twist)
             if self._foreign:
                 reason, self.foreign_at = "foreign-commands", k
                 break
             try:
-                self._remember(s.send_command(p.u, self._status.seq), p.u)
+                if self.onboard:
+                    self._remember(s.send_reference(ctrl.xbar), None)
+                else:
+                    self._remember(s.send_command(p.u, self._status.seq), p.u)
             except LinkError as exc:
                 reason, self.link_error = "link-error", str(exc)
                 break
