@@ -2,7 +2,7 @@
 # included by the top-level Makefile.
 #
 #   make firmware                     host build: build/firmware/omnimpc-robot-host
-#   make firmware-test                C unit tests + the host firmware end to end
+#   make firmware-test                C unit tests + the host firmware end to end (and onboard)
 #   make firmware-qemu                cross build + end to end on mps2-an386 and mps2-an500
 #   make firmware-qemu-run BOARD=B    the emulated board B, UART0 on a pty (path on stdout)
 #   make firmware-size                text/data/bss, worst stack depth, what libc is linked
@@ -67,9 +67,11 @@ $(FW_OUT)/test_fw: firmware/tests/test_fw.c firmware/tests/fake_hal.c firmware/t
 	$(FW_CC) $(FW_CFLAGS) -Ifirmware/tests firmware/tests/test_fw.c firmware/tests/fake_hal.c \
 	  $(FW_APP) $(FW_LINK) -o $@ -lm
 
-firmware-test: $(FW_OUT)/test_fw $(FW_HOST) $(STAMP)
+firmware-test: $(FW_OUT)/test_fw $(FW_HOST) $(FW_HOST_ONB) $(STAMP)
 	./$(FW_OUT)/test_fw
 	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty
+	$(PY) firmware/tools/e2e.py --onboard --name host-onboard --out $(FW_OUT)/e2e-host-onboard.json \
+	  -- ./$(FW_HOST_ONB) --port pty
 
 # The cross toolchain and QEMU from Debian's packages, installed when missing.
 firmware-toolchain:
@@ -99,7 +101,8 @@ endef
 $(foreach b,$(FW_BOARDS),$(eval $(call FW_ELF_ONB_RULE,$(b))))
 
 firmware-qemu-build: firmware-toolchain
-	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b))) >&2
+	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) \
+	  $(call FW_ELF_ONB,$(b))) >&2
 
 # Everything but the pty path goes to stderr: the path is stdout's first line.
 firmware-qemu-run:
@@ -109,6 +112,9 @@ firmware-qemu-run:
 firmware-qemu: firmware-qemu-build $(STAMP)
 	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b) --out $(FW_OUT)/e2e-$(b).json \
 	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_ELF,$(b)) &&) true
+	$(PY) firmware/tools/e2e.py --onboard --no-kill --name mps2-an386-onboard \
+	  --out $(FW_OUT)/e2e-mps2-an386-onboard.json -- python3 firmware/tools/qemu_run.py \
+	  --board mps2-an386 --kernel $(call FW_ELF_ONB,mps2-an386)
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)))
 
 firmware-size: firmware-qemu-build
