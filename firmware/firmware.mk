@@ -67,8 +67,16 @@ $(FW_OUT)/test_fw: firmware/tests/test_fw.c firmware/tests/fake_hal.c firmware/t
 	$(FW_CC) $(FW_CFLAGS) -Ifirmware/tests firmware/tests/test_fw.c firmware/tests/fake_hal.c \
 	  $(FW_APP) $(FW_LINK) -o $@ -lm
 
-firmware-test: $(FW_OUT)/test_fw $(FW_HOST) $(FW_HOST_ONB) $(STAMP)
+$(FW_OUT)/test_fw_onboard: firmware/tests/test_fw_onboard.c firmware/tests/fake_hal.c \
+                           firmware/tests/fake_hal.h firmware/tests/onboard_stub/omnimpc_robot.h \
+                           $(FW_APP) $(FW_LINK) $(FW_HDRS) core/tests/testkit.h
+	@mkdir -p $(FW_OUT)
+	$(FW_CC) $(FW_CFLAGS) -DFW_ONBOARD -Ifirmware/tests -Ifirmware/tests/onboard_stub \
+	  firmware/tests/test_fw_onboard.c firmware/tests/fake_hal.c $(FW_APP) $(FW_LINK) -o $@ -lm
+
+firmware-test: $(FW_OUT)/test_fw $(FW_OUT)/test_fw_onboard $(FW_HOST) $(FW_HOST_ONB) $(STAMP)
 	./$(FW_OUT)/test_fw
+	./$(FW_OUT)/test_fw_onboard
 	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty
 	$(PY) firmware/tools/e2e.py --onboard --name host-onboard --out $(FW_OUT)/e2e-host-onboard.json \
 	  -- ./$(FW_HOST_ONB) --port pty
