@@ -114,6 +114,13 @@ def _strip_includes(text: str) -> str:
     return re.sub(r'^#include "omnimpc/[a-z_]+\.h"\n', "", text, flags=re.M)
 
 
+def check_prefix(prefix: str) -> str:
+    """``prefix`` if it makes C identifiers (and file names), else ParameterError."""
+    if not isinstance(prefix, str) or not _PREFIX_RULE.match(prefix):
+        raise ParameterError("prefix", prefix, "must be a C identifier of at most 41 characters")
+    return prefix
+
+
 def _qp_reals(n: int) -> int:
     """Reals omq_calculate_size(n) reserves after the solver struct (boxqp.c layout())."""
     nn = n * n
@@ -125,9 +132,7 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
     """(header, source) text for the controller data ``d``; ``wheel_to_body`` (3x3,
     x = W omega: eq. 3 inverted, :func:`omnimpc.model.body_twist`) adds
     ``PREFIX_body_twist`` for firmware that measures wheel speeds."""
-    if not _PREFIX_RULE.match(prefix):
-        raise ParameterError("prefix", prefix, "must be a C identifier of at most 41 characters")
-    P, U = prefix, prefix.upper()
+    P, U = check_prefix(prefix), prefix.upper()
     src = core_sources()
     headers = src["include/omnimpc/boxqp.h"] + src["include/omnimpc/mpc.h"]
     nb, nz, np_ = d.nb, d.nz, d.np_

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import hashlib
 
-from ._common import EXIT_OK, add_params, add_tuning, info
+from ._common import EXIT_OK, add_params, add_tuning, info, output_dir
 
 
 def _cmd_export(args) -> int:
-    from ..export import design_for, export_controller
+    from ..export import check_prefix, design_for, export_controller
     from ..params import dump_params, load_params
 
+    check_prefix(args.prefix)
     params = load_params(args.params)
     tuning = {"Q": args.q, "R": args.r, "H_p": args.hp, "H_u": args.hu, "u_max": args.umax,
               "bound": args.bound, "solver": args.solver}
@@ -20,7 +21,8 @@ def _cmd_export(args) -> int:
                f"R = {args.r} I, u_max = {d.u_max} V,\n"
                f"bound {args.bound}, solver {args.solver}, T_s = {params.T_s} s; robot "
                f"parameters sha256 {digest}... (omnimpc params)")
-    files = export_controller(args.out, d, args.controller, args.prefix, summary,
+    out = output_dir(args.out)
+    files = export_controller(out, d, args.controller, args.prefix, summary,
                               params=params)
     info(f"wrote {files.header} ({files.header_bytes} bytes), {files.source} "
          f"({files.source_bytes} bytes)")
