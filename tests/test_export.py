@@ -136,3 +136,20 @@ def test_two_exports_link_side_by_side(tmp_path):
     subprocess.run([CC, *WARN, "-I", str(tmp_path), str(main_c), str(tmp_path / "ctl_a.c"),
                     str(tmp_path / "ctl_b.c"), "-o", str(exe), "-lm"], check=True)
     assert subprocess.run([str(exe)]).returncode == 0
+
+
+def test_members_added_later_are_written():
+    # a member the friction work adds to omc_config / omc_data is data, not exporter code
+    import dataclasses
+
+    from omnimpc.export import render
+
+    d = design_for("MPC-COMP", TABLE_I)
+    d = dataclasses.replace(d, config_extra={"observer": 1, "d_max": 6.0,
+                                             "sign_on": (0.1, 0.2, 0.3)},
+                            data_extra={"S": np.eye(3), "L": None})
+    _, src = render(d, "MPC-COMP")
+    for text in ("c.observer = 1;", "c.d_max = OMC_R(6.0);", "c.sign_on[2] = OMC_R(0.3);",
+                 ".S = omnimpc_robot_S,", ".L = NULL,",
+                 "static const omc_real omnimpc_robot_S[9]"):
+        assert text in src, text

@@ -13,7 +13,7 @@ the binding) and ``omnimpc export`` (which writes it as C constants).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -75,6 +75,10 @@ class ControllerData:
     Pp: np.ndarray | None
     H: np.ndarray
     Gp: np.ndarray
+    # members added to omc_config / omc_data after these (C member name -> value; a
+    # tuple is an array member, None an array left NULL): the exporter writes them too
+    config_extra: dict = field(default_factory=dict)
+    data_extra: dict = field(default_factory=dict)
 
     @property
     def nz(self) -> int:
@@ -90,7 +94,12 @@ class ControllerData:
 
     def arrays(self) -> dict:
         """The ``omc_data`` arrays by member name (None for a NULL pointer)."""
-        return {name: getattr(self, name) for name in DATA_FIELDS}
+        return {**{name: getattr(self, name) for name in DATA_FIELDS}, **self.data_extra}
+
+    def config(self) -> dict:
+        """The ``omc_config`` members by C name (``qp.tol``: a member of its settings)."""
+        return {**{member: getattr(self, attr) for member, attr in CONFIG_FIELDS},
+                **self.config_extra}
 
 
 def prediction_matrices(model: DiscreteModel, H_p: int, H_u: int):

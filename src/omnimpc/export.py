@@ -171,19 +171,19 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
     renames = "".join(f"#define {n} {P}_{n}\n" for n in _public_names(headers))
     core = "".join(f"/* ---- core/{f} ---- */\n{_strip_includes(src[f])}\n" for f in _CORE_FILES)
     arrays = "".join(_array(P, k, v) for k, v in d.arrays().items() if v is not None)
-    data_ptrs = ", ".join(f"{P}_{k}" if v is not None else "NULL"
-                          for k, v in d.arrays().items())
-    cfg_lines = [
-        f"    c.hp = {d.hp};", f"    c.hu = {d.hu};", f"    c.bound_all = {d.bound_all};",
-        f"    c.compensate = {d.compensate};", f"    c.sign_mode = {d.sign_mode};",
-        f"    c.ubar_mode = {d.ubar_mode};",
-        *(f"    c.sign_threshold[{i}] = {_num(v)};" for i, v in enumerate(d.sign_threshold)),
-        f"    c.u_max = {_num(d.u_max)};",
-        f"    c.qp.method = {d.method};", f"    c.qp.max_iter = {d.max_iter};",
-        f"    c.qp.tol = {U}_TOL;", f"    c.qp.tau = {_num(d.tau)};",
-        f"    c.qp.warm_start = {d.warm_start};", f"    c.qp.polish = {d.polish};",
-        "    c.data_in_place = 1;",
-    ]
+    data_ptrs = "".join(f"\n            .{k} = {P}_{k}," if v is not None
+                        else f"\n            .{k} = NULL," for k, v in d.arrays().items())
+    cfg_lines = []
+    for member, value in d.config().items():  # every omc_config member the design sets
+        if member == "qp.tol":
+            cfg_lines.append(f"    c.qp.tol = {U}_TOL;")
+        elif isinstance(value, (tuple, list, np.ndarray)):
+            cfg_lines += [f"    c.{member}[{i}] = {_num(v)};" for i, v in enumerate(value)]
+        elif isinstance(value, (bool, int, np.integer)):
+            cfg_lines.append(f"    c.{member} = {int(value)};")
+        else:
+            cfg_lines.append(f"    c.{member} = {_num(value)};")
+    cfg_lines.append("    c.data_in_place = 1;")
     # the KKT tolerance of the interior point: single precision cannot reach 1e-10
     # (its rounding is ~1e-7); the polish still makes the answer exact to rounding
     tol_float = max(d.tol, 1e-5)
@@ -215,7 +215,7 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
         + f"    err = omc_assign(&c, {P}_mem.bytes, sizeof {P}_mem.bytes, &{P}_ctrl);\n"
         + "    if (err != OMC_OK) return err;\n"
         + "    {\n"
-        + f"        static const omc_data data = {{{data_ptrs}}};\n"
+        + f"        static const omc_data data = {{{data_ptrs}\n        }};\n"
         + "        d = data;\n    }\n"
         + f"    err = omc_setup({P}_ctrl, &d);\n"
         + f"    if (err != OMC_OK) {P}_ctrl = NULL;\n    return err;\n}}\n\n"
