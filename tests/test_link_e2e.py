@@ -461,3 +461,19 @@ def test_identification_plan_plays_over_the_link(tmp_path):
     sent = np.array([[r["u1"], r["u2"], r["u3"]] for r in rows[:n]])
     np.testing.assert_allclose(sent, plan.u[:n], atol=5e-4)  # 1 mV frames
     assert max(r["v"] for r in rows) > 0.01  # and the robot moved
+
+
+def test_onboard_against_a_robot_without_a_controller_stops_with_one_line(tmp_path):
+    # robot-sim takes COMMANDs only: REFERENCEs are never acknowledged by a STATUS
+    pair = Pair(tmp_path, name="not-onboard")
+    try:
+        sup = pair.start_supervisor("--onboard")
+        assert pair.wait_supervisor() == 1, pair.err()
+        s = pair.summary()
+        assert s["reason"] == "not-onboard" and s["arrivals"] == []
+        errors = [ln for ln in (pair.dir / "run.err").read_text().splitlines()
+                  if ln.startswith("omnimpc: error:")]
+        assert len(errors) == 1 and "ignores REFERENCE frames" in errors[0]
+        assert sup.returncode == 1
+    finally:
+        pair.kill_all()

@@ -151,7 +151,7 @@ class RunResult:
         The trajectory was finished.
     reason : str
         Why the run stopped: done | duration | interrupted | link-lost | link-error |
-        foreign-commands (the last three only over the link).
+        foreign-commands | not-onboard (the last four only over the link).
     summary : dict
         Counters and timings (the supervisor's; empty in simulation).
     """

@@ -182,6 +182,10 @@ def _cmd_run(args) -> int:
               f"stopped after {result.summary.get('foreign_detected_period')} periods"
               + ("" if args.key else " (a link key keeps it out: omnimpc keygen, --key)"))
         return EXIT_LINK
+    if result.reason == "not-onboard":
+        error("the robot ignores REFERENCE frames: --onboard needs a firmware built with an "
+              "exported controller (README \"Onboard mode\")")
+        return EXIT_FAILED
     if result.reason == "link-lost":
         error(f"the robot stopped answering: no STATUS for {args.link_loss} periods in a row")
         return EXIT_LINK

@@ -135,6 +135,7 @@ class Supervisor:
     MAX_SLEW = 0.0005   # largest schedule shift per period [s] (1 % of 50 ms)
     MIN_WAIT = 0.2      # after a late wake-up, wait at least this long for the status [T_s]
     LAST_CALL = 0.9     # ... but never past this point of the period [T_s]
+    NOT_ONBOARD = 5     # onboard: periods of REFERENCEs no STATUS acknowledges -> stop
 
     def __init__(self, session: LinkSession, controller, guidance, params: RobotParams, *,
                  duration: float, stop_when_done: bool = True, settle_time: float = 1.0,
@@ -242,6 +243,8 @@ class Supervisor:
         """A driven period's STATUS must report a command this supervisor sent, with the
         voltages it sent (to the mV; unless the robot saturated them): anything else means
         another transmitter is commanding the robot."""
+        if m.cmd_seq in self._sent:
+            self._acked = True  # the robot acts on this supervisor's frames
         if not self._sent or not m.flags & StatusFlag.ENABLED:
             return  # nothing sent yet, or motors off / zeroed by the watchdog
         mine = self._sent.get(m.cmd_seq, ())
@@ -273,6 +276,7 @@ class Supervisor:
         self._status, self._arrival, self._poses = base, arrival, {}
         self._robot_stale = self._robot_watchdog = 0
         self._sent, self._foreign, self._foreign_why, self.foreign_at = {}, 0, None, None
+        self._acked = False
         self._foreign_t_ms = None
         s.clear_counters()  # count exactly the frames after the last one received
         first_seq = (s.decoder.next_seq - 1) & 0xFFFF
@@ -337,6 +341,9 @@ class Supervisor:
             p = cascade.step(t, pose, x, truth_twist)
             if self._foreign:
                 reason, self.foreign_at = "foreign-commands", k
+                break
+            if self.onboard and not self._acked and k >= self.NOT_ONBOARD:
+                reason = "not-onboard"  # REFERENCEs ignored: no controller on the robot
                 break
             try:
                 if self.onboard:
