@@ -2,10 +2,15 @@
 # included by the top-level Makefile.
 #
 #   make firmware                     host build: build/firmware/omnimpc-robot-host
-#   make firmware-test                C unit tests + the host firmware end to end (and onboard)
-#   make firmware-qemu                cross build + end to end on mps2-an386 and mps2-an500
+#   make firmware-test                C unit tests + the host firmware end to end, unsigned and
+#                                     signed (a test key build/firmware/e2e.key, made when missing),
+#                                     and onboard (an exported controller, README "Onboard mode")
+#   make firmware-qemu [KEY=FILE]     cross build + end to end on mps2-an386 and mps2-an500,
+#                                     unsigned, and signed with the key FILE compiled into the
+#                                     image (build/firmware/<board>-key/; default: e2e.key)
 #   make firmware-qemu-run BOARD=B    the emulated board B, UART0 on a pty (path on stdout)
 #   make firmware-size                text/data/bss, worst stack depth, what libc is linked
+#   make firmware-bench               instructions per sign / verify on both boards (QEMU -icount)
 #   make footprint                    the exported controller on Cortex-M4F (float) / M7 (double):
 #                                     flash, RAM, stack, instructions per step under QEMU -icount
 #   make export-check                 the exported controller: freestanding -Werror, nm -u
@@ -33,9 +38,13 @@ ARM_LDFLAGS := -nostartfiles --specs=nano.specs -Tfirmware/boards/mps2/mps2.ld -
 FW_MPS2   := firmware/boards/mps2/startup.c firmware/boards/mps2/hal_mps2.c
 FW_ELF     = $(FW_OUT)/$(1)/omnimpc-robot-$(1).elf
 FW_PKGS   := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
+# signed link (docs/protocol.md sec. 8): the test key, and the images with a key in flash
+FW_E2E_KEY := $(FW_OUT)/e2e.key
+FW_QKEY    := $(or $(KEY),$(FW_E2E_KEY))
+FW_KELF    = $(FW_OUT)/$(1)-key/omnimpc-robot-$(1).elf
 
 .PHONY: firmware firmware-test firmware-qemu firmware-qemu-build firmware-qemu-run \
-        firmware-toolchain firmware-size footprint export-check
+        firmware-toolchain firmware-size firmware-bench FW_FORCE footprint export-check
 
 firmware: $(FW_HOST)
 
@@ -74,10 +83,19 @@ $(FW_OUT)/test_fw_onboard: firmware/tests/test_fw_onboard.c firmware/tests/fake_
 	$(FW_CC) $(FW_CFLAGS) -DFW_ONBOARD -Ifirmware/tests -Ifirmware/tests/onboard_stub \
 	  firmware/tests/test_fw_onboard.c firmware/tests/fake_hal.c $(FW_APP) $(FW_LINK) -o $@ -lm
 
-firmware-test: $(FW_OUT)/test_fw $(FW_OUT)/test_fw_onboard $(FW_HOST) $(FW_HOST_ONB) $(STAMP)
+# A key for the tests only (mode 0600, omnimpc.link.keys); never replaced once made.
+$(FW_E2E_KEY): | $(STAMP)
+	@mkdir -p $(FW_OUT)
+	$(PY) -c "import sys; from omnimpc.link.keys import generate_key_file as g; g(sys.argv[1])" $@
+
+firmware-test: $(FW_OUT)/test_fw $(FW_OUT)/test_fw_onboard $(FW_HOST) $(FW_HOST_ONB) $(STAMP) \
+               $(FW_E2E_KEY)
 	./$(FW_OUT)/test_fw
 	./$(FW_OUT)/test_fw_onboard
+	$(PY) -m pytest -q tests/test_firmware_key.py
 	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty
+	$(PY) firmware/tools/e2e.py --name host-key --key $(FW_E2E_KEY) \
+	  --out $(FW_OUT)/e2e-host-key.json -- ./$(FW_HOST) --port pty --key $(FW_E2E_KEY)
 	$(PY) firmware/tools/e2e.py --onboard --name host-onboard --out $(FW_OUT)/e2e-host-onboard.json \
 	  -- ./$(FW_HOST_ONB) --port pty
 
@@ -108,8 +126,23 @@ $(call FW_ELF_ONB,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boar
 endef
 $(foreach b,$(FW_BOARDS),$(eval $(call FW_ELF_ONB_RULE,$(b))))
 
-firmware-qemu-build: firmware-toolchain
-	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) \
+# The keyed images: the key as a generated header (firmware/tools/key_header.py,
+# rewritten only when the key changes), the image and map file mode 0600.
+define FW_KELF_RULE
+$(FW_OUT)/$(1)-key/fw_link_key.h: FW_FORCE | $(FW_QKEY)
+	@python3 firmware/tools/key_header.py $(FW_QKEY) $$@
+$(call FW_KELF,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boards/mps2/mps2.ld \
+                      $(FW_HDRS) $(FW_OUT)/$(1)-key/fw_link_key.h
+	$(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS) -DFW_HAVE_LINK_KEY -I$(FW_OUT)/$(1)-key $(FW_APP) \
+	  $(FW_SIM) $(FW_LINK) $(FW_MPS2) $(ARM_LDFLAGS) \
+	  -Wl,-Map=$(FW_OUT)/$(1)-key/omnimpc-robot-$(1).map -o $$@ -lm
+	chmod 600 $$@ $(FW_OUT)/$(1)-key/omnimpc-robot-$(1).map
+endef
+$(foreach b,$(FW_BOARDS),$(eval $(call FW_KELF_RULE,$(b))))
+FW_FORCE:
+
+firmware-qemu-build: firmware-toolchain $(if $(KEY),,$(FW_E2E_KEY))
+	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)) \
 	  $(call FW_ELF_ONB,$(b))) >&2
 
 # Everything but the pty path goes to stderr: the path is stdout's first line.
@@ -120,13 +153,32 @@ firmware-qemu-run:
 firmware-qemu: firmware-qemu-build $(STAMP)
 	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b) --out $(FW_OUT)/e2e-$(b).json \
 	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_ELF,$(b)) &&) true
+	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b)-key --key $(FW_QKEY) \
+	  --out $(FW_OUT)/e2e-$(b)-key.json \
+	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_KELF,$(b)) &&) true
 	$(PY) firmware/tools/e2e.py --onboard --no-kill --name mps2-an386-onboard \
 	  --out $(FW_OUT)/e2e-mps2-an386-onboard.json -- python3 firmware/tools/qemu_run.py \
 	  --board mps2-an386 --kernel $(call FW_ELF_ONB,mps2-an386)
-	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)))
+	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)))
 
 firmware-size: firmware-qemu-build
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)))
+
+# Signing cost (docs/protocol.md sec. 8) in instructions, QEMU -icount (firmware/tools/bench_sign.py).
+FW_BENCH = $(FW_OUT)/bench/bench_sign-$(1).elf
+define FW_BENCH_RULE
+$(call FW_BENCH,$(1)): firmware/bench/bench_sign.c firmware/boards/mps2/startup.c $(FW_LINK) \
+                       firmware/boards/mps2/mps2.ld $(FW_HDRS)
+	@mkdir -p $(FW_OUT)/bench
+	$(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS) firmware/bench/bench_sign.c firmware/boards/mps2/startup.c \
+	  $(FW_LINK) $(ARM_LDFLAGS) -o $$@
+endef
+$(foreach b,$(FW_BOARDS),$(eval $(call FW_BENCH_RULE,$(b))))
+
+firmware-bench: firmware-toolchain
+	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_BENCH,$(b))) >&2
+	$(foreach b,$(FW_BOARDS),python3 firmware/tools/bench_sign.py --board $(b) \
+	  --kernel $(call FW_BENCH,$(b)) --out $(FW_OUT)/bench/bench-$(b).json &&) true
 
 # The exported controller (omnimpc export) on the emulated boards: firmware/tools/footprint.py.
 footprint: firmware-toolchain $(STAMP)

@@ -115,13 +115,26 @@ typedef struct {
     double x[3];              /* body twist measured at the last tick */
     uint32_t steps, step_errors; /* controller steps run, and those not solved */
 #endif
+    /* signing (docs/protocol.md sec. 8): keyed = hal_link_key() gave a key; then
+     * every frame sent is signed (link id FW_LINK_ID), the decoder delivers only
+     * verified fresh frames and counts the others (dec.count.bad_signature,
+     * .stale, .unsigned_rejected, reported in SESSION), and auth.nonce is the
+     * session nonce drawn from hal_random() at fw_robot_init */
+    uint8_t keyed;
+    oml_auth auth;
 } fw_robot;
 
+/* The robot's link id in signed frames (docs/protocol.md sec. 8: 0 the PC, 1 the robot). */
+#define FW_LINK_ID 1u
+
 /* Start-up: motors off (watchdog state until an ENABLE command), encoders
- * zeroed at the counters' present values. */
+ * zeroed at the counters' present values; with a key (hal_link_key) a new
+ * session: nonce from hal_random (docs/protocol.md sec. 8). */
 void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3]);
 /* One received byte: a COMMAND drives the motors at once (docs/protocol.md
- * sec. 6, "--apply arrival"), a PING is answered by a PONG.  Built with
+ * sec. 6, "--apply arrival"), a PING is answered by a PONG (and, with a key,
+ * a SESSION right after it, sec. 8).  With a key only signed, verified, fresh
+ * frames get here (sec. 8 "Rules").  Built with
  * FW_ONBOARD (an exported controller, omnimpc_robot.h), a REFERENCE switches
  * to onboard mode: the controller's step runs at once for the current period
  * and again at every tick (fw_robot_tick) with the references shifted. */
