@@ -96,8 +96,8 @@ firmware-test: $(FW_OUT)/test_fw $(FW_OUT)/test_fw_onboard $(FW_HOST) $(FW_HOST_
 	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty
 	$(PY) firmware/tools/e2e.py --name host-key --key $(FW_E2E_KEY) \
 	  --out $(FW_OUT)/e2e-host-key.json -- ./$(FW_HOST) --port pty --key $(FW_E2E_KEY)
-	$(PY) firmware/tools/e2e.py --onboard --name host-onboard --out $(FW_OUT)/e2e-host-onboard.json \
-	  -- ./$(FW_HOST_ONB) --port pty
+	$(PY) firmware/tools/e2e.py --onboard --name host-onboard-key --key $(FW_E2E_KEY) \
+	  --out $(FW_OUT)/e2e-host-onboard-key.json -- ./$(FW_HOST_ONB) --port pty --key $(FW_E2E_KEY)
 
 # The cross toolchain and QEMU from Debian's packages, installed when missing.
 firmware-toolchain:
