@@ -7,14 +7,16 @@
 struct omc_controller {
     omc_config cfg;
     int nz, nb, nf, np;
-    double *F, *Mss, *Hr, *Gr, *Pz, *Pp;   /* setup data (copied in) */
-    double *p, *gr, *lb, *ub, *zb, *y;     /* per-step work */
-    double *p_last, *zb_last;              /* last solved step, for the fallback plan */
-    double *plan;                          /* u(k..k+hu-1) of the last solved step */
-    double *S, *Ad, *Bd, *L;               /* robust sign map, observer model and gain */
-    double *s_prev;                        /* OMC_SIGN_ROBUST: last sign (hysteresis) */
-    double *xhat, *dhat;                   /* observer: predicted x(k), d(k) */
-    double *d_last;                        /* d_hat of the last solved step (its plan) */
+    const omc_real *F, *Mss, *Hr, *Gr, *Pz, *Pp; /* setup data (copied in, or the caller's
+                                                 * with data_in_place) */
+    const omc_real *S, *Ad, *Bd, *L;       /* robust sign map, observer model and gain (same) */
+    omc_real *store;                       /* where copied data go (NULL: in place) */
+    omc_real *p, *gr, *lb, *ub, *zb, *y;   /* per-step work */
+    omc_real *p_last, *zb_last;            /* last solved step, for the fallback plan */
+    omc_real *plan;                        /* u(k..k+hu-1) of the last solved step */
+    omc_real *s_prev;                      /* OMC_SIGN_ROBUST: last sign (hysteresis) */
+    omc_real *xhat, *dhat;                 /* observer: predicted x(k), d(k) */
+    omc_real *d_last;                      /* d_hat of the last solved step (its plan) */
     int have_S;                            /* S given (else z = x) */
     int obs_init;                          /* the observer has a prediction */
     int have_plan;                         /* a solved step exists */
@@ -39,12 +41,13 @@ void omc_default_config(omc_config *c)
     c->sign_threshold[1] = OMC_DEFAULT_SIGN_THRESHOLD_VN;
     c->sign_threshold[2] = OMC_DEFAULT_SIGN_THRESHOLD_W;
     c->u_max = OMC_DEFAULT_U_MAX;
+    c->data_in_place = 0;
     omq_default_settings(&c->qp);
-    c->sign_on[0] = c->sign_on[1] = c->sign_on[2] = 0.0;
-    c->sign_off[0] = c->sign_off[1] = c->sign_off[2] = 0.0;
-    c->sign_ref[0] = c->sign_ref[1] = c->sign_ref[2] = 0.0;
+    c->sign_on[0] = c->sign_on[1] = c->sign_on[2] = OMC_R(0.0);
+    c->sign_off[0] = c->sign_off[1] = c->sign_off[2] = OMC_R(0.0);
+    c->sign_ref[0] = c->sign_ref[1] = c->sign_ref[2] = OMC_R(0.0);
     c->observer = 0;
-    c->d_max = 6.0;
+    c->d_max = OMC_R(6.0);
 }
 
 static int dims(const omc_config *c, int *nz, int *nb, int *np)
@@ -63,11 +66,13 @@ size_t omc_calculate_size(const omc_config *c)
     if (!dims(c, &nz, &nb, &np)) return 0;
     {
         int nf = nz - nb;
-        doubles = (size_t)(9 + 9 + nb * nb + nb * np + nf * nb + nf * np) /* data */
+        doubles = (c->data_in_place ? 0u : (size_t)(9 + 9 + nb * nb + nb * np + nf * nb +
+                                                    nf * np + 9 + 9 + 9 + 18)) /* data, S Ad Bd L */
                   + (size_t)(np + 5 * nb) + (size_t)(np + nb) + (size_t)nz
-                  + (size_t)(9 + 9 + 9 + 18) + (size_t)(3 + 3 + 3 + 3); /* S Ad Bd L, state */
+                  + (size_t)(3 + 3 + 3 + 3); /* state: s_prev xhat dhat d_last */
     }
-    return align8(sizeof(struct omc_controller)) + doubles * sizeof(double) +
+    /* the solver's block starts 8-aligned (an odd count of floats with OMC_FLOAT) */
+    return align8(sizeof(struct omc_controller)) + align8(doubles * sizeof(omc_real)) +
            omq_calculate_size(nb);
 }
 
@@ -75,26 +80,27 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
 {
     int nz, nb, np, nf, err;
     omc_controller *m;
-    double *d;
+    omc_real *d;
     unsigned char *qp_mem;
     size_t need;
     if (!c || !out) return OMC_ERR_NULL;
     if (!dims(c, &nz, &nb, &np)) return OMC_ERR_DIMENSION;
     need = omc_calculate_size(c);
     if (!memory || size < need || ((size_t)memory & 7u)) return OMC_ERR_MEMORY;
-    if (!(c->u_max > 0.0) || !isfinite(c->u_max) || c->sign_mode < 0 || c->sign_mode > 2 ||
-        c->ubar_mode < 0 || c->ubar_mode > 2 || c->observer < 0 || c->observer > 1 ||
-        (c->observer && (!(c->d_max >= 0.0) || !isfinite(c->d_max))))
+    if (!(c->u_max > OMC_R(0.0)) || !isfinite(c->u_max) || c->sign_mode < 0 || c->sign_mode > 2 ||
+        c->ubar_mode < 0 || c->ubar_mode > 2 || c->data_in_place < 0 || c->data_in_place > 1 ||
+        c->observer < 0 || c->observer > 1 ||
+        (c->observer && (!(c->d_max >= OMC_R(0.0)) || !isfinite(c->d_max))))
         return OMC_ERR_DATA;
     {
         int i;
         for (i = 0; i < 3; ++i)
-            if (!(c->sign_threshold[i] >= 0.0) || !isfinite(c->sign_threshold[i]))
+            if (!(c->sign_threshold[i] >= OMC_R(0.0)) || !isfinite(c->sign_threshold[i]))
                 return OMC_ERR_DATA;
         if (c->sign_mode == OMC_SIGN_ROBUST)
             for (i = 0; i < 3; ++i)
-                if (!(c->sign_off[i] >= 0.0) || !(c->sign_on[i] >= c->sign_off[i]) ||
-                    !isfinite(c->sign_on[i]) || !(c->sign_ref[i] >= 0.0) ||
+                if (!(c->sign_off[i] >= OMC_R(0.0)) || !(c->sign_on[i] >= c->sign_off[i]) ||
+                    !isfinite(c->sign_on[i]) || !(c->sign_ref[i] >= OMC_R(0.0)) ||
                     !isfinite(c->sign_ref[i]))
                     return OMC_ERR_DATA;
     }
@@ -106,13 +112,11 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
     m->nb = nb;
     m->nf = nf;
     m->np = np;
-    d = (double *)((unsigned char *)memory + align8(sizeof(struct omc_controller)));
-    m->F = d; d += 9;
-    m->Mss = d; d += 9;
-    m->Hr = d; d += nb * nb;
-    m->Gr = d; d += nb * np;
-    m->Pz = d; d += nf * nb;
-    m->Pp = d; d += nf * np;
+    d = (omc_real *)((unsigned char *)memory + align8(sizeof(struct omc_controller)));
+    if (!c->data_in_place) {
+        m->store = d;
+        d += 9 + 9 + nb * nb + nb * np + nf * nb + nf * np + 9 + 9 + 9 + 18; /* + S Ad Bd L */
+    }
     m->p = d; d += np;
     m->gr = d; d += nb;
     m->lb = d; d += nb;
@@ -122,22 +126,18 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
     m->p_last = d; d += np;
     m->zb_last = d; d += nb;
     m->plan = d; d += nz;
-    m->S = d; d += 9;
-    m->Ad = d; d += 9;
-    m->Bd = d; d += 9;
-    m->L = d; d += 18;
     m->s_prev = d; d += 3;
     m->xhat = d; d += 3;
     m->dhat = d; d += 3;
-    m->d_last = d; d += 3;
-    qp_mem = (unsigned char *)d;
+    m->d_last = d;
+    qp_mem = (unsigned char *)memory + (need - omq_calculate_size(nb));
     err = omq_assign(nb, qp_mem, omq_calculate_size(nb), &m->qp);
     if (err != OMQ_OK) return OMC_ERR_MEMORY;
     *out = m;
     return OMC_OK;
 }
 
-static int all_finite(const double *a, int n)
+static int all_finite(const omc_real *a, int n)
 {
     int i;
     for (i = 0; i < n; ++i)
@@ -157,27 +157,64 @@ int omc_setup(omc_controller *m, const omc_data *data)
         !all_finite(data->Gr, nb * np) || (nf > 0 && (!all_finite(data->Pz, nf * nb) ||
                                                       !all_finite(data->Pp, nf * np))))
         return OMC_ERR_DATA;
-    memcpy(m->F, data->F, 9 * sizeof(double));
-    memcpy(m->Mss, data->Mss, 9 * sizeof(double));
-    memcpy(m->Hr, data->Hr, (size_t)(nb * nb) * sizeof(double));
-    memcpy(m->Gr, data->Gr, (size_t)(nb * np) * sizeof(double));
-    if (nf > 0) {
-        memcpy(m->Pz, data->Pz, (size_t)(nf * nb) * sizeof(double));
-        memcpy(m->Pp, data->Pp, (size_t)(nf * np) * sizeof(double));
+    if (m->store) {
+        omc_real *d = m->store;
+        memcpy(d, data->F, 9 * sizeof(omc_real));
+        m->F = d; d += 9;
+        memcpy(d, data->Mss, 9 * sizeof(omc_real));
+        m->Mss = d; d += 9;
+        memcpy(d, data->Hr, (size_t)(nb * nb) * sizeof(omc_real));
+        m->Hr = d; d += nb * nb;
+        memcpy(d, data->Gr, (size_t)(nb * np) * sizeof(omc_real));
+        m->Gr = d; d += nb * np;
+        m->Pz = d;
+        m->Pp = d + nf * nb;
+        if (nf > 0) {
+            memcpy(d, data->Pz, (size_t)(nf * nb) * sizeof(omc_real));
+            memcpy(d + nf * nb, data->Pp, (size_t)(nf * np) * sizeof(omc_real));
+        }
+    } else { /* data_in_place: the caller's arrays (e.g. const data in flash) */
+        m->F = data->F;
+        m->Mss = data->Mss;
+        m->Hr = data->Hr;
+        m->Gr = data->Gr;
+        m->Pz = data->Pz;
+        m->Pp = data->Pp;
     }
+    /* the robust sign map and the observer: after F..Pp in the store (9 + 9 + 9 + 18) */
     m->have_S = 0;
+    m->S = m->Ad = m->Bd = m->L = NULL;
     if (m->cfg.sign_mode == OMC_SIGN_ROBUST && data->S) {
         if (!all_finite(data->S, 9)) return OMC_ERR_DATA;
-        memcpy(m->S, data->S, 9 * sizeof(double));
         m->have_S = 1;
     }
     if (m->cfg.observer) {
         if (!data->Ad || !data->Bd || !data->L) return OMC_ERR_NULL;
         if (!all_finite(data->Ad, 9) || !all_finite(data->Bd, 9) || !all_finite(data->L, 18))
             return OMC_ERR_DATA;
-        memcpy(m->Ad, data->Ad, 9 * sizeof(double));
-        memcpy(m->Bd, data->Bd, 9 * sizeof(double));
-        memcpy(m->L, data->L, 18 * sizeof(double));
+    }
+    if (m->store) {
+        omc_real *d = m->store + 9 + 9 + nb * nb + nb * np + nf * nb + nf * np;
+        if (m->have_S) {
+            memcpy(d, data->S, 9 * sizeof(omc_real));
+            m->S = d;
+        }
+        d += 9;
+        if (m->cfg.observer) {
+            memcpy(d, data->Ad, 9 * sizeof(omc_real));
+            memcpy(d + 9, data->Bd, 9 * sizeof(omc_real));
+            memcpy(d + 18, data->L, 18 * sizeof(omc_real));
+            m->Ad = d;
+            m->Bd = d + 9;
+            m->L = d + 18;
+        }
+    } else { /* data_in_place */
+        if (m->have_S) m->S = data->S;
+        if (m->cfg.observer) {
+            m->Ad = data->Ad;
+            m->Bd = data->Bd;
+            m->L = data->L;
+        }
     }
     {
         int err = omq_setup(m->qp, m->Hr, &m->cfg.qp);
@@ -195,27 +232,28 @@ void omc_reset(omc_controller *m)
     m->have_plan = 0;
     m->plan_fresh = 0;
     m->plan_pos = 0;
-    memset(m->plan, 0, (size_t)m->nz * sizeof(double));
-    memset(m->s_prev, 0, 3 * sizeof(double));
-    memset(m->xhat, 0, 3 * sizeof(double));
-    memset(m->dhat, 0, 3 * sizeof(double));
-    memset(m->d_last, 0, 3 * sizeof(double));
+    memset(m->plan, 0, (size_t)m->nz * sizeof(omc_real));
+    memset(m->s_prev, 0, 3 * sizeof(omc_real));
+    memset(m->xhat, 0, 3 * sizeof(omc_real));
+    memset(m->dhat, 0, 3 * sizeof(omc_real));
+    memset(m->d_last, 0, 3 * sizeof(omc_real));
     m->obs_init = 0;
 }
 
-static double sgn(double a) { return (double)((a > 0.0) - (a < 0.0)); }
+static omc_real sgn(omc_real a) { return (omc_real)((a > OMC_R(0.0)) - (a < OMC_R(0.0))); }
 
-static double clip(double a, double lim) { return a > lim ? lim : (a < -lim ? -lim : a); }
+static omc_real clip(omc_real a, omc_real lim) { return a > lim ? lim : (a < -lim ? -lim : a); }
 
 /* gr = G[:, :ncol] p[:ncol] for the nb x ld row-major G.  Three rows at a time
  * with two partial sums each: six independent add chains instead of one long
  * chain per row (the latency of the adds, not their number, is the cost). */
-static void gradient(const double *G, int ld, int nb, int ncol, const double *p, double *gr)
+static void gradient(const omc_real *G, int ld, int nb, int ncol, const omc_real *p, omc_real *gr)
 {
     int i = 0, j;
     for (; i + 3 <= nb; i += 3) {
-        const double *r0 = G + i * ld, *r1 = r0 + ld, *r2 = r1 + ld;
-        double a0 = 0.0, b0 = 0.0, a1 = 0.0, b1 = 0.0, a2 = 0.0, b2 = 0.0;
+        const omc_real *r0 = G + i * ld, *r1 = r0 + ld, *r2 = r1 + ld;
+        omc_real a0 = OMC_R(0.0), b0 = OMC_R(0.0), a1 = OMC_R(0.0), b1 = OMC_R(0.0);
+        omc_real a2 = OMC_R(0.0), b2 = OMC_R(0.0);
         for (j = 0; j + 2 <= ncol; j += 2) {
             a0 += r0[j] * p[j];
             b0 += r0[j + 1] * p[j + 1];
@@ -234,18 +272,18 @@ static void gradient(const double *G, int ld, int nb, int ncol, const double *p,
         gr[i + 2] = a2 + b2;
     }
     for (; i < nb; ++i) {
-        const double *r = G + i * ld;
-        double a = 0.0;
+        const omc_real *r = G + i * ld;
+        omc_real a = OMC_R(0.0);
         for (j = 0; j < ncol; ++j) a += r[j] * p[j];
         gr[i] = a;
     }
 }
 
-static int inputs_ok(const double *a, int n)
+static int inputs_ok(const omc_real *a, int n)
 {
     int i;
     for (i = 0; i < n; ++i)
-        if (!(fabs(a[i]) <= OMC_INPUT_LIMIT)) return 0; /* also false for NaN */
+        if (!(OMC_FABS(a[i]) <= OMC_INPUT_LIMIT)) return 0; /* also false for NaN */
     return 1;
 }
 
@@ -257,8 +295,8 @@ static void refresh_plan(omc_controller *m)
     for (i = 0; i < 3; ++i) m->plan[i] = m->zb_last[i] + m->p_last[3 + i]; /* + u_f */
     for (i = 3; i < nb; ++i) m->plan[i] = m->zb_last[i] - m->d_last[i % 3]; /* - d_hat */
     for (i = 0; i < m->nf; ++i) {
-        const double *pp = m->Pp + i * np, *pz = m->Pz + i * nb;
-        double acc = 0.0;
+        const omc_real *pp = m->Pp + i * np, *pz = m->Pz + i * nb;
+        omc_real acc = OMC_R(0.0);
         for (j = 0; j < np; ++j) acc += pp[j] * m->p_last[j];
         for (j = 0; j < nb; ++j) acc += pz[j] * m->zb_last[j];
         m->plan[nb + i] = acc - m->d_last[i % 3];
@@ -266,7 +304,7 @@ static void refresh_plan(omc_controller *m)
     m->plan_fresh = 1;
 }
 
-const double *omc_plan(omc_controller *m)
+const omc_real *omc_plan(omc_controller *m)
 {
     if (!m) return NULL;
     refresh_plan(m);
@@ -278,14 +316,14 @@ const double *omc_plan(omc_controller *m)
  * sign_on_i and keeps its sign down to sign_off_i (hysteresis, so one stray
  * encoder count never flips it); at rest the sign of the reference's next
  * step (S xbar(k+1))_i where that is above sign_ref_i, else 0. */
-static void robust_sign(omc_controller *m, const double *x, const double *xbar, double *s)
+static void robust_sign(omc_controller *m, const omc_real *x, const omc_real *xbar, omc_real *s)
 {
     const omc_config *c = &m->cfg;
     int i;
     for (i = 0; i < 3; ++i) {
-        double z, zr, sz;
+        omc_real z, zr, sz;
         if (m->have_S) {
-            const double *Si = m->S + 3 * i;
+            const omc_real *Si = m->S + 3 * i;
             z = Si[0] * x[0] + Si[1] * x[1] + Si[2] * x[2];
             zr = Si[0] * xbar[0] + Si[1] * xbar[1] + Si[2] * xbar[2];
         } else {
@@ -293,13 +331,13 @@ static void robust_sign(omc_controller *m, const double *x, const double *xbar, 
             zr = xbar[i];
         }
         sz = sgn(z);
-        if (sz != 0.0 && (fabs(z) >= c->sign_on[i] ||
-                          (sz == m->s_prev[i] && fabs(z) > c->sign_off[i]))) {
+        if (sz != OMC_R(0.0) && (OMC_FABS(z) >= c->sign_on[i] ||
+                          (sz == m->s_prev[i] && OMC_FABS(z) > c->sign_off[i]))) {
             s[i] = sz;           /* moving (or still moving: hysteresis) */
             m->s_prev[i] = sz;
         } else {                 /* at rest, or creeping below sign_on: the reference */
-            s[i] = fabs(zr) > c->sign_ref[i] ? sgn(zr) : 0.0;
-            m->s_prev[i] = 0.0;
+            s[i] = OMC_FABS(zr) > c->sign_ref[i] ? sgn(zr) : OMC_R(0.0);
+            m->s_prev[i] = OMC_R(0.0);
         }
     }
 }
@@ -307,20 +345,20 @@ static void robust_sign(omc_controller *m, const double *x, const double *xbar, 
 /* Observer, filter form: the prediction xhat, dhat made at the last step is
  * corrected with the measured x: [xhat; dhat] += L (x - xhat).  The first
  * step takes xhat = x, dhat = 0.  d_hat is clipped to +-d_max. */
-static void observer_update(omc_controller *m, const double *x, double *d_hat)
+static void observer_update(omc_controller *m, const omc_real *x, omc_real *d_hat)
 {
     int i;
     if (!m->obs_init) {
         for (i = 0; i < 3; ++i) {
             m->xhat[i] = x[i];
-            m->dhat[i] = 0.0;
+            m->dhat[i] = OMC_R(0.0);
         }
         m->obs_init = 1;
     } else {
-        double e[3], xn[3];
+        omc_real e[3], xn[3];
         for (i = 0; i < 3; ++i) e[i] = x[i] - m->xhat[i];
         for (i = 0; i < 3; ++i) {
-            const double *Lx = m->L + 3 * i, *Ld = m->L + 3 * (3 + i);
+            const omc_real *Lx = m->L + 3 * i, *Ld = m->L + 3 * (3 + i);
             xn[i] = m->xhat[i] + Lx[0] * e[0] + Lx[1] * e[1] + Lx[2] * e[2];
             m->dhat[i] = clip(m->dhat[i] + Ld[0] * e[0] + Ld[1] * e[1] + Ld[2] * e[2],
                               m->cfg.d_max);
@@ -334,11 +372,11 @@ static void observer_update(omc_controller *m, const double *x, double *d_hat)
  * model of eq. (15) with Kd s = -Bd u_f (eq. 16) and the input disturbance d. */
 static void observer_predict(omc_controller *m, const omc_result *r)
 {
-    double w[3], xn[3];
+    omc_real w[3], xn[3];
     int i;
     for (i = 0; i < 3; ++i) w[i] = r->u[i] - r->u_f[i] + m->dhat[i];
     for (i = 0; i < 3; ++i) {
-        const double *a = m->Ad + 3 * i, *b = m->Bd + 3 * i;
+        const omc_real *a = m->Ad + 3 * i, *b = m->Bd + 3 * i;
         xn[i] = a[0] * m->xhat[0] + a[1] * m->xhat[1] + a[2] * m->xhat[2] + b[0] * w[0] +
                 b[1] * w[1] + b[2] * w[2];
     }
@@ -356,21 +394,21 @@ static void apply_fallback(omc_controller *m, omc_result *r, int status)
         refresh_plan(m);
         for (i = 0; i < 3; ++i) r->u[i] = clip(m->plan[3 * m->plan_pos + i], m->cfg.u_max);
     } else {
-        for (i = 0; i < 3; ++i) r->u[i] = 0.0;
+        for (i = 0; i < 3; ++i) r->u[i] = OMC_R(0.0);
     }
     for (i = 0; i < 3; ++i) {
-        if (!isfinite(r->u[i])) r->u[i] = 0.0;
+        if (!isfinite(r->u[i])) r->u[i] = OMC_R(0.0);
         r->u_c[i] = r->u[i];
-        r->u_f[i] = 0.0;
+        r->u_f[i] = OMC_R(0.0);
     }
 }
 
-int omc_step(omc_controller *m, const double *x, const double *xbar, const double *ubar,
+int omc_step(omc_controller *m, const omc_real *x, const omc_real *xbar, const omc_real *ubar,
              omc_result *r)
 {
     const omc_config *c;
     int i, j, nb, np, hp, hu, qs;
-    double *p;
+    omc_real *p;
     omq_info info;
     if (!m || !r) return OMC_STATUS_INVALID_INPUT;
     memset(r, 0, sizeof(*r));
@@ -395,8 +433,8 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
         robust_sign(m, x, xbar, r->sgn);
     } else {
         for (i = 0; i < 3; ++i) {
-            double s = sgn(x[i]);
-            if (c->sign_mode == OMC_SIGN_REFERENCE && fabs(x[i]) <= c->sign_threshold[i])
+            omc_real s = sgn(x[i]);
+            if (c->sign_mode == OMC_SIGN_REFERENCE && OMC_FABS(x[i]) <= c->sign_threshold[i])
                 s = sgn(xbar[i]);
             r->sgn[i] = s;
         }
@@ -404,29 +442,29 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
     if (c->observer) observer_update(m, x, r->d_hat);
     /* u_f = -Bd^-1 Kd sgn(x) (eq. 16) */
     for (i = 0; i < 3; ++i) {
-        double uf = 0.0;
+        omc_real uf = OMC_R(0.0);
         if (c->compensate)
             uf = m->F[3 * i] * r->sgn[0] + m->F[3 * i + 1] * r->sgn[1] + m->F[3 * i + 2] * r->sgn[2];
         p[i] = x[i];
         p[3 + i] = c->observer ? uf - r->d_hat[i] : uf; /* first move: u_f - d_hat */
         r->u_f[i] = uf;
     }
-    memcpy(p + 6, xbar, (size_t)(3 * hp) * sizeof(double));
+    memcpy(p + 6, xbar, (size_t)(3 * hp) * sizeof(omc_real));
     {
-        double *pu = p + 6 + 3 * hp;
+        omc_real *pu = p + 6 + 3 * hp;
         if (c->ubar_mode == OMC_UBAR_GIVEN) {
-            memcpy(pu, ubar, (size_t)(3 * hu) * sizeof(double));
+            memcpy(pu, ubar, (size_t)(3 * hu) * sizeof(omc_real));
         } else if (c->ubar_mode == OMC_UBAR_STEADY) {
             /* ubar(k+j) holds xbar(k+j+1) in steady state; for j = 0 it is the total
              * input u(k), so it carries the friction term when compensating */
             for (j = 0; j < hu; ++j) {
-                const double *xr = xbar + 3 * j;
+                const omc_real *xr = xbar + 3 * j;
                 for (i = 0; i < 3; ++i) {
-                    double a = m->Mss[3 * i] * xr[0] + m->Mss[3 * i + 1] * xr[1] +
+                    omc_real a = m->Mss[3 * i] * xr[0] + m->Mss[3 * i + 1] * xr[1] +
                                m->Mss[3 * i + 2] * xr[2];
                     if (j == 0 && c->compensate) {
                         if (m->have_S) {
-                            const double *Si = m->S;
+                            const omc_real *Si = m->S;
                             a += m->F[3 * i] * sgn(Si[0] * xr[0] + Si[1] * xr[1] + Si[2] * xr[2]) +
                                  m->F[3 * i + 1] * sgn(Si[3] * xr[0] + Si[4] * xr[1] +
                                                        Si[5] * xr[2]) +
@@ -446,7 +484,7 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
                 }
             }
         } else {
-            memset(pu, 0, (size_t)(3 * hu) * sizeof(double));
+            memset(pu, 0, (size_t)(3 * hu) * sizeof(omc_real));
         }
         /* offset-free: u(k+j) = u_c(k+j) - d_hat for j >= 1, so the reference of
          * u_c(k+j) is ubar(k+j) + d_hat */
@@ -463,7 +501,7 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
         m->ub[i] = c->u_max - p[3 + i];
     }
     for (i = 3; i < nb; ++i) {
-        double dh = c->observer ? r->d_hat[i % 3] : 0.0; /* |u_c - d_hat| <= u_max */
+        omc_real dh = c->observer ? r->d_hat[i % 3] : OMC_R(0.0); /* |u_c - d_hat| <= u_max */
         m->lb[i] = -c->u_max + dh;
         m->ub[i] = c->u_max + dh;
     }
@@ -491,9 +529,9 @@ int omc_step(omc_controller *m, const double *x, const double *xbar, const doubl
         if (c->observer) observer_predict(m, r);
         return r->status;
     }
-    memcpy(m->p_last, p, (size_t)np * sizeof(double));
-    memcpy(m->zb_last, m->zb, (size_t)nb * sizeof(double));
-    if (c->observer) memcpy(m->d_last, r->d_hat, 3 * sizeof(double));
+    memcpy(m->p_last, p, (size_t)np * sizeof(omc_real));
+    memcpy(m->zb_last, m->zb, (size_t)nb * sizeof(omc_real));
+    if (c->observer) memcpy(m->d_last, r->d_hat, 3 * sizeof(omc_real));
     m->have_plan = 1;
     m->plan_fresh = 0;
     m->plan_pos = 0;

@@ -32,26 +32,30 @@ import numpy as np
 
 from . import _core
 from .contracts import Status
+from .design import (  # noqa: F401  (re-exported: the design helpers lived here)
+    BOUNDS,
+    COMPENSATION,
+    DEFAULT_ENCODER_CPR,
+    SIGN,
+    SOLVERS,
+    UBAR,
+    controller_data,
+    observer_gain,
+    prediction_matrices,
+    sign_thresholds,
+    wheel_compensation,
+)
 from .discretize import DiscreteModel
 from .errors import ParameterError
-from .params import RobotParams, check_sample_time, wheel_matrix
+from .params import RobotParams, check_sample_time
 
 __all__ = ["MPCTuning", "MPCComp", "Status", "StepResult"]
 
 StepResult = _core.StepResult
 
 
-_BOUNDS = {"first": 0, "horizon": 1}
-_UBAR = {n.removeprefix("OMC_UBAR_").lower(): v
-         for n, v in _core.ENUMS["omc_ubar_mode"].items()}
-_SIGN = {n.removeprefix("OMC_SIGN_").lower(): v
-         for n, v in _core.ENUMS["omc_sign_mode"].items()}
-_COMPENSATION = ("axis", "wheel")
-
-#: Encoder of the robot the robust sign is derived for, by default: 16 CPT x4
-#: on the motor, 19:1 gear (the A-max 22's cheap magnetic encoder; docs/mpc.md sec. 11).
-DEFAULT_ENCODER_CPR = 1216
-_SOLVERS = {"ipm": _core.METHOD_IPM, "active_set": _core.METHOD_ACTIVE_SET}
+_BOUNDS, _UBAR, _SIGN, _SOLVERS = BOUNDS, UBAR, SIGN, SOLVERS
+_COMPENSATION = COMPENSATION
 
 
 def _weight(name: str, value) -> np.ndarray:
@@ -209,95 +213,6 @@ class MPCTuning:
                                  "need (x, d, y) > 0 (y may be None: one encoder count)")
 
 
-def prediction_matrices(model: DiscreteModel, H_p: int, H_u: int):
-    """Phi (3H_p x 3) and Theta (3H_p x 3H_u) with X = Phi x(k) + Theta U (eq. 17).
-
-    Inputs after k+H_u-1 are held at u_c(k+H_u-1), so Theta's last block
-    column sums the powers that input feeds.
-    """
-    Ad, Bd = model.Ad, model.Bd
-    powers = [np.eye(3)]
-    for _ in range(H_p):
-        powers.append(Ad @ powers[-1])
-    Phi = np.vstack(powers[1:])
-    Theta = np.zeros((3 * H_p, 3 * H_u))
-    for i in range(1, H_p + 1):  # x(k+i)
-        for j in range(i):  # u(k+j) reaches x(k+i) through A_d^(i-1-j) B_d
-            m = min(j, H_u - 1)
-            Theta[3 * (i - 1) : 3 * i, 3 * m : 3 * m + 3] += powers[i - 1 - j] @ Bd
-    return Phi, Theta
-
-
-def wheel_compensation(model: DiscreteModel, params) -> np.ndarray:
-    """F of u_f = F sgn(omega) with friction at the wheels (docs/mpc.md sec. 11).
-
-    -B_d^-1 Kw_d, which is diag(R_a Cw_i/(l K_t)) because B_d = Gamma B and
-    Kw_d = Gamma Kw share the left factor Minv G.  A robot whose parameters
-    have no wheel friction (Table I) gets the per-wheel equivalent of its
-    body-axis friction: for wheel i the largest voltage eq. (16) puts on it
-    for motion along one axis, max_j |F_ij|.
-    """
-    if np.any(params.C_wheel > 0):
-        Kwd = model.Kwd if model.Kwd is not None else np.zeros((3, 3))
-        return -np.linalg.solve(model.Bd, Kwd)
-    F_axis = -np.linalg.solve(model.Bd, model.Kd)
-    return np.diag(np.abs(F_axis).max(axis=1))
-
-
-def sign_thresholds(params, tuning: MPCTuning, wheel: bool):
-    """(on, off, ref) thresholds of the robust sign (docs/mpc.md sec. 11).
-
-    One encoder count in a sample is q = 2 pi/(cpr T_s) rad/s of wheel
-    speed; on = on_counts q + 3 noise_std, off = off_counts q + noise_std,
-    ref = ref_counts q.  In body axes (``wheel=False``) each is the largest
-    body speed of one wheel showing that wheel speed, per axis.
-    """
-    q = 2.0 * math.pi / (tuning.encoder_cpr * params.T_s)
-    on_c, off_c, ref_c = (float(v) for v in tuning.sign_counts)
-    sig = float(tuning.noise_std)
-    levels = np.array([on_c * q + 3.0 * sig, off_c * q + sig, ref_c * q])
-    if wheel:
-        return tuple(np.full(3, lv) for lv in levels)
-    T = np.abs(np.linalg.inv(wheel_matrix(params.b, params.delta).T)) * params.r
-    per_axis = T.max(axis=1)  # body speed of one wheel's unit speed
-    return tuple(lv * per_axis for lv in levels)
-
-
-def observer_gain(model: DiscreteModel, params, tuning: MPCTuning) -> np.ndarray:
-    """Steady-state Kalman gain L (6 x 3, filter form) of the disturbance model.
-
-    x(k+1) = A_d x + B_d (u + d) + K_d s, d(k+1) = d, y = x (docs/mpc.md
-    sec. 12).  Process noise: independent rim speeds with std sigma_x per
-    sample (body covariance T T' sigma_x^2, T = (G')^-1 maps rim speeds to the
-    body twist), d with std sigma_d per sample; measurement noise of the rim
-    speeds sigma_y (covariance T T' sigma_y^2).  L = P C' (C P C' + R)^-1 with
-    P the prior covariance of the filter's discrete Riccati equation.
-    """
-    from scipy.linalg import solve_discrete_are
-
-    sx, sd, sy = tuning.observer_sigma
-    if params is not None:
-        T = np.linalg.inv(wheel_matrix(params.b, params.delta).T)  # body twist per rim speed
-        if sy is None:
-            sy = params.r * 2.0 * math.pi / (tuning.encoder_cpr * params.T_s)
-    else:
-        T = np.eye(3)
-        if sy is None:
-            sy = 0.0036
-    Qx = sx**2 * T @ T.T
-    Ry = sy**2 * T @ T.T
-    A = np.block([[model.Ad, model.Bd], [np.zeros((3, 3)), np.eye(3)]])
-    C = np.hstack([np.eye(3), np.zeros((3, 3))])
-    Qn = np.block([[Qx, np.zeros((3, 3))], [np.zeros((3, 3)), sd**2 * np.eye(3)]])
-    P = solve_discrete_are(A.T, C.T, Qn, Ry)
-    return P @ C.T @ np.linalg.inv(C @ P @ C.T + Ry)
-
-
-def _c_array(a):
-    """float64, C-contiguous (what the C setup reads), or None."""
-    return None if a is None else np.ascontiguousarray(a, dtype=float)
-
-
 def _as_float64(**arrays) -> list:
     """Each array as C-ordered native float64 (converted once), or a TypeError naming it.
 
@@ -380,66 +295,24 @@ class MPCComp:
         if not (math.isfinite(self.u_max) and self.u_max > 0):
             raise ParameterError("u_max", u_max, "must be a finite voltage > 0")
         self.H_p, self.H_u = t.H_p, t.H_u
-        if np.linalg.matrix_rank(model.Bd) < 3:
-            raise ParameterError("Bd", model.Bd.tolist(), "must have full rank (eq. 16)")
-
-        Bd_inv = np.linalg.inv(model.Bd)
-        self.F = -Bd_inv @ model.Kd  # u_f = F sgn(x), eq. (16)
-        self.S = None  # sign coordinates z = S x (None: the body axes)
-        needs_params = t.compensation_model == "wheel" or t.sign_at_rest == "robust"
-        if needs_params and params is None:
-            raise ParameterError("params", None, "compensation_model='wheel' and "
-                                 "sign_at_rest='robust' need the robot's RobotParams")
-        if t.compensation_model == "wheel":
-            self.S = wheel_matrix(params.b, params.delta).T / params.r  # omega = G'x/r
-            self.F = wheel_compensation(model, params)
-        self.Mss = Bd_inv @ (np.eye(3) - model.Ad)  # steady input of eq. (17)
-        Phi, Theta = prediction_matrices(model, t.H_p, t.H_u)
-        Qc = np.kron(np.eye(t.H_p), t.Qm)
-        Rc = np.kron(np.eye(t.H_u), t.Rm)
-        E0 = np.zeros((3 * t.H_u, 3))
-        E0[:3] = np.eye(3)
-        self.H = 2.0 * (Theta.T @ Qc @ Theta + Rc)  # eq. (20)
-        self.H = 0.5 * (self.H + self.H.T)
-        # g = Gp @ p, p = [x; u_f; Xbar; Ubar]  (eq. 21)
-        self.Gp = 2.0 * np.hstack([Theta.T @ Qc @ Phi, Rc @ E0, -Theta.T @ Qc, -Rc])
-        if np.min(np.linalg.eigvalsh(self.H)) <= 1e-12 * np.max(np.abs(self.H)):
-            raise ParameterError("Q", t.Q, "with this R the QP Hessian is not positive definite")
-
-        nz = 3 * t.H_u
-        nb = nz if t.bound == "horizon" else 3
-        Hbb, Hbf, Hff = self.H[:nb, :nb], self.H[:nb, nb:], self.H[nb:, nb:]
-        if nb < nz:  # condense the unbounded moves (their minimiser is linear)
-            K = np.linalg.solve(Hff, Hbf.T).T  # Hbf Hff^-1
-            Hr = Hbb - K @ Hbf.T
-            Gr = self.Gp[:nb] - K @ self.Gp[nb:]
-            Pz = -K.T  # U_f = Pz U_b + Pp p
-            Pp = -np.linalg.solve(Hff, self.Gp[nb:])
-        else:
-            Hr, Gr, Pz, Pp = Hbb, self.Gp, None, None
-        self.Hr = 0.5 * (Hr + Hr.T)
-        self.Gr, self.Pz, self.Pp = Gr, Pz, Pp
+        d = controller_data(model, t, u_max=self.u_max, compensation=self.compensation,
+                            params=params)
+        self.data = d
+        self.F, self.Mss, self.H, self.Gp = d.F, d.Mss, d.H, d.Gp
+        self.Hr, self.Gr, self.Pz, self.Pp = d.Hr, d.Gr, d.Pz, d.Pp
+        # the robust sign and the observer (docs/mpc.md sec. 11-12)
+        self.S = d.S  # sign coordinates z = S x (None: the body axes)
+        self.sign_on = d.config_extra.get("sign_on")
+        self.sign_off = d.config_extra.get("sign_off")
+        self.sign_ref = d.config_extra.get("sign_ref")
+        self.L = d.data_extra.get("L")
         self._ctrl = _core.Controller(
-            hp=t.H_p,
-            hu=t.H_u,
-            bound_all=nb == nz,
-            compensate=self.compensation,
-            sign_mode=_SIGN[t.sign_at_rest],
-            ubar_mode=_UBAR[t.ubar],
-            sign_threshold=np.asarray(t.sign_threshold, dtype=float),
-            u_max=self.u_max,
-            method=_SOLVERS[t.solver],
-            max_iter=t.max_iter,
-            tol=t.tol,
-            tau=t.tau,
-            F=_c_array(self.F),
-            Mss=_c_array(self.Mss),
-            Hr=_c_array(self.Hr),
-            Gr=_c_array(self.Gr),
-            Pz=_c_array(Pz),
-            Pp=_c_array(Pp),
-            polish=t.polish,
-            **self._extensions(model, params),
+            hp=d.hp, hu=d.hu, bound_all=d.bound_all, compensate=d.compensate,
+            sign_mode=d.sign_mode, ubar_mode=d.ubar_mode,
+            sign_threshold=np.asarray(d.sign_threshold, dtype=float), u_max=d.u_max,
+            method=d.method, max_iter=d.max_iter, tol=d.tol, tau=d.tau,
+            F=d.F, Mss=d.Mss, Hr=d.Hr, Gr=d.Gr, Pz=d.Pz, Pp=d.Pp, polish=d.polish,
+            **d.config_extra, **d.data_extra,
         )
         # bound once: the per-step call is then one attribute load away from C
         self._step = self._ctrl.step
@@ -512,22 +385,6 @@ class MPCComp:
             return self._step_into(out, x, xbar, ubar)
         except TypeError:
             return self._step_into(out, *_as_float64(x=x, xbar=xbar, ubar=ubar))
-
-    def _extensions(self, model: DiscreteModel, params) -> dict:
-        """The C config and data of the robust sign and the observer (docs/mpc.md sec. 11-12)."""
-        t = self.tuning
-        ext = {}
-        self.sign_on = self.sign_off = self.sign_ref = None
-        if t.sign_at_rest == "robust":
-            on, off, ref = sign_thresholds(params, t, wheel=self.S is not None)
-            self.sign_on, self.sign_off, self.sign_ref = on, off, ref
-            ext.update(sign_on=on, sign_off=off, sign_ref=ref, S=_c_array(self.S))
-        self.L = None
-        if t.offset_free:
-            self.L = observer_gain(model, params, t)
-            ext.update(observer=True, d_max=self.u_max, Ad=_c_array(model.Ad),
-                       Bd=_c_array(model.Bd), L=_c_array(self.L))
-        return ext
 
     def reset(self) -> None:
         """Forget the stored plan, the sign's memory and the observer's estimate."""

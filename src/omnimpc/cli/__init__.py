@@ -7,6 +7,7 @@ module         verbs
 ``reproduce``  ``reproduce``, ``compare``
 ``link``       ``robot-sim``, ``run``, ``link-test``
 ``identify``   ``identify plan|simulate|fit``
+``export``     ``export``
 ``sweep``      ``sweep``
 =============  ==========================================
 
@@ -22,7 +23,7 @@ import argparse
 import sys
 
 from ..errors import InputError, ParameterError
-from . import identify, link, model, reproduce, sweep
+from . import export, identify, link, model, reproduce, sweep
 from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, error, shorten
 
 __all__ = ["main", "build_parser"]
@@ -45,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
                "130 interrupted",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    for group in (model, reproduce, link, identify, sweep):
+    for group in (model, reproduce, link, identify, export, sweep):
         group.add_parsers(sub)
     return parser
 
