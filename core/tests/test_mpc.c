@@ -245,10 +245,11 @@ static void robust_sign(void)
 static void observer_offset_free(void)
 {
     static double F[9], Mss[9], Hr[9], Gr[3 * 12], Ad[9], Bd[9], L[18];
+    static double mem2[4096];
     omc_config c;
-    omc_controller *ctrl;
+    omc_controller *ctrl, *inplace;
     omc_data d;
-    omc_result r;
+    omc_result r, r2;
     int i, k;
     double x[3] = {0.0, 0.0, 0.0}, xbar[3] = {0.3, -0.2, 0.1}, dist[3] = {0.7, -0.4, 1.1};
     omc_default_config(&c);
@@ -281,9 +282,17 @@ static void observer_offset_free(void)
     d.Bd = Bd;
     d.L = L;
     CHECK(omc_setup(ctrl, &d) == OMC_OK);
+    /* the same controller on the caller's arrays (data_in_place): the observer's
+     * model and gain are read in place, its state stays in the work area */
+    c.data_in_place = 1;
+    CHECK(omc_calculate_size(&c) <= sizeof mem2);
+    CHECK(omc_assign(&c, mem2, sizeof mem2, &inplace) == OMC_OK);
+    CHECK(omc_setup(inplace, &d) == OMC_OK);
     for (k = 0; k < 200; ++k) {
         CHECK(omc_step(ctrl, x, xbar, NULL, &r) == OMC_STATUS_SOLVED);
+        CHECK(omc_step(inplace, x, xbar, NULL, &r2) == OMC_STATUS_SOLVED);
         for (i = 0; i < 3; ++i) {
+            CHECK(r.u[i] == r2.u[i] && r.d_hat[i] == r2.d_hat[i]);
             CHECK(fabs(r.u[i]) <= 6.0);
             CHECK(fabs(r.u[i] - (r.u_c[i] + r.u_f[i] - r.d_hat[i])) < 1e-12);
             x[i] = 0.5 * x[i] + (r.u[i] - r.u_f[i] + dist[i]);
