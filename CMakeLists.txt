@@ -52,3 +52,9 @@ if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
                          -pedantic -Wshadow -Wconversion -Wno-sign-conversion)
 endif()
 install(TARGETS omnimpc_sim LIBRARY DESTINATION omnimpc)
+
+# The core's sources beside the extension: `omnimpc export` copies them into
+# the files it writes (src/omnimpc/export.py; an editable install reads core/).
+install(FILES core/include/omnimpc/boxqp.h core/include/omnimpc/mpc.h
+        DESTINATION omnimpc/csrc/include/omnimpc)
+install(FILES core/src/boxqp.c core/src/mpc.c DESTINATION omnimpc/csrc/src)

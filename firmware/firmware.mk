@@ -3,13 +3,17 @@
 #
 #   make firmware                     host build: build/firmware/omnimpc-robot-host
 #   make firmware-test                C unit tests + the host firmware end to end, unsigned and
-#                                     signed (a test key build/firmware/e2e.key, made when missing)
+#                                     signed (a test key build/firmware/e2e.key, made when missing),
+#                                     and onboard (an exported controller, README "Onboard mode")
 #   make firmware-qemu [KEY=FILE]     cross build + end to end on mps2-an386 and mps2-an500,
 #                                     unsigned, and signed with the key FILE compiled into the
 #                                     image (build/firmware/<board>-key/; default: e2e.key)
 #   make firmware-qemu-run BOARD=B    the emulated board B, UART0 on a pty (path on stdout)
 #   make firmware-size                text/data/bss, worst stack depth, what libc is linked
 #   make firmware-bench               instructions per sign / verify on both boards (QEMU -icount)
+#   make footprint                    the exported controller on Cortex-M4F (float) / M7 (double):
+#                                     flash, RAM, stack, instructions per step under QEMU -icount
+#   make export-check                 the exported controller: freestanding -Werror, nm -u
 
 FW_OUT    := build/firmware
 FW_WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion
@@ -40,9 +44,27 @@ FW_QKEY    := $(or $(KEY),$(FW_E2E_KEY))
 FW_KELF    = $(FW_OUT)/$(1)-key/omnimpc-robot-$(1).elf
 
 .PHONY: firmware firmware-test firmware-qemu firmware-qemu-build firmware-qemu-run \
-        firmware-toolchain firmware-size firmware-bench FW_FORCE
+        firmware-toolchain firmware-size firmware-bench FW_FORCE footprint export-check
 
 firmware: $(FW_HOST)
+
+# Onboard mode (README "Onboard mode"): the same firmware with an exported controller
+# (omnimpc export, MPC-COMP of Table I) run in its tick: -DFW_ONBOARD; the M4F in float.
+FW_ONB_DIR  := $(FW_OUT)/onboard
+FW_ONB_SRC  := $(FW_ONB_DIR)/omnimpc_robot.c
+FW_HOST_ONB := $(FW_OUT)/omnimpc-robot-host-onboard
+FW_ELF_ONB   = $(FW_OUT)/$(1)/omnimpc-robot-$(1)-onboard.elf
+ONB_mps2-an386 := -DOMC_FLOAT
+ONB_mps2-an500 :=
+
+$(FW_ONB_SRC): $(STAMP) core/src/boxqp.c core/src/mpc.c core/include/omnimpc/boxqp.h \
+               core/include/omnimpc/mpc.h src/omnimpc/export.py src/omnimpc/design.py
+	$(VENV)/bin/omnimpc export --controller MPC-COMP --out $(FW_ONB_DIR)
+
+$(FW_HOST_ONB): $(FW_APP) $(FW_SIM) $(FW_LINK) firmware/boards/host/hal_host.c $(FW_HDRS) \
+                $(FW_ONB_SRC)
+	$(FW_CC) $(FW_CFLAGS) -DFW_ONBOARD -I$(FW_ONB_DIR) $(FW_APP) $(FW_SIM) $(FW_LINK) \
+	  firmware/boards/host/hal_host.c $(FW_ONB_SRC) -o $@ -lm
 
 $(FW_HOST): $(FW_APP) $(FW_SIM) $(FW_LINK) firmware/boards/host/hal_host.c $(FW_HDRS)
 	@mkdir -p $(FW_OUT)
@@ -54,17 +76,28 @@ $(FW_OUT)/test_fw: firmware/tests/test_fw.c firmware/tests/fake_hal.c firmware/t
 	$(FW_CC) $(FW_CFLAGS) -Ifirmware/tests firmware/tests/test_fw.c firmware/tests/fake_hal.c \
 	  $(FW_APP) $(FW_LINK) -o $@ -lm
 
+$(FW_OUT)/test_fw_onboard: firmware/tests/test_fw_onboard.c firmware/tests/fake_hal.c \
+                           firmware/tests/fake_hal.h firmware/tests/onboard_stub/omnimpc_robot.h \
+                           $(FW_APP) $(FW_LINK) $(FW_HDRS) core/tests/testkit.h
+	@mkdir -p $(FW_OUT)
+	$(FW_CC) $(FW_CFLAGS) -DFW_ONBOARD -Ifirmware/tests -Ifirmware/tests/onboard_stub \
+	  firmware/tests/test_fw_onboard.c firmware/tests/fake_hal.c $(FW_APP) $(FW_LINK) -o $@ -lm
+
 # A key for the tests only (mode 0600, omnimpc.link.keys); never replaced once made.
 $(FW_E2E_KEY): | $(STAMP)
 	@mkdir -p $(FW_OUT)
 	$(PY) -c "import sys; from omnimpc.link.keys import generate_key_file as g; g(sys.argv[1])" $@
 
-firmware-test: $(FW_OUT)/test_fw $(FW_HOST) $(STAMP) $(FW_E2E_KEY)
+firmware-test: $(FW_OUT)/test_fw $(FW_OUT)/test_fw_onboard $(FW_HOST) $(FW_HOST_ONB) $(STAMP) \
+               $(FW_E2E_KEY)
 	./$(FW_OUT)/test_fw
+	./$(FW_OUT)/test_fw_onboard
 	$(PY) -m pytest -q tests/test_firmware_key.py
 	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty
 	$(PY) firmware/tools/e2e.py --name host-key --key $(FW_E2E_KEY) \
 	  --out $(FW_OUT)/e2e-host-key.json -- ./$(FW_HOST) --port pty --key $(FW_E2E_KEY)
+	$(PY) firmware/tools/e2e.py --onboard --name host-onboard-key --key $(FW_E2E_KEY) \
+	  --out $(FW_OUT)/e2e-host-onboard-key.json -- ./$(FW_HOST_ONB) --port pty --key $(FW_E2E_KEY)
 
 # The cross toolchain and QEMU from Debian's packages, installed when missing.
 firmware-toolchain:
@@ -82,6 +115,17 @@ $(call FW_ELF,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boards/m
 endef
 $(foreach b,$(FW_BOARDS),$(eval $(call FW_ELF_RULE,$(b))))
 
+define FW_ELF_ONB_RULE
+$(call FW_ELF_ONB,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boards/mps2/mps2.ld \
+                         $(FW_HDRS) $(FW_ONB_SRC)
+	@mkdir -p $(FW_OUT)/$(1)/onboard
+	cd $(FW_OUT)/$(1)/onboard && $(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS:-I%=-I$(CURDIR)/%) \
+	  $(ONB_$(1)) -DFW_ONBOARD -I$(CURDIR)/$(FW_ONB_DIR) \
+	  $(addprefix $(CURDIR)/,$(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) $(FW_ONB_SRC)) \
+	  $(ARM_LDFLAGS:-T%=-T$(CURDIR)/%) -Wl,-Map=omnimpc-robot-$(1)-onboard.map -o $(CURDIR)/$$@ -lm
+endef
+$(foreach b,$(FW_BOARDS),$(eval $(call FW_ELF_ONB_RULE,$(b))))
+
 # The keyed images: the key as a generated header (firmware/tools/key_header.py,
 # rewritten only when the key changes), the image and map file mode 0600.
 define FW_KELF_RULE
@@ -98,7 +142,8 @@ $(foreach b,$(FW_BOARDS),$(eval $(call FW_KELF_RULE,$(b))))
 FW_FORCE:
 
 firmware-qemu-build: firmware-toolchain $(if $(KEY),,$(FW_E2E_KEY))
-	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b))) >&2
+	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)) \
+	  $(call FW_ELF_ONB,$(b))) >&2
 
 # Everything but the pty path goes to stderr: the path is stdout's first line.
 firmware-qemu-run:
@@ -111,6 +156,9 @@ firmware-qemu: firmware-qemu-build $(STAMP)
 	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b)-key --key $(FW_QKEY) \
 	  --out $(FW_OUT)/e2e-$(b)-key.json \
 	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_KELF,$(b)) &&) true
+	$(PY) firmware/tools/e2e.py --onboard --no-kill --name mps2-an386-onboard \
+	  --out $(FW_OUT)/e2e-mps2-an386-onboard.json -- python3 firmware/tools/qemu_run.py \
+	  --board mps2-an386 --kernel $(call FW_ELF_ONB,mps2-an386)
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)))
 
 firmware-size: firmware-qemu-build
@@ -131,3 +179,10 @@ firmware-bench: firmware-toolchain
 	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_BENCH,$(b))) >&2
 	$(foreach b,$(FW_BOARDS),python3 firmware/tools/bench_sign.py --board $(b) \
 	  --kernel $(call FW_BENCH,$(b)) --out $(FW_OUT)/bench/bench-$(b).json &&) true
+
+# The exported controller (omnimpc export) on the emulated boards: firmware/tools/footprint.py.
+footprint: firmware-toolchain $(STAMP)
+	$(PY) firmware/tools/footprint.py --out $(FW_OUT)/footprint
+
+export-check: firmware-toolchain $(STAMP)
+	$(PY) firmware/tools/footprint.py --check --out $(FW_OUT)/export-check

@@ -16,6 +16,10 @@ The robot command must print its pty path on the first line of stdout (as
    measures the wall-clock time from its last COMMAND to the period in which
    the motors were zeroed (reported, not asserted: wall-clock timing).
 
+With ``--onboard`` (a firmware built with an exported controller, README
+"Onboard mode") the supervisor runs ``omnimpc run --onboard`` (REFERENCE
+frames instead of COMMANDs) and check 3 drives the robot with REFERENCEs.
+
 With ``--key FILE`` (the robot started with the same key, docs/protocol.md
 sec. 8) the supervisor and this script sign, and, after those checks:
 
@@ -99,6 +103,9 @@ def read_frames(fd, seconds, dec):
     return out
 
 
+ONBOARD = []  # ["--onboard"] with --onboard
+
+
 def key_args(key):
     return ["--key", str(key)] if key else []
 
@@ -106,7 +113,8 @@ def key_args(key):
 def run_square(port, tmp, key=None):
     summary = tmp / "run.json"
     summary.unlink(missing_ok=True)
-    p = subprocess.run([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
+    p = subprocess.run([OMNIMPC, "run", *ONBOARD, "--port", port, "--trajectory", "square",
+                        "--quiet",
                         "--link-loss", "20", "--summary", str(summary),
                         "--log", str(tmp / "run.csv"), *key_args(key)],
                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=120)
@@ -120,7 +128,7 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms, key=None):
     log.unlink(missing_ok=True)  # a previous run's log would end the wait at once
     err_path = tmp / "kill.err"
     with open(err_path, "w") as err:
-        sup = subprocess.Popen([OMNIMPC, "run", "--port", port, "--trajectory", "square",
+        sup = subprocess.Popen([OMNIMPC, "run", *ONBOARD, "--port", port, "--trajectory", "square",
                                 "--quiet", "--link-loss", "20", "--log", str(log),
                                 *key_args(key)], stdout=subprocess.DEVNULL, stderr=err)
         deadline = time.monotonic() + 60
@@ -208,7 +216,9 @@ def measured_watchdog(port, auth=None, record=None):
         while n < 20 and time.monotonic() < end:  # 20 periods driven, one COMMAND per STATUS
             for _t, m in read_frames(fd, 0.06, dec):
                 if isinstance(m, codec.Status):
-                    frame = codec.encode_command(seq, (0.0, 1.0, -1.0), m.seq, auth=auth)
+                    frame = (codec.encode_reference(seq, [(0.0, 0.1, -0.5)], auth=auth)
+                             if ONBOARD else
+                             codec.encode_command(seq, (0.0, 1.0, -1.0), m.seq, auth=auth))
                     os.write(fd, frame)
                     if record is not None:
                         record.append(frame)
@@ -291,10 +301,14 @@ def main():
     ap.add_argument("--name", default="robot")
     ap.add_argument("--out", default=None, help="JSON result file")
     ap.add_argument("--no-kill", action="store_true", help="square only")
+    ap.add_argument("--onboard", action="store_true",
+                    help="the robot runs the controller: omnimpc run --onboard")
     ap.add_argument("--key", default=None, help="link key file (the robot has the same key)")
     ap.add_argument("cmd", nargs=argparse.REMAINDER)
     args = ap.parse_args()
     cmd = args.cmd[1:] if args.cmd[:1] == ["--"] else args.cmd
+    if args.onboard:
+        ONBOARD.append("--onboard")
     tmp = ROOT / "build" / "firmware" / f"e2e-{args.name}"
     tmp.mkdir(parents=True, exist_ok=True)
     with open(tmp / "robot.err", "w") as log:

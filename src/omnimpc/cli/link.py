@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from ..errors import InputError
+from ..errors import InputError, ParameterError
 from ._common import (
     EXIT_FAILED,
     EXIT_LINK,
@@ -142,6 +142,9 @@ def _cmd_run(args) -> int:
     from ..params import load_params
 
     params = load_params(args.params)
+    if args.onboard and args.plan:
+        raise ParameterError("--onboard", "--plan", "a plan plays voltages: run it without "
+                             "--onboard")
     if args.plan:  # identification: play the plan's voltages, log what the robot does
         from ..guidance import VelocityProfile
         from ..identify.plan import PlanPlayer, read_plan
@@ -150,6 +153,11 @@ def _cmd_run(args) -> int:
         controller = PlanPlayer(plan)
         guidance = VelocityProfile(lambda t: (0.0, 0.0, 0.0), params.T_s)  # unused
         default_duration = float(plan.t[-1]) + 2 * params.T_s
+    elif args.onboard:  # the robot runs the controller; the name is only the log's
+        from ..link.supervisor import OnboardReference
+
+        controller = OnboardReference(args.controller)
+        guidance, default_duration = _guidance(args, params)
     else:
         controller = make_controller(args.controller, params, encoder_cpr=args.cpr)
         guidance, default_duration = _guidance(args, params)
@@ -163,7 +171,7 @@ def _cmd_run(args) -> int:
                      duration=args.duration or default_duration, settle_time=args.settle,
                      pose_source=args.pose, link_loss=args.link_loss, window=args.window,
                      log_path=args.log, on_period=live, should_stop=stop,
-                     connect_timeout=args.connect_timeout)
+                     connect_timeout=args.connect_timeout, onboard=args.onboard)
     try:
         result = sup.run()
     finally:
@@ -184,6 +192,10 @@ def _cmd_run(args) -> int:
               f"stopped after {result.summary.get('foreign_detected_period')} periods"
               + ("" if args.key else " (a link key keeps it out: omnimpc keygen, --key)"))
         return EXIT_LINK
+    if result.reason == "not-onboard":
+        error("the robot ignores REFERENCE frames: --onboard needs a firmware built with an "
+              "exported controller (README \"Onboard mode\")")
+        return EXIT_FAILED
     if result.reason == "link-lost":
         error(f"the robot stopped answering: no STATUS for {args.link_loss} periods in a row")
         return EXIT_LINK
@@ -299,6 +311,9 @@ def add_parsers(sub) -> None:
                    help="the robot's encoder counts per wheel revolution, for the robust "
                         "sign of MPC-COMP-W/-OF (default 1216)")
     p.add_argument("--trajectory", choices=TRAJECTORIES, default="square")
+    p.add_argument("--onboard", action="store_true",
+                   help="the robot runs the controller (firmware with an exported one): send "
+                        "body-velocity references (REFERENCE) instead of voltages")
     p.add_argument("--plan", metavar="PLAN.csv",
                    help="play an identification plan (omnimpc identify plan) instead of a "
                         "controller; the log is what omnimpc identify fit reads")
