@@ -21,7 +21,8 @@ FW_INC    := -Ifirmware/include -Icore/include -Ifirmware/sim
 FW_APP    := firmware/src/drive.c firmware/src/timebase.c firmware/src/robot.c firmware/src/app.c
 FW_SIM    := firmware/sim/omc_plant.c firmware/sim/sim_robot.c
 FW_LINK   := core/src/link.c core/src/sha256.c
-FW_HDRS   := $(wildcard firmware/include/omnimpc_fw/*.h firmware/sim/*.h) core/include/omnimpc/link.h
+FW_HDRS   := $(wildcard firmware/include/omnimpc_fw/*.h firmware/sim/*.h) core/include/omnimpc/link.h \
+             firmware/boards/mps2/mps2_regs.h
 FW_HOST   := $(FW_OUT)/omnimpc-robot-host
 FW_CC     ?= cc
 # -ffp-contract=off: no fused multiply-adds, the plant's arithmetic is CPython's

@@ -17,13 +17,7 @@
 
 #include "omnimpc/link.h"
 
-#define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
-#define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
-#define SYST_CVR (*(volatile uint32_t *)0xE000E018u)
-#define UART_DATA (*(volatile uint32_t *)0x40004000u)
-#define UART_STATE (*(volatile uint32_t *)0x40004004u)
-#define UART_CTRL (*(volatile uint32_t *)0x40004008u)
-#define UART_BAUDDIV (*(volatile uint32_t *)0x40004010u)
+#include "../boards/mps2/mps2_regs.h"
 
 #define N 64u
 

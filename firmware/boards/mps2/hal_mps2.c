@@ -23,23 +23,8 @@
 #define SUPPLY_MV 12000u
 #define PWM_TOP 12000u
 
-/* ARMv7-M system registers (ARMv7-M ARM B3.3, B3.4) */
-#define SYST_CSR (*(volatile uint32_t *)0xE000E010u)
-#define SYST_RVR (*(volatile uint32_t *)0xE000E014u)
-#define SYST_CVR (*(volatile uint32_t *)0xE000E018u)
-#define SCB_ICSR (*(volatile uint32_t *)0xE000ED04u)
-#define SCB_SHPR3 (*(volatile uint32_t *)0xE000ED20u)
-#define NVIC_ISER0 (*(volatile uint32_t *)0xE000E100u)
-#define NVIC_IPR0 (*(volatile uint32_t *)0xE000E400u)
-#define ICSR_PENDSTSET (1u << 26)
+#include "mps2_regs.h"
 
-/* CMSDK APB UART (Arm Cortex-M System Design Kit TRM, APB UART) */
-#define UART0 0x40004000u
-#define UART_DATA (*(volatile uint32_t *)(UART0 + 0x000u))
-#define UART_STATE (*(volatile uint32_t *)(UART0 + 0x004u))
-#define UART_CTRL (*(volatile uint32_t *)(UART0 + 0x008u))
-#define UART_INTCLEAR (*(volatile uint32_t *)(UART0 + 0x00Cu))
-#define UART_BAUDDIV (*(volatile uint32_t *)(UART0 + 0x010u))
 #define STATE_TXFULL 0x1u
 #define STATE_RXFULL 0x2u
 #define CTRL_TXEN 0x1u
