@@ -35,7 +35,14 @@ from omnimpc.identify import (
 )
 from omnimpc.identify.friction import fit_friction
 from omnimpc.identify.sampling import response
-from omnimpc.identify.segments import Run, drive_force, load_log, onset_delay, steady_state
+from omnimpc.identify.segments import (
+    Run,
+    drive_force,
+    load_log,
+    onset_delay,
+    steady_state,
+    voltage_change_fraction,
+)
 from omnimpc.log import COLUMNS, read_log
 from omnimpc.loop import run_closed_loop
 from omnimpc.model import continuous_model, drive_gains
@@ -444,8 +451,14 @@ def test_missing_axis_and_closed_loop_logs_are_errors(heavy_log):
     assert set(res.estimates) == {"B_v", "C_v", "M"} and res.params.B_w == TABLE_I.B_w
     loop = run_closed_loop(make_controller("MPC-COMP", TABLE_I), GoalGuidance(),
                            setup.robot(TABLE_I), 40.0)
-    with pytest.raises(InputError, match="not a closed-loop run"):
+    # recognised by its voltages changing in (nearly) every driven period, which does not
+    # depend on round-off; a plan changes in a few % (its holds are >= 1 s)
+    with pytest.raises(InputError, match=r"voltages change in \d+ % .*not a closed-loop run"):
         identify(loop.log, TABLE_I)
+    frac, n = voltage_change_fraction(load_log(loop.log, TABLE_I.T_s))
+    assert frac > 0.9 and n > 100
+    frac, n = voltage_change_fraction(load_log(v_only, TABLE_I.T_s))
+    assert frac < 0.1 and n > 100
     with pytest.raises(InputError, match=r"missing column\(s\) u1"):
         identify({k: v for k, v in heavy_log.items() if k != "u1"}, TABLE_I)
     nan = {k: (np.full_like(v, np.nan) if k in ("v", "vn", "w") else v)

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -70,6 +71,7 @@ from .segments import (
     MIN_WINDOW,
     N_TAU,
     _at_rest,
+    check_not_closed_loop,
     data_time_constant,
     drive_force,
     load_log,
@@ -289,6 +291,7 @@ def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None 
             raise InputError(f"axis {a!r}: must be one of {', '.join(AXES)}")
     idx = [AXES.index(a) for a in axes]
     data = load_log(source, params.T_s)
+    check_not_closed_loop(data, str(source) if isinstance(source, (str, Path)) else "log")
     opts = dict(idx=idx, axes=axes, sampling=sampling, n_tau=n_tau, min_window=min_window,
                 min_segments=min_segments, min_transients=min_transients,
                 n_fit_tau=n_fit_tau, level=level, inertia=inertia, max_passes=max_passes)

@@ -65,6 +65,7 @@ from .sampling import sample_decay
 __all__ = [
     "LogData", "Run", "Steady", "load_log", "split_runs", "steady_state", "drive_force",
     "time_constants", "data_time_constant", "stop_time", "onset_delay", "N_TAU", "MIN_WINDOW",
+    "voltage_change_fraction", "check_not_closed_loop", "CLOSED_LOOP_CHANGE",
 ]
 
 N_TAU = 5.0  # time constants skipped after a voltage change
@@ -72,6 +73,10 @@ MIN_WINDOW = 8  # samples a steady window needs
 FLAT_Z = 4.0  # flatness test: standard errors of the half-window difference allowed
 FLAT_REL = 1e-4  # ... plus this fraction of the velocity (noise-free logs)
 REST_FRACTION = 0.75  # a window this much exactly 0 is at rest (quantised encoders)
+# A plan holds each voltage for >= 1 s (20 periods): its driven periods change voltage in
+# ~1-5 % of cases; a feedback controller's change in nearly every one (100 % on the square).
+# Half is far from both, so no round-off of a saturated stretch can move a log across it.
+CLOSED_LOOP_CHANGE = 0.5
 
 _REQUIRED = ("t_s", "v", "vn", "w", "u1", "u2", "u3")
 
@@ -263,6 +268,38 @@ def load_log(source, T_s: float | None = None) -> LogData:
     if not np.isfinite(x).any():
         raise InputError(f"{name}: no finite velocity in the log")
     return LogData(t=t, x=x, u=u, T=T, gap_after=gap_after, notes=notes)
+
+
+def voltage_change_fraction(data: LogData) -> tuple[float, int]:
+    """Fraction of driven periods whose voltage differs from the period before.
+
+    Driven: finite, not all zero, the period before in the log without a gap.
+    Returns ``(fraction, periods)``; ``(0.0, 0)`` for a log that never drives.
+    """
+    u = data.u
+    driven = np.isfinite(u).all(axis=1) & (np.abs(u).max(axis=1, initial=0.0) > 1e-9)
+    follows = np.zeros(u.shape[0], dtype=bool)
+    follows[1:] = driven[1:] & np.isfinite(u[:-1]).all(axis=1) & ~data.gap_after[:-1]
+    n = int(follows.sum())
+    if n == 0:
+        return 0.0, 0
+    changed = np.any(u[1:] != u[:-1], axis=1)[follows[1:]]
+    return float(changed.mean()), n
+
+
+def check_not_closed_loop(data: LogData, name: str = "log") -> None:
+    """Refuse a feedback controller's log: it has no holds to read a steady state from.
+
+    A closed-loop log is recognised by what makes it one -- voltages that change in
+    most periods where a plan would hold them -- not by the absence of a single-axis
+    segment (a saturated stretch can look like one, depending on round-off).
+    """
+    frac, n = voltage_change_fraction(data)
+    if n and frac >= CLOSED_LOOP_CHANGE:
+        raise InputError(
+            f"{name}: the voltages change in {100 * frac:.0f} % of its {n} driven periods: "
+            "identification needs a plan's constant-voltage holds (omnimpc identify plan, "
+            "played with omnimpc run --plan), not a closed-loop run")
 
 
 def _axis_of(params: RobotParams, u: np.ndarray) -> int | None:
