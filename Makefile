@@ -3,9 +3,17 @@
 # installs the ARM cross compiler and QEMU with apt-get when missing, firmware/firmware.mk).
 
 PYTHON ?= python3
-VENV   := .venv
+VENV   ?= .venv
 PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.omnimpc-installed
+# The test/bench environment (every extra) and the demo's (the controller, the figures, MPC-LMI)
+STAMP      := $(VENV)/.omnimpc-installed
+DEMO_STAMP := $(VENV)/.omnimpc-demo
+# Every install goes through the versions `make test` last passed with (pyproject.toml keeps
+# ranges for users); PIP_CONSTRAINT also reaches pip's isolated build of the C extension.
+# `make lock` refreshes the file.
+CONSTRAINTS ?= constraints.txt
+PIP := PIP_CONSTRAINT=$(abspath $(CONSTRAINTS)) $(PY) -m pip
+LOCK_VENV := build/lock-venv
 CORE_BUILD := build/core
 # the C tests again under AddressSanitizer + UndefinedBehaviorSanitizer
 ASAN_BUILD := build/core-asan
@@ -24,7 +32,8 @@ _ := $(shell mkdir -p build && find src -name '*.py' | sort > $(PY_FILES_LIST).n
        { cmp -s $(PY_FILES_LIST).new $(PY_FILES_LIST) || mv $(PY_FILES_LIST).new $(PY_FILES_LIST); }; \
        rm -f $(PY_FILES_LIST).new)
 
-.PHONY: all demo test test-c test-c-asan fuzz-short cortex-m test-py lint bench bench-link fuzz clean
+.PHONY: all demo test test-c test-c-asan fuzz-short cortex-m test-py test-py-restricted lint bench \
+        bench-link fuzz clean lock
 
 include firmware/firmware.mk
 
@@ -32,16 +41,41 @@ all: $(STAMP)
 
 # The environment: venv + omnimpc (editable: Python edits take effect at
 # once; a change to the C sources re-runs this rule and rebuilds the extension).
-$(STAMP): pyproject.toml CMakeLists.txt core/CMakeLists.txt $(C_SOURCES) $(PY_FILES_LIST)
+INSTALL_DEPS := pyproject.toml CMakeLists.txt core/CMakeLists.txt $(C_SOURCES) $(PY_FILES_LIST) \
+                $(CONSTRAINTS)
+
+$(STAMP): $(INSTALL_DEPS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --upgrade pip
-	$(PY) -m pip install -e ".[test]"
+	$(PIP) install --upgrade pip
+	$(PIP) install -e ".[test]"
+	touch $@ $(DEMO_STAMP)
+
+# `make demo` installs what it runs: [test] is a superset, so a test environment serves too
+$(DEMO_STAMP): $(INSTALL_DEPS)
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install --upgrade pip
+	$(PIP) install -e ".[lmi]"
 	touch $@
 
-demo: $(STAMP)
+demo: $(DEMO_STAMP)
 	$(VENV)/bin/omnimpc reproduce all --out results/
 
-test: test-c test-c-asan fuzz-short cortex-m export-check lint test-py firmware-test firmware-qemu
+test: test-c test-c-asan fuzz-short cortex-m export-check lint test-py test-py-restricted \
+      firmware-test firmware-qemu
+
+# Refresh constraints.txt: the newest versions pyproject.toml allows, in a scratch venv; the
+# whole `make test` runs on them before the file is replaced (a failure keeps the old one).
+lock:
+	rm -rf $(LOCK_VENV) && mkdir -p build
+	$(PYTHON) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/python -m pip install --upgrade pip scikit-build-core
+	$(LOCK_VENV)/bin/python -m pip install -e ".[test]"
+	{ sed -n '1,/^[^#]/{/^#/p}' constraints.txt; \
+	  $(LOCK_VENV)/bin/python -m pip freeze --all --exclude-editable | grep -v '^#' | sort -f; \
+	} > build/constraints.new
+	$(MAKE) VENV=$(LOCK_VENV) CONSTRAINTS=build/constraints.new test
+	mv build/constraints.new constraints.txt
+	@echo "constraints.txt refreshed and tested; review with git diff constraints.txt, then commit"
 
 test-c: $(STAMP)
 	cmake -S core -B $(CORE_BUILD) -DCMAKE_BUILD_TYPE=Release -DOMNIMPC_BUILD_TESTS=ON
@@ -79,6 +113,15 @@ lint: $(STAMP)
 
 test-py: $(STAMP)
 	$(PY) -m pytest -q
+
+# The numerically sensitive suites again on other kernels: numpy's SIMD dispatch restricted to
+# its baseline and OpenBLAS forced to another core type (tests/restricted_cpu.py), so a result
+# that holds only on this CPU's kernels fails here and not on a user's machine.
+SENSITIVE_TESTS := tests/test_model.py tests/test_mpc.py tests/test_cascade.py \
+                   tests/test_identify.py tests/test_experiments.py tests/test_closed_loop_mpc.py \
+                   tests/test_restricted_cpu.py
+test-py-restricted: $(STAMP)
+	env $$($(PY) tests/restricted_cpu.py) $(PY) -m pytest -q -p no:cacheprovider $(SENSITIVE_TESTS)
 
 clean:
 	rm -rf build $(VENV) results
