@@ -10,12 +10,12 @@ omnimpc.loop).
 from __future__ import annotations
 
 from .discretize import discretize
-from .errors import ParameterError
+from .errors import MissingExtraError, ParameterError, has_extra, require_extra
 from .model import continuous_model
 from .mpc import MPCComp, MPCTuning
 from .params import RobotParams
 
-__all__ = ["CONTROLLERS", "make_controller"]
+__all__ = ["CONTROLLERS", "EXTRA_OF", "make_controller", "available"]
 
 CONTROLLERS = {
     # the paper's controller: sgn(0) = 0
@@ -44,6 +44,26 @@ CONTROLLERS = {
 }
 
 
+#: controller -> the optional extra it needs (the others need only the plain install)
+EXTRA_OF = {"MPC-LMI": "lmi"}
+
+
+def available(names) -> tuple[list[str], list[str]]:
+    """Split ``names`` into those this installation can build and notes on the others.
+
+    A figure runs the controllers it can and says which it skipped and how to add them
+    (``MissingExtraError``'s text).
+    """
+    ok, skipped = [], []
+    for n in names:
+        extra = EXTRA_OF.get(n)
+        if extra is None or has_extra(extra):
+            ok.append(n)
+        else:
+            skipped.append(str(MissingExtraError(n, extra)) + "; skipped")
+    return ok, skipped
+
+
 def _where(p: RobotParams) -> str:
     """Compensate the friction the parameters have: at the wheels (Cw1..3, docs/mpc.md
     sec. 11) if they have any, else on the body axes (eq. 16, Table I)."""
@@ -51,13 +71,8 @@ def _where(p: RobotParams) -> str:
 
 
 def _lmi(d, p):
-    try:  # cvxpy: imported only when used, and only installed with the extra
-        from .baselines.lmi import MPCLMI, LMITuning
-    except ImportError as exc:
-        if exc.name not in ("cvxpy", "clarabel"):
-            raise
-        raise ParameterError("controller", "MPC-LMI", "needs the optional extra: "
-                             "pip install 'omnimpc[lmi]'") from exc
+    require_extra("lmi", "MPC-LMI")  # cvxpy: imported only when used
+    from .baselines.lmi import MPCLMI, LMITuning
 
     return MPCLMI(d, LMITuning(u_max=p.u_max))
 

@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
-__all__ = ["ParameterError", "InputError"]
+__all__ = ["ParameterError", "InputError", "MissingExtraError", "require_extra", "has_extra"]
+
+#: optional extra -> the modules it installs (pyproject.toml [project.optional-dependencies])
+EXTRAS = {
+    "lmi": ("cvxpy", "clarabel"),
+    "mujoco": ("mujoco",),
+    "sweep": ("dask", "distributed", "pyarrow"),
+}
 
 
 class ParameterError(ValueError):
@@ -17,3 +24,44 @@ class ParameterError(ValueError):
 
 class InputError(ValueError):
     """Bad data given to a command (a malformed line, a wrong shape)."""
+
+
+class MissingExtraError(ImportError):
+    """A feature needs an optional extra that is not installed; the message says which.
+
+    ``extra`` is the extra's name (``"lmi"``, ``"mujoco"``, ``"sweep"``), ``what`` the
+    feature that needs it.
+    """
+
+    def __init__(self, what: str, extra: str, module: str | None = None) -> None:
+        self.what = what
+        self.extra = extra
+        super().__init__(f"{what} needs the optional extra [{extra}]: "
+                         f"pip install 'omnimpc[{extra}]'", name=module)
+
+
+def has_extra(extra: str) -> bool:
+    """Whether every module of optional extra ``extra`` can be imported (without importing)."""
+    import sys
+    from importlib.util import find_spec
+
+    def importable(m: str) -> bool:
+        if m in sys.modules:  # None there means "import fails" (tests patch it so)
+            return sys.modules[m] is not None
+        try:
+            return find_spec(m) is not None
+        except (ImportError, ValueError):
+            return False
+
+    return all(importable(m) for m in EXTRAS[extra])
+
+
+def require_extra(extra: str, what: str) -> None:
+    """Import the modules of ``extra``, or raise :class:`MissingExtraError` for ``what``."""
+    import importlib
+
+    for m in EXTRAS[extra]:
+        try:
+            importlib.import_module(m)
+        except ImportError as exc:
+            raise MissingExtraError(what, extra, exc.name or m) from None

@@ -125,7 +125,7 @@ import numpy as np
 
 from .contracts import Measurement
 from .encoder import Encoders
-from .errors import InputError, ParameterError
+from .errors import InputError, ParameterError, require_extra
 from .model import body_twist, drive_gains, wheel_speeds
 from .params import TABLE_I, RobotParams, wheel_matrix
 from .plant import checked_voltages
@@ -149,7 +149,6 @@ __all__ = [
 #: about 4.0 g cm^2 on the datasheet (the gearhead's own inertia is not included).
 AMAX22_ROTOR_INERTIA = 4.0e-7
 
-_MISSING = ("MuJoCo robot needs the optional extra: pip install 'omnimpc[mujoco]'")
 
 # Geometry and mass split (fractions; see the module docstring).
 _HUB_MASS_FRACTION = 0.03       # of M, per wheel
@@ -163,10 +162,9 @@ _FRICTION_SOLIMP = (0.999, 0.9999, 0.001)
 
 
 def _mujoco():
-    try:
-        import mujoco
-    except ImportError as exc:  # pragma: no cover - exercised with sys.modules patched
-        raise ImportError(_MISSING) from exc
+    require_extra("mujoco", "the MuJoCo robot (--plant mujoco)")
+    import mujoco
+
     return mujoco
 
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..errors import InputError, ParameterError
+from ..errors import InputError, MissingExtraError, ParameterError
 from . import export, identify, link, model, reproduce, sweep
 from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, error, shorten
 
@@ -33,8 +33,8 @@ class _Parser(argparse.ArgumentParser):
     """argparse with usage errors as one ``omnimpc: error: ...`` line (exit status 2)."""
 
     def error(self, message: str):
-        error(f"{self.prog.removeprefix('omnimpc ')}: {shorten(message, 300)} "
-              f"(see {self.prog} --help)")
+        where = self.prog.removeprefix("omnimpc").strip()  # error() adds "omnimpc: "
+        error(f"{where + ': ' if where else ''}{shorten(message, 300)} (see {self.prog} --help)")
         raise SystemExit(EXIT_USAGE)
 
 
@@ -68,6 +68,9 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except (ParameterError, InputError) as exc:
         error(shorten(str(exc), 400))
+        return EXIT_FAILED
+    except MissingExtraError as exc:  # before OSError/ImportError handling: one line
+        error(str(exc))
         return EXIT_FAILED
     except LinkError as exc:  # an OSError too: the link's own status first
         error(shorten(exc.strerror or str(exc), 400))

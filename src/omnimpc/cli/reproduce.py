@@ -47,7 +47,8 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from ..controllers import CONTROLLERS
+    from ..controllers import CONTROLLERS, EXTRA_OF
+    from ..errors import MissingExtraError, has_extra
     from ..experiments import compare
     from ..experiments.output import write_metrics
 
@@ -56,6 +57,8 @@ def _cmd_compare(args) -> int:
     for n in names:
         if n not in CONTROLLERS:
             raise ParameterError("controllers", n, f"unknown; choose from {', '.join(CONTROLLERS)}")
+        if n in EXTRA_OF and not has_extra(EXTRA_OF[n]):  # asked for by name: not skipped
+            raise MissingExtraError(n, EXTRA_OF[n])
     out = output_dir(args.out)
     metrics, report = compare.run(out, names, args.experiment, params, args.waypoints,
                                   plant=plant_spec(args))

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import plots
-from ..controllers import make_controller
+from ..controllers import available, make_controller
 from ..guidance import VelocityProfile
 from ..loop import run_closed_loop
 from ..params import TABLE_I, RobotParams
@@ -99,7 +99,7 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     """Run Fig. 5 into ``out_dir`` on ``plant``; return ``(metrics, report_md)``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    names = list(controllers or CONTROLLERS_FIG5)
+    names, skipped = available(list(controllers or CONTROLLERS_FIG5))
     runs = {}
     for name in names:
         ctrl = make_controller(name, params, **plant.controller_options())
@@ -110,8 +110,9 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     fig, ax = plots.new_axes("Fig. 5(a): velocity v, dead zone", "t [s]", "v [m/s]")
     t = runs[names[0]]["t_s"]
     vbar = np.array([reference(tk)[0] for tk in t])
-    for name in names:
-        ax.plot(t, runs[name]["v_true"], label=name)
+    for name in names:  # the paper's controller (first) on top of its variants
+        ax.plot(t, runs[name]["v_true"], label=name, zorder=3 if name == names[0] else 2,
+                linewidth=2.0 if name == names[0] else 1.2)
     ax.plot(t, vbar, "k", **plots.REF_STYLE, label="vbar")
     ax.legend(fontsize=8)
     plots.save(fig, out / "fig5a_velocity.png")
@@ -179,12 +180,19 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     lines += ["", "Paper: the dead zone of MPC-COMP is considerably smaller than MPC-LMI's,",
               "but not eliminated; MPC-COMP has the lower computation time.", ""]
     lines += _findings(width, span, times)
-    if {"MPC-COMP", "MPC-LMI"} <= set(names) or controllers is None:
+    lines += [f"- {s}" for s in skipped]
+    # the claim's sweep runs on the model plant: judged against this run's MPC-LMI only when
+    # this run is on the model plant too (widths of two plants are not comparable), and only
+    # for the paper's figure (reproduce), not for a comparison that did not ask for it
+    if controllers is None and not plant.physics and {"MPC-COMP", "MPC-LMI"} <= set(names):
         from . import fig5_claim
 
         claim, claim_lines = fig5_claim.run(out, params, width.get("MPC-LMI"))
         metrics["fig5"].update(claim)
         lines += claim_lines
+    elif controllers is None and plant.physics:
+        lines += ["", "Where the paper's claim holds (noise x Cs/C) is a sweep on the model plant: "
+                  "`omnimpc reproduce fig5` without --plant, or `omnimpc sweep --example`.", ""]
     return metrics, "\n".join(lines)
 
 

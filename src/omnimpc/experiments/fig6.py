@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import plots
-from ..controllers import make_controller
+from ..controllers import available, make_controller
 from ..guidance import TABLE_II, GoalGuidance
 from ..loop import run_closed_loop
 from ..params import TABLE_I, RobotParams
@@ -105,8 +105,10 @@ def _panels(out: Path, runs: dict) -> None:
     ax.plot([g.x for g in TABLE_II], [g.y for g in TABLE_II], "ks", label="goals")
     for i, g in enumerate(TABLE_II):
         ax.annotate(f"G{i + 1}", (g.x, g.y), textcoords="offset points", xytext=(6, 6))
-    for name, res in runs.items():
-        ax.plot(res["x_m"], res["y_m"], label=name)
+    main = next(iter(runs))
+    for name, res in runs.items():  # the paper's controller (first) on top of its variants
+        ax.plot(res["x_m"], res["y_m"], label=name, zorder=3 if name == main else 2,
+                linewidth=2.0 if name == main else 1.2)
     ax.set_aspect("equal")
     ax.legend(fontsize=8, loc="center")
     plots.save(fig, out / "fig6a_trajectory.png")
@@ -152,6 +154,7 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    controllers, skipped = available(controllers)
     runs, per = {}, {}
     for name in controllers:
         res = run_closed_loop(make_controller(name, params, **plant.controller_options()),
@@ -161,7 +164,10 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
         per[name] = square_metrics(res)
     _panels(out, runs)
     fig6 = {m: {name: per[name][m] for name in controllers} for m in METRICS}
-    return {"fig6": fig6}, _report(per, controllers, plant)
+    report = _report(per, controllers, plant)
+    if skipped:
+        report += "\n" + "\n".join(f"- {s}" for s in skipped) + "\n"
+    return {"fig6": fig6}, report
 
 
 def _report(per: dict, controllers, plant: PlantSpec = MODEL_PLANT) -> str:

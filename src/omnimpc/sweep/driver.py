@@ -27,24 +27,16 @@ import sys
 import time
 from pathlib import Path
 
-from ..errors import ParameterError
+from ..errors import require_extra
 from ..params import RobotParams
 from .config import SweepConfig
 from .runner import run_points
 
 __all__ = ["run_sweep", "need_extra", "read_results", "write_parquet"]
 
-_EXTRA = "needs the optional extra: pip install 'omnimpc[sweep]'"
-
-
 def need_extra():
-    """Import the sweep's optional dependencies, or one clear error."""
-    try:
-        import distributed  # noqa: F401
-        import pyarrow  # noqa: F401
-        import pyarrow.parquet  # noqa: F401
-    except ImportError as exc:
-        raise ParameterError("sweep", exc.name or "dask", _EXTRA) from None
+    """Import the sweep's optional dependencies, or one clear error (MissingExtraError)."""
+    require_extra("sweep", "omnimpc sweep")
 
 
 def write_parquet(rows: list[dict], path: Path) -> None:
