@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 # Figures are made with the object API and saved through the Agg canvas, so importing this
 # module never touches pyplot or the user's matplotlib backend.
 from matplotlib.figure import Figure
+
+from .atomic import atomic_path
 
 __all__ = ["new_figure", "new_axes", "save", "REF_STYLE", "AXIS_LABELS", "COLORS"]
 
@@ -35,12 +36,6 @@ def new_axes(title: str, xlabel: str, ylabel: str, size=(6.4, 3.6)):
 def save(fig, path: str | Path) -> Path:
     """Write ``fig`` as PNG (120 dpi), atomically (a temporary file, then rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path

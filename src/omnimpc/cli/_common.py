@@ -19,6 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ..atomic import atomic_path
 from ..errors import InputError
 
 __all__ = [
@@ -237,16 +238,8 @@ def output_file(path, what: str = "--out") -> Path | None:
 def write_text(path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (a temporary file in the same directory, then
     rename), so a failure never leaves a half-written or misleading file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
 
 
 def json_safe(obj):

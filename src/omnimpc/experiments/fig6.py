@@ -118,11 +118,19 @@ def _panels(out: Path, runs: dict) -> None:
     goal_of = np.searchsorted(np.array(res.arrivals), t, side="right")
     goal_of = np.minimum(goal_of, len(TABLE_II) - 1)
     ref = np.array([[TABLE_II[k].x, TABLE_II[k].y, TABLE_II[k].theta] for k in goal_of])
-    fig, ax = plots.new_axes(f"Fig. 6(b): pose, {name}", "t [s]", "x_r, y_r [m]; theta [rad]")
-    for i, (key, lab) in enumerate((("x_m", "x_r"), ("y_m", "y_r"), ("theta_rad", "theta"))):
+    fig, ax = plots.new_axes(f"Fig. 6(b): pose, {name}", "t [s]", "x_r, y_r [m]")
+    for i, (key, lab) in enumerate((("x_m", "x_r"), ("y_m", "y_r"))):
         ax.plot(t, res[key], color=plots.COLORS[i], label=lab)
         ax.plot(t, ref[:, i], color=plots.COLORS[i], **plots.REF_STYLE, label=f"{lab} goal")
-    ax.legend(ncol=3, fontsize=8)
+    # the heading in degrees where a person reads it (the log keeps radians), on its own axis
+    ax_th = ax.twinx()
+    ax_th.plot(t, np.degrees(res["theta_rad"]), color=plots.COLORS[2], label="theta")
+    ax_th.plot(t, np.degrees(ref[:, 2]), color=plots.COLORS[2], **plots.REF_STYLE,
+               label="theta goal")
+    ax_th.set_ylabel("theta [deg]")
+    lines = ax.get_legend_handles_labels()
+    lines_th = ax_th.get_legend_handles_labels()
+    ax.legend(lines[0] + lines_th[0], lines[1] + lines_th[1], ncol=3, fontsize=8)
     plots.save(fig, out / "fig6b_pose.png")
 
     fig, ax = plots.new_axes(f"Fig. 6(c): velocities, {name}", "t [s]", "velocity [m/s, rad/s]")

@@ -27,6 +27,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..atomic import atomic_path
 from ..errors import require_extra
 from ..params import RobotParams
 from .config import SweepConfig
@@ -44,14 +45,8 @@ def write_parquet(rows: list[dict], path: Path) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    with atomic_path(path) as tmp:
         pq.write_table(pa.Table.from_pylist(rows), tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def read_results(out: Path) -> list[dict]:
