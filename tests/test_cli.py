@@ -94,3 +94,19 @@ def test_solve_flags(tmp_path, capsys, dmodel):
                               Q=50.0, R=0.1, H_p=5, H_u=2, u_max=4.0)
     np.testing.assert_allclose(out["u"], u_ref, atol=1e-6)
     assert max(abs(v) for v in out["u"]) <= 4.0 + 1e-12
+
+
+def test_a_directory_of_another_run_is_not_overwritten(tmp_path, capsys):
+    out = tmp_path / "results"
+    assert main(["reproduce", "fig2", "--out", str(out)]) == 0
+    report = (out / "report.md").read_text()
+    capsys.readouterr()
+    args = ["compare", "--controllers", "PID", "--experiment", "square", "--out", str(out)]
+    assert main(args) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "holds the results of another run (reproduce, plant model)" \
+        in err and "--force" in err
+    assert (out / "report.md").read_text() == report  # untouched
+    assert main(["reproduce", "fig2", "--out", str(out)]) == 0  # the same run again: fine
+    assert main([*args, "--force"]) == 0
+    assert "Fig. 2" in report and "Fig. 6 / Table II" in (out / "report.md").read_text()

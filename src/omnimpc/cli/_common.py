@@ -212,14 +212,33 @@ def _probe_dir(d: Path, what: str, target: Path | None = None) -> None:
         raise InputError(f"{what}: cannot write there{where}: {exc.strerror}") from None
 
 
-def output_dir(path, what: str = "--out") -> Path | None:
-    """``path`` as a directory the command can write into (created), or InputError now."""
+RUN_MARKER = ".omnimpc-run.json"  # which run wrote a results directory
+
+
+def output_dir(path, what: str = "--out", run: str | None = None,
+               force: bool = False) -> Path | None:
+    """``path`` as a directory the command can write into (created), or InputError now.
+
+    ``run`` names what writes there (e.g. ``"compare square, plant mujoco"``): a directory
+    that holds another run's results (its marker names another run) is refused unless
+    ``force``, so one verb never silently replaces another's report beside stale CSVs.
+    """
     if path is None:
         return None
     d = Path(path)
     if d.exists() and not d.is_dir():
         raise InputError(f"{what} {d}: exists and is not a directory")
     _probe_dir(d, what)
+    if run is not None:
+        marker = d / RUN_MARKER
+        try:
+            before = json.loads(marker.read_text(encoding="utf-8")).get("run")
+        except (OSError, ValueError, AttributeError):
+            before = None
+        if before is not None and before != run and not force:
+            raise InputError(f"{what} {d}: holds the results of another run ({before}); "
+                             "choose another directory, or --force to write over them")
+        write_text(marker, json.dumps({"run": run}) + "\n")
     return d
 
 

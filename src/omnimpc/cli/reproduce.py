@@ -22,7 +22,7 @@ def _cmd_reproduce(args) -> int:
 
     params = load_params(args.params)
     plant = plant_spec(args)
-    out = output_dir(args.out)
+    out = output_dir(args.out, run=f"reproduce, plant {plant.kind}", force=args.force)
     names = list(FIGURES) if args.figure == "all" else [args.figure]
     sections = ["# omnimpc reproduction of Barreto S. et al. (2014)", ""]
     metrics_path = out / "metrics.json"
@@ -59,7 +59,8 @@ def _cmd_compare(args) -> int:
             raise ParameterError("controllers", n, f"unknown; choose from {', '.join(CONTROLLERS)}")
         if n in EXTRA_OF and not has_extra(EXTRA_OF[n]):  # asked for by name: not skipped
             raise MissingExtraError(n, EXTRA_OF[n])
-    out = output_dir(args.out)
+    out = output_dir(args.out, run=f"compare {args.experiment}, plant {args.plant}",
+                     force=args.force)
     metrics, report = compare.run(out, names, args.experiment, params, args.waypoints,
                                   plant=plant_spec(args))
     write_metrics(out / "metrics.json", metrics)
@@ -72,6 +73,8 @@ def add_parsers(sub) -> None:
     p = sub.add_parser("reproduce", help="reproduce the paper's figures in simulation")
     p.add_argument("figure", choices=[*FIGURES, "all"])
     p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--force", action="store_true",
+                   help="write into a directory that holds another run's results")
     add_params(p)
     add_plant(p)
     p.set_defaults(func=_cmd_reproduce)
@@ -83,6 +86,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--experiment", default="square", choices=EXPERIMENTS)
     p.add_argument("--waypoints", metavar="FILE.csv", help="t,x,y,theta rows (waypoints)")
     p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--force", action="store_true",
+                   help="write into a directory that holds another run's results")
     add_params(p)
     add_plant(p)
     p.set_defaults(func=_cmd_compare)
