@@ -110,3 +110,10 @@ def test_a_directory_of_another_run_is_not_overwritten(tmp_path, capsys):
     assert main(["reproduce", "fig2", "--out", str(out)]) == 0  # the same run again: fine
     assert main([*args, "--force"]) == 0
     assert "Fig. 2" in report and "Fig. 6 / Table II" in (out / "report.md").read_text()
+
+
+def test_sweep_without_its_arguments_is_a_usage_error(capsys):
+    assert main(["sweep"]) == 2  # the documented exit status of a usage error
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("omnimpc: error: sweep: ") and \
+        "omnimpc: error: omnimpc" not in err

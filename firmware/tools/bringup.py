@@ -1,7 +1,8 @@
 """Bring-up checks of a robot's firmware, one part at a time (README.md, "Bring-up").
 
-    python firmware/tools/bringup.py encoders --port /dev/ttyUSB0 [--seconds 10]
-    python firmware/tools/bringup.py motor --port /dev/ttyUSB0 --wheel 1 --volts 2 [--seconds 1]
+    .venv/bin/python firmware/tools/bringup.py encoders --port /dev/ttyUSB0 [--seconds 10]
+    .venv/bin/python firmware/tools/bringup.py motor --port /dev/ttyUSB0 --wheel 1 --volts 2 \
+        [--seconds 1]
 
 ``encoders``: motors off; prints each wheel's cumulative count and its mean
 speed over the period (docs/protocol.md sec. 4: omega = dcounts 2 pi /
@@ -22,11 +23,20 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "src"))
+ROOT = Path(__file__).resolve().parents[2]
+VENV_PY = ROOT / ".venv" / "bin" / "python"
+try:  # omnimpc with its C core: the project's venv (make all), not the source tree alone
+    import omnimpc._core  # noqa: F401
+except ImportError:
+    if VENV_PY.exists() and Path(sys.prefix).resolve() != VENV_PY.parents[1].resolve():
+        os.execv(str(VENV_PY), [str(VENV_PY), __file__, *sys.argv[1:]])
+    sys.exit(f"bringup.py: omnimpc is not installed for {sys.executable}: run `make all` "
+             f"in {ROOT}, then {VENV_PY} {__file__} ...")
 
 from omnimpc import TABLE_I  # noqa: E402
 from omnimpc.link import codec  # noqa: E402

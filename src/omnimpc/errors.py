@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-__all__ = ["ParameterError", "InputError", "MissingExtraError", "require_extra", "has_extra"]
+__all__ = ["ParameterError", "InputError", "UsageError", "MissingExtraError", "require_extra",
+           "has_extra"]
 
 #: optional extra -> the modules it installs (pyproject.toml [project.optional-dependencies])
 EXTRAS = {
@@ -24,6 +25,10 @@ class ParameterError(ValueError):
 
 class InputError(ValueError):
     """Bad data given to a command (a malformed line, a wrong shape)."""
+
+
+class UsageError(ValueError):
+    """A command line that argparse alone cannot judge (arguments needed together): exit 2."""
 
 
 class MissingExtraError(ImportError):

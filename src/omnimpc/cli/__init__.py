@@ -22,7 +22,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..errors import InputError, MissingExtraError, ParameterError
+from ..errors import InputError, MissingExtraError, ParameterError, UsageError
 from . import export, identify, link, model, reproduce, sweep
 from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, error, shorten
 
@@ -66,6 +66,9 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         return args.func(args)
+    except UsageError as exc:
+        error(f"{args.command}: {shorten(str(exc), 300)} (see omnimpc {args.command} --help)")
+        return EXIT_USAGE
     except (ParameterError, InputError) as exc:
         error(shorten(str(exc), 400))
         return EXIT_FAILED

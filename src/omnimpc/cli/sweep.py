@@ -12,14 +12,14 @@ __all__ = ["add_parsers"]
 
 
 def _cmd_sweep(args) -> int:
-    from ..errors import ParameterError
+    from ..errors import UsageError
     from ..sweep.config import EXAMPLE, load_config
 
     if args.example:
         sys.stdout.write(EXAMPLE)
         return EXIT_OK
     if not args.config or not args.out:
-        raise ParameterError("sweep", "CONFIG.toml --out DIR", "both are needed (or --example)")
+        raise UsageError("CONFIG.toml and --out DIR are both needed (or --example)")
     from ..sweep import driver, plots
 
     driver.need_extra()
