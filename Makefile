@@ -32,7 +32,7 @@ _ := $(shell mkdir -p build && find src -name '*.py' | sort > $(PY_FILES_LIST).n
        { cmp -s $(PY_FILES_LIST).new $(PY_FILES_LIST) || mv $(PY_FILES_LIST).new $(PY_FILES_LIST); }; \
        rm -f $(PY_FILES_LIST).new)
 
-.PHONY: all demo test test-c test-c-asan fuzz-short cortex-m test-py test-py-restricted lint bench \
+.PHONY: all demo test test-c test-c-asan fuzz-short cortex-m test-py test-py-restricted test-readme lint bench \
         bench-link fuzz clean lock
 
 include firmware/firmware.mk
@@ -61,7 +61,7 @@ demo: $(DEMO_STAMP)
 	$(VENV)/bin/omnimpc reproduce all --out results/
 
 test: test-c test-c-asan fuzz-short cortex-m export-check lint test-py test-py-restricted \
-      firmware-test firmware-qemu
+      firmware-test firmware-qemu test-readme
 
 # Refresh constraints.txt: the newest versions pyproject.toml allows, in a scratch venv; the
 # whole `make test` runs on them before the file is replaced (a failure keeps the old one).
@@ -112,7 +112,12 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests firmware/tools $(wildcard benchmarks)
 
 test-py: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --ignore=tests/test_readme.py
+
+# Every command block of README.md, executed (tests/test_readme.py): after the firmware
+# targets, whose host images the README's firmware blocks start.
+test-readme: $(STAMP) $(FW_HOST) $(FW_HOST_ONB)
+	$(PY) -m pytest -q tests/test_readme.py
 
 # The numerically sensitive suites again on other kernels: numpy's SIMD dispatch restricted to
 # its baseline and OpenBLAS forced to another core type (tests/restricted_cpu.py), so a result
