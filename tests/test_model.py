@@ -80,6 +80,18 @@ def test_wheel_kinematics_round_trip():
                                atol=1e-12)
 
 
+def test_body_twist_of_a_stuck_axis_is_exactly_zero():
+    # wheels 2 and 3 at the same count: v is 0, and must be exactly 0 whatever the LAPACK
+    # kernel (MPC-COMP takes sgn(v), eq. 16); one count of difference is not rounded away
+    q = 2 * math.pi / (512 * 4 * 19 * TABLE_I.T_s)  # one count per sample [rad/s]
+    for a in range(-40, 41):
+        for d in range(-3, 4):
+            x = body_twist(TABLE_I, q * np.array([a, a + d, a + d], dtype=float))
+            assert x[0] == 0.0, (a, d, x)
+            assert body_twist(TABLE_I, q * np.array([a, a + d + 1, a + d], dtype=float))[0] > 0
+    assert np.all(body_twist(TABLE_I, np.full((4, 3), 7 * q))[:, :2] == 0.0)  # pure rotation
+
+
 def test_wheel_kinematics_is_eq3_with_wheel1_sign_of_eq8():
     p = TABLE_I
     r, b = p.r, p.b

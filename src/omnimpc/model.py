@@ -115,7 +115,16 @@ def body_twist(params: RobotParams, omega: np.ndarray) -> np.ndarray:
     the wheel-1 sign of eq. (8).  Accepts shape (3,) or (N, 3).
     """
     G = wheel_matrix(params.b, params.delta)
-    return np.linalg.solve(G.T, params.r * np.asarray(omega, dtype=float).T).T
+    x = np.linalg.solve(G.T, params.r * np.asarray(omega, dtype=float).T).T
+    # A component that is exactly 0 (a stuck axis: wheels 2 and 3 at the same count give
+    # v = 0) comes out of the solve as +-1e-18 with a sign that depends on the LAPACK
+    # kernel of the CPU, and MPC-COMP's sgn(x) (eq. 16) turns that sign into a full
+    # friction-compensation voltage.  The solve's forward error is at most
+    # ~3n eps (|G'^-1| |G'| |x|)_i (partial pivoting, n = 3; Skeel's bound); 16 eps of it
+    # is zero, while one encoder count is ~1e-6 m/s or more: below it, exactly 0.
+    skeel = np.abs(np.linalg.inv(G.T)) @ np.abs(G.T)
+    floor = 16.0 * np.finfo(float).eps * (np.abs(x) @ skeel.T)
+    return np.where(np.abs(x) <= floor, 0.0, x)
 
 
 def rotation(theta: float) -> np.ndarray:
