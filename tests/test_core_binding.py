@@ -204,6 +204,7 @@ def test_step_result_fields(dmodel):
     assert type(r.iterations) is int and r.iterations >= 1
     assert r.fallback is False
     assert math.isfinite(r.solve_time) and r.solve_time >= 0.0
+    # exact: the C step's u is the same one IEEE addition u_c + u_f (the clip is inactive)
     np.testing.assert_array_equal(np.asarray(r.u), np.array(r.u_c) + np.array(r.u_f))
     d = r._asdict()
     assert list(d)[:7] == ["u", "u_c", "u_f", "status", "iterations", "fallback", "solve_time"]

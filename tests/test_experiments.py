@@ -8,7 +8,7 @@ import pytest
 from omnimpc import TABLE_I
 from omnimpc.cli import main
 from omnimpc.controllers import make_controller
-from omnimpc.experiments import fig5, fig6
+from omnimpc.experiments import fig2, fig5, fig6
 from omnimpc.experiments.setup import robot
 from omnimpc.guidance import GoalGuidance
 from omnimpc.loop import run_closed_loop
@@ -33,6 +33,14 @@ def test_square_completed_within_paper_bounds(square):
     assert np.all(res["status"] == 0)
 
 
+def test_fig2_model_keeps_the_undriven_axes_at_rest():
+    # u = [0, 3, -3] drives v alone: v_n, w of eq. (15) are exactly 0 on every CPU (FMA
+    # kernels gave B_d u = +-1e-17 there, and its sgn 1.3 cm/s of Coulomb-driven v_n)
+    _, x_model, _ = fig2._open_loop(TABLE_I, 2.0)
+    assert np.all(x_model[:, 1:] == 0.0)
+    assert x_model[-1, 0] == pytest.approx(0.78, abs=0.01)  # eq. (13)'s steady state
+
+
 def test_segment_distance():
     p = np.array([[0.5, 0.1], [-1.0, 0.0], [2.0, 1.0]])
     np.testing.assert_allclose(fig6.segment_distance(p, (0, 0), (1, 0)),
@@ -53,6 +61,9 @@ def test_compensation_shrinks_the_dead_zone(tmp_path):
     # paper's sgn(0) = 0: same break-away, smaller span; with the reference sign: smaller width
     assert span["MPC-COMP"] < span["MPC-NOCOMP"]
     assert all(width["MPC-COMP-REF"] < width[n] for n in ("MPC-NOCOMP", "MPC-LMI", "PID"))
+    # equal widths, robustly: at rest both see x = 0 exactly (stick-slip, body_twist), so
+    # sgn(0) = 0, u_f = 0 and the same QP: the same voltages, the same break-away sample
+    # (the drive along v is 13 mV below, then 49 mV above break-away: solver tol is 1e-10)
     assert width["MPC-COMP"] <= width["MPC-NOCOMP"]
     assert width["MPC-NOCOMP"] > 0  # stick-slip really is in the plant
 
@@ -64,6 +75,8 @@ def test_runner_is_deterministic(tmp_path):
         res = run_closed_loop(make_controller("MPC-COMP", TABLE_I), GoalGuidance(),
                               robot(TABLE_I, cfg), 6.0, log_path=tmp_path / f"{i}.csv")
         runs.append(res)
+    # exact is right: the same code on the same inputs in one process (same kernels) must
+    # repeat bit for bit; across CPUs the last bits differ, which no test compares exactly
     for key in ("x_m", "y_m", "theta_rad", "u1", "u2", "u3", "iterations"):
         np.testing.assert_array_equal(runs[0][key], runs[1][key])
     a = (tmp_path / "0.csv").read_text().splitlines()

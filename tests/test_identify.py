@@ -99,7 +99,9 @@ def test_breakaway_voltage_matches_the_plant():
             p = Plant(TABLE_I)
             for _ in range(10):
                 p.step(factor * U * axis_pattern(TABLE_I, axis))
-            assert (p.state[j] != 0.0) == moves
+            assert (p.state[j] != 0.0) == moves  # 2 % from Cs: far from any round-off
+            # exact: an axis whose drive force (round-off of the pattern's zeros) stays below
+            # its static friction is held at exactly 0 by the plant's stick rule
             assert np.all(np.delete(p.state, j) == 0.0)  # one motion at a time
 
 
@@ -212,7 +214,7 @@ def test_friction_fit_of_four_segments_is_least_squares():
     A = np.column_stack([v, np.sign(v)])
     ref, res, *_ = np.linalg.lstsq(A, F, rcond=None)
     np.testing.assert_allclose([fit.B, fit.C], ref, rtol=1e-6)
-    assert np.all(fit.fit.weights == 1.0)
+    assert np.all(fit.fit.weights == 1.0)  # exact: 4 < 2 p + 1 points, ordinary least squares
     np.testing.assert_allclose(np.diag(fit.fit.cov), np.diag(res[0] / 2 * np.linalg.inv(A.T @ A)),
                                rtol=1e-6)
 

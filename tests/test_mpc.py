@@ -92,7 +92,7 @@ def test_friction_term_is_eq16(dmodel):
 def test_no_compensation_and_paper_sign_at_rest(dmodel):
     xbar = np.tile([0.3, 0.0, 0.0], (3, 1))
     r = MPCComp(dmodel).step(np.zeros(3), xbar)
-    assert r.u_f == (0.0, 0.0, 0.0)  # sgn(0) = 0: no compensation at rest
+    assert r.u_f == (0.0, 0.0, 0.0)  # sgn(0) = 0: no compensation at rest (F 0 = 0 exactly)
     r = MPCComp(dmodel, compensation=False).step([0.2, 0.1, 0.5], xbar)
     assert r.u_f == (0.0, 0.0, 0.0)
     u_ref, _, _ = reference_u(dmodel, np.array([0.2, 0.1, 0.5]), xbar, compensation=False)

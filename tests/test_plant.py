@@ -24,7 +24,9 @@ def test_steady_speed_matches_model():
     plant = Plant()
     meas = _run(plant, U_FWD, 2.0)
     np.testing.assert_allclose(meas.x, x_ss, atol=1e-6)
-    assert meas.x[1] == 0.0 and meas.x[2] == 0.0  # the other axes never broke away
+    # exact: the other axes never broke away, and the stick rule holds them at exactly 0
+    # (no encoder here: the measured x is the plant's state)
+    assert meas.x[1] == 0.0 and meas.x[2] == 0.0
 
 
 def test_electrical_dynamics_same_steady_state():

@@ -41,6 +41,7 @@ __all__ = [
     "wheel_matrix",
     "wheel_speeds",
     "body_twist",
+    "round_off_zero",
     "rotation",
     "pose_rate",
     "integrate_pose",
@@ -123,8 +124,18 @@ def body_twist(params: RobotParams, omega: np.ndarray) -> np.ndarray:
     # ~3n eps (|G'^-1| |G'| |x|)_i (partial pivoting, n = 3; Skeel's bound); 16 eps of it
     # is zero, while one encoder count is ~1e-6 m/s or more: below it, exactly 0.
     skeel = np.abs(np.linalg.inv(G.T)) @ np.abs(G.T)
-    floor = 16.0 * np.finfo(float).eps * (np.abs(x) @ skeel.T)
-    return np.where(np.abs(x) <= floor, 0.0, x)
+    return round_off_zero(x, np.abs(x) @ skeel.T)
+
+
+def round_off_zero(x: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """``x`` with the components at or below 16 eps ``scale`` set to exactly 0.
+
+    ``scale`` bounds what the rounding errors of ``x`` are relative to (e.g. |A| |x| + |B| |u|
+    for x = A x + B u); 16 eps of it is round-off, whose sign depends on the CPU's kernels
+    (FMA or not), and a sgn(x) of eq. (16) must not see it.
+    """
+    x = np.asarray(x, dtype=float)
+    return np.where(np.abs(x) <= 16.0 * np.finfo(float).eps * np.asarray(scale), 0.0, x)
 
 
 def rotation(theta: float) -> np.ndarray:

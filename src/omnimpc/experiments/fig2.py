@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import plots
 from ..discretize import discretize
-from ..model import continuous_model, drive_gains
+from ..model import continuous_model, drive_gains, round_off_zero
 from ..params import TABLE_I, RobotParams
 from ..plant import Plant, PlantConfig
 from .output import write_csv
@@ -57,8 +57,13 @@ def _open_loop(params: RobotParams, duration: float):
     n = round(duration / params.T_s)
     t = np.arange(n + 1) * params.T_s
     x_model = np.zeros((n + 1, 3))
+    A, B, K = np.abs(d.Ad), np.abs(d.Bd), np.abs(d.Kd)
     for k in range(n):  # eq. (15)
-        x_model[k + 1] = d.Ad @ x_model[k] + d.Bd @ u + d.Kd @ np.sign(x_model[k])
+        x, s = x_model[k], np.sign(x_model[k])
+        # v_n, w stay exactly 0 (u drives v alone): with FMA kernels B_d u gives +-1e-17
+        # there, and sgn of that would start Coulomb friction on an axis at rest
+        x_model[k + 1] = round_off_zero(d.Ad @ x + d.Bd @ u + d.Kd @ s,
+                                        A @ np.abs(x) + B @ np.abs(u) + K @ np.abs(s))
     plant = Plant(params, ROBOT_CONFIG)
     x_robot = np.zeros((n + 1, 3))
     for k in range(n):

@@ -446,7 +446,9 @@ def _identify_with_delay(data, params, input_delay, *, idx, axes, sampling, n_ta
                 pass_notes.append(f"axis {name}: excitation of one sign only ({name} {side}): "
                                   f"C_{name} assumes friction symmetric in direction; run the "
                                   "plan's levels of the other sign to check")
-                if np.unique(np.round(vel, 12)).size < 2:
+                # one speed: equal to round-off (not np.round to 12 digits, where two equal
+                # speeds 1e-16 apart can straddle a rounding boundary); then B, C are collinear
+                if np.ptp(vel) <= 1e-9 * float(np.max(np.abs(vel))):
                     raise InputError(f"axis {name}: one sign and a single speed: B_{name} and "
                                      f"C_{name} cannot be separated")
             prior_B = getattr(current, f"B_{name}")
