@@ -37,7 +37,8 @@ def test_c_rows_present(result):
     assert {"omnimpc-c", "omnimpc-c (ipm)"} <= set(rows)
     assert any(n.startswith("qpoases") for n in rows) and any(n.startswith("hpipm") for n in rows)
     py = {r["solver"]: r for r in result["rows"] if r["from"] == "python"}
-    # the C program and the binding run the same code: same iteration totals
+    # the C program and the binding run the same code on the same data (written with repr,
+    # exact): the same iteration totals, exactly
     assert rows["omnimpc-c"]["iterations"] == py["omnimpc-python"]["iterations"]
     assert rows["omnimpc-c (ipm)"]["iterations"] == py["omnimpc-python (ipm)"]["iterations"]
 
@@ -57,6 +58,7 @@ def test_reference_is_the_qp_solution(result):
         g, lb, ub, u_f = bench.qp_data(ctrl, inst.x[k], inst.xbar[k])
         z = np.linalg.solve(ctrl.H, -g)
         if np.all(z[:3] >= lb[:3]) and np.all(z[:3] <= ub[:3]):
+            # cond(H) = 432: the double solve is within 432 eps 6 V = 6e-13 (seen: 2e-14)
             np.testing.assert_allclose(u_ref[k], z[:3] + u_f, atol=1e-12)
             checked += 1
         else:  # a bound is active: the reference's u sits on +-6 V somewhere

@@ -210,5 +210,8 @@ def test_iteration_counts_repeat_exactly(dmodel):
             ctrl = MPCComp(dmodel, MPCTuning(solver=solver))
             totals.append([ctrl.step(inst.x[k], inst.xbar[k]).iterations
                            for k in range(len(inst))])
+    # exact is right: integers, the same process and QP data; across CPUs the data differ in
+    # their last bits (numpy builds H), so counts are bounded, not pinned: here at most 6 and
+    # 7 (the same with OpenBLAS's Nehalem kernels), far inside the limits
     assert totals[0] == totals[2] and totals[1] == totals[3]
     assert max(totals[0]) <= 25 and max(totals[1]) <= 4 * 3  # IPM / active-set limits

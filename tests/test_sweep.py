@@ -93,6 +93,7 @@ def test_defaults_are_the_demo_robot_and_controller():
         assert getattr(pp, f) == getattr(TABLE_I, f)
     assert pp.Cs_v == pytest.approx(TABLE_I.Cs_v, rel=1e-15)
     a, b = controller_for(p, TABLE_I), make_controller("MPC-COMP", TABLE_I)
+    # exact: the same design code on the same parameters in one process (same kernels)
     assert (a.Hr == b.Hr).all() and (a.Gr == b.Gr).all() and a.name == b.name
 
 
