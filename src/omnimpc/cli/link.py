@@ -169,7 +169,8 @@ def _cmd_run(args) -> int:
     live = _LiveLine(args.quiet)
     sup = Supervisor(LinkSession(transport, key=key), controller, guidance, params,
                      duration=args.duration or default_duration, settle_time=args.settle,
-                     pose_source=args.pose, link_loss=args.link_loss, window=args.window,
+                     pose_source=args.pose, link_loss=args.link_loss,
+                     link_timeout=args.link_timeout, window=args.window,
                      log_path=args.log, on_period=live, should_stop=stop,
                      connect_timeout=args.connect_timeout, onboard=args.onboard)
     try:
@@ -181,6 +182,8 @@ def _cmd_run(args) -> int:
                    controller="identify-plan" if args.plan else args.controller,
                    trajectory=args.plan or args.trajectory)
     print(f"omnimpc run: {result.reason}; {dumps(summary)}", file=sys.stderr)
+    for line in _stall_lines(result.summary, params.T_s):
+        print(f"omnimpc run: {line}", file=sys.stderr)
     write_json(args.summary, summary)
     if result.reason == "interrupted":
         return stop.exit_code
@@ -197,9 +200,34 @@ def _cmd_run(args) -> int:
               "exported controller (README \"Onboard mode\")")
         return EXIT_FAILED
     if result.reason == "link-lost":
-        error(f"the robot stopped answering: no STATUS for {args.link_loss} periods in a row")
+        error(f"the robot stopped answering: no STATUS for {args.link_timeout:g} s "
+              f"({result.summary.get('silent_periods')} periods; motors commanded off after "
+              f"{args.link_loss})")
         return EXIT_LINK
     return EXIT_OK if result.completed else EXIT_FAILED
+
+
+_STALL_WHAT = {
+    "pc": "this process ran {n} period(s) late (a stall on the PC): went on from the "
+          "current period",
+    "robot-silent": "no STATUS for {n} period(s) (the robot or the radio stalled), then "
+                    "statuses again",
+    "robot-behind": "the robot's clock fell {n} period(s) behind (it lost ticks): "
+                    "followed it",
+}
+
+
+def _stall_lines(summary: dict, T_s: float) -> list[str]:
+    """One line per stall the supervisor re-synchronised after (Supervisor._stall)."""
+    out = []
+    for st in summary.get("stalls", []):
+        what = _STALL_WHAT[st["side"]].format(n=st["periods"])
+        if st.get("motors_held_off"):
+            what += ", the motors commanded off meanwhile"
+        if st["robot_watchdog"]:
+            what += "; the robot's watchdog had zeroed the motors, re-enabled"
+        out.append(f"t = {st['period'] * T_s:.2f} s: {what}")
+    return out
 
 
 # ---- link-test -----------------------------------------------------------
@@ -329,7 +357,10 @@ def add_parsers(sub) -> None:
     p.add_argument("--pose", choices=["odometry", "robot"], default="odometry",
                    help="pose for the guidance: encoder odometry or the robot's POSE frames")
     p.add_argument("--link-loss", type=positive_int, default=5, metavar="PERIODS",
-                   help="stop after this many periods in a row without a status (default 5)")
+                   help="after this many periods in a row without a status, command the "
+                        "motors off until statuses come again (default 5)")
+    p.add_argument("--link-timeout", type=positive_float, default=2.0, metavar="SECONDS",
+                   help="stop (exit 3) after this long without a status (default 2)")
     p.add_argument("--window", type=float, default=0.5, metavar="FRACTION",
                    help="wait this fraction of a period past the deadline for the status")
     p.add_argument("--connect-timeout", type=positive_float, default=3.0, metavar="SECONDS")

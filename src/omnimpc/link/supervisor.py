@@ -19,8 +19,20 @@ same log row), with the plant replaced by the link:
    finite (else zero, counted), clipped to +-u_max and sent (1 mV
    quantisation of the frame; the log shows what was sent).  If the
    STATUS did not come (a timeout), the last measurement is held and the
-   pose dead-reckoned; after ``link_loss`` such periods in a row the run
-   stops.
+   pose dead-reckoned.  After ``link_loss`` such periods in a row the robot
+   is no longer driven: a motor-off command each period, so that a robot
+   that was only stalled reads a stop first when it runs again; after
+   ``link_timeout`` seconds without a STATUS the run stops ("link-lost").
+   Stalls on either side (docs/protocol.md section 6) re-synchronise the
+   schedule: this process woken a period or more late goes on from the
+   current period (the periods lost are counted, never made up in a
+   burst); a robot ahead (statuses queued while this process stalled, or
+   an emulator making up its ticks) is caught up with; a robot behind (its
+   clock lost ticks: statuses come regularly but older than expected, two
+   periods in a row) is followed from its next tick.  When statuses come
+   back, the next command enables the motors again (the robot's watchdog
+   may have zeroed them) and the guidance goes on from the measured pose.
+   Each stall is recorded in the summary (``stalls``).
 4. Every STATUS of a driven period must report a command this supervisor
    sent, with its voltages: else another transmitter is commanding the robot
    (signed or not) and the run stops ("foreign-commands").  The log records
@@ -119,7 +131,11 @@ class Supervisor:
         Pose given to the guidance: integrated encoder odometry, or the
         robot's POSE frames (falling back to odometry when one is missing).
     link_loss : int
-        Consecutive periods without a STATUS that end the run.
+        Consecutive periods without a STATUS after which the robot is no longer driven:
+        motor-off commands, one a period, until a STATUS comes again (then the run goes
+        on from the measured pose).
+    link_timeout : float
+        Time without a STATUS [s] that ends the run ("link-lost").
     window : float
         How long after its deadline a period waits for its STATUS, in T_s.
     log_path : path or None
@@ -136,10 +152,13 @@ class Supervisor:
     MIN_WAIT = 0.2      # after a late wake-up, wait at least this long for the status [T_s]
     LAST_CALL = 0.9     # ... but never past this point of the period [T_s]
     NOT_ONBOARD = 5     # onboard: periods of REFERENCEs no STATUS acknowledges -> stop
+    BEHIND = 2          # periods in a row with only older statuses: the robot's clock is behind
+    MAX_STALLS = 100    # stall records kept in the summary (stall_counts counts them all)
 
     def __init__(self, session: LinkSession, controller, guidance, params: RobotParams, *,
                  duration: float, stop_when_done: bool = True, settle_time: float = 1.0,
-                 pose_source: str = "odometry", link_loss: int = 5, window: float = 0.5,
+                 pose_source: str = "odometry", link_loss: int = 5,
+                 link_timeout: float = 2.0, window: float = 0.5,
                  log_path=None, on_period=None, should_stop=None,
                  connect_timeout: float = 3.0, start_pose=(0.0, 0.0, 0.0),
                  sleep=time.sleep, onboard: bool = False) -> None:
@@ -149,6 +168,8 @@ class Supervisor:
             raise ParameterError("pose_source", pose_source, "must be 'odometry' or 'robot'")
         if not (isinstance(link_loss, int) and link_loss >= 1):
             raise ParameterError("link_loss", link_loss, "must be an integer >= 1 (periods)")
+        if not (math.isfinite(link_timeout) and link_timeout > 0):
+            raise ParameterError("link_timeout", link_timeout, "must be > 0 s")
         if not (0.0 < window < 1.0):
             raise ParameterError("window", window, "must be in (0, 1) periods")
         for what, part in (("controller T_s", controller), ("guidance T_s", guidance)):
@@ -162,6 +183,7 @@ class Supervisor:
         self.params, self.T = params, params.T_s
         self.duration, self.stop_when_done, self.settle_time = duration, stop_when_done, settle_time
         self.pose_source, self.link_loss, self.window = pose_source, link_loss, window
+        self.link_timeout = float(link_timeout)
         self.log_path, self.on_period, self.should_stop = log_path, on_period, should_stop
         self.connect_timeout, self.start_pose, self.sleep = connect_timeout, start_pose, sleep
         self.robot = None  # the PONG: the robot's description
@@ -283,6 +305,8 @@ class Supervisor:
         self._acked = False
         self._foreign_t_ms = None
         self._last_applied = None  # cmd_seq of the last driven STATUS
+        self.stalls, self._stall_counts, self._held = [], {}, 0  # see _stall
+        self.silent_periods = 0
         s.clear_counters()  # count exactly the frames after the last one received
         first_seq = (s.decoder.next_seq - 1) & 0xFFFF
         t0 = arrival + T - self.LEAD
@@ -292,7 +316,11 @@ class Supervisor:
         cascade = Cascade(ctrl, guidance, u_max=self.params.u_max,
                           shape=codec.quantize_voltages, stop_when_done=self.stop_when_done,
                           settle_time=self.settle_time)
-        k, misses, timeouts, consecutive = 0, 0, 0, 0
+        k, misses, timeouts, consecutive, behind_run = 0, 0, 0, 0, 0
+        # Robot periods the robot's clock is behind this schedule: period k is answered by
+        # the STATUS that ends robot period k - lag.  A robot that lost ticks (a stalled
+        # board or emulator that does not make them up) is followed, not declared lost.
+        lag = 0
         prev_wake, reason = None, "duration"
         x = self.odo.x.copy()
         jitters, computes, periods = [], [], []
@@ -302,7 +330,15 @@ class Supervisor:
             if deadline > now:
                 self.sleep(deadline - now)
             wake = clock()
-            want = k + 1  # the status that ends robot period k
+            late = math.floor((wake - deadline) / T)
+            if late >= 1:  # this process did not run for a period or more: go on from the
+                k, misses = k + late, misses + late  # current period, never make up the
+                deadline += late * T                 # lost ones in a burst
+                if k >= n:
+                    reason = "duration"
+                    break
+            want = k + 1 - lag  # the status that ends robot period k - lag
+            had = self.odo.periods
             # Woken late, the robot may have been held up by the same hiccup: give its status
             # a moment, but leave the command time to reach the robot before its next tick.
             listen = max(deadline + self.window * T, min(wake + self.MIN_WAIT * T,
@@ -314,24 +350,74 @@ class Supervisor:
             except LinkError as exc:
                 reason, self.link_error = "link-error", exc.strerror or str(exc)
                 break
-            fresh = self.odo.periods >= want
-            if fresh:
+            heard = self.odo.periods > had  # a newer STATUS came in this period
+            if late >= 1:
+                self._stall("pc", k, late)
+            if heard and consecutive >= 2:  # the robot speaks again after a silence
+                self._stall("robot-silent", k, consecutive,
+                            motors_held_off=consecutive >= self.link_loss)
+            if heard:
                 consecutive = 0
-                if self.odo.periods > want:  # we fell behind the robot: catch up
-                    misses += self.odo.periods - want
-                    k = self.odo.periods - 1
-                    want, deadline = k + 1, t0 + k * T
-                err = (self._arrival - deadline - self.LEAD) if self._arrival > wake \
-                    else -self.LEAD
-                t0 += min(max(self.SLEW_GAIN * err, -self.MAX_SLEW), self.MAX_SLEW)
+            fresh = self.odo.periods >= want
+            resync = False
+            if fresh:
+                behind_run = 0
+                if self.odo.periods > want:  # the robot is ahead of us: catch up
+                    ahead = self.odo.periods - want
+                    back = min(lag, ahead)  # first undo what it fell behind before
+                    lag, ahead = lag - back, ahead - back
+                    misses += ahead
+                    k += ahead
+                    deadline, resync = t0 + k * T, True
+            elif heard:
+                # Statuses come, but older than the schedule expects.  Once, it is a late
+                # status (the next one catches up); twice in a row, the robot's clock is
+                # behind ours (it lost ticks in a stall): follow it from here.
+                behind_run += 1
+                if behind_run >= self.BEHIND:
+                    behind = want - self.odo.periods
+                    lag, behind_run, fresh, resync = lag + behind, 0, True, True
+                    self._stall("robot-behind", k, behind)
+                    if self._arrival > wake:  # its ticks have a new phase: take it
+                        t0 = self._arrival - self.LEAD - k * T
+                        deadline = t0 + k * T
+            want = k + 1 - lag
+            if fresh:
+                if not resync:
+                    err = (self._arrival - deadline - self.LEAD) if self._arrival > wake \
+                        else -self.LEAD
+                    t0 += min(max(self.SLEW_GAIN * err, -self.MAX_SLEW), self.MAX_SLEW)
                 x, pose = self.odo.x.copy(), self.odo.pose.copy()
             else:
                 timeouts += 1
-                consecutive += 1
-                if consecutive >= self.link_loss:
+                if not heard:
+                    consecutive += 1
+                    behind_run = 0
+                if not heard and clock() - self._arrival >= self.link_timeout:
+                    self.silent_periods = consecutive
                     reason = "link-lost"
                     break
-                pose = self.odo.predict(want - self.odo.periods)
+                if consecutive >= self.link_loss:
+                    # Silent this long, the robot is stalled or out of reach: stop driving it
+                    # on dead reckoning.  Motors off, so that what it reads when it comes back
+                    # is a stop; its next STATUS resumes the run from the measured pose.
+                    try:
+                        s.send_stop(self._status.seq)
+                    except LinkError as exc:
+                        reason, self.link_error = "link-error", exc.strerror or str(exc)
+                        break
+                    self._held += 1
+                    prev_wake = wake
+                    if self.should_stop is not None and self.should_stop():
+                        reason = "interrupted"
+                        break
+                    k += 1
+                    if k >= n:
+                        reason = "duration"
+                        break
+                    continue
+                gap = want - self.odo.periods  # dead reckoning; a late status is one behind
+                pose = self.odo.predict(min(gap, 1) if heard else gap)
             tick = (base_tick + want) & 0xFF
             robot_pose = self._poses.get(tick) if fresh else None
             reported = self._in_run_frame(robot_pose.pose) if robot_pose is not None else None
@@ -400,6 +486,19 @@ class Supervisor:
                                        periods, first_seq)
         return reason
 
+    def _stall(self, side: str, k: int, periods: int, **more) -> None:
+        """Record an interruption of the periods and how the run went on: ``side`` "pc"
+        (this process woke ``periods`` late), "robot-silent" (no STATUS for ``periods``
+        periods, then statuses again) or "robot-behind" (the robot's clock fell ``periods``
+        behind this schedule); ``k`` the period the run went on with, and whether the
+        robot's watchdog had cut the motors (the next command enables them again)."""
+        self._stall_counts[side] = self._stall_counts.get(side, 0) + 1
+        if len(self.stalls) < self.MAX_STALLS:
+            self.stalls.append({"side": side, "period": k, "periods": periods,
+                                "robot_t_s": self._status.t_ms / 1000.0,
+                                "robot_watchdog": bool(self._status.flags & StatusFlag.WATCHDOG),
+                                **more})
+
     def _summarise(self, k, misses, timeouts, nonfinite, jitters, computes, periods,
                    first_seq) -> dict:
         c = self.session.counters()
@@ -412,6 +511,8 @@ class Supervisor:
             "foreign_detected_period": self.foreign_at,
             "foreign_status_t_ms": self._foreign_t_ms,
             "robot_watchdog": self._robot_watchdog, "link": c,
+            "stalls": self.stalls, "stall_counts": self._stall_counts,
+            "held_off_periods": self._held, "silent_periods": self.silent_periods,
             # errors between the origin status and the last valid frame, for exact accounting
             "link_at_last_frame": self.session.decoder.counters(at_last_frame=True),
             "first_seq": first_seq, "last_seq": (nxt - 1) & 0xFFFF if nxt is not None else None,
