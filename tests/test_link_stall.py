@@ -176,11 +176,11 @@ def stop_for(pair):
 
 @pytest.fixture(scope="module")
 def stalled(tmp_path_factory):
-    """Six squares, three at a time: each side stopped for 0.1, 0.3 and 1 s."""
+    """Six squares, two at a time: each side stopped for 0.1, 0.3 and 1 s."""
     tmp = tmp_path_factory.mktemp("stalls")
     out = {}
-    for side in ("robot", "supervisor"):
-        pairs = [stall_pair(tmp, side, d) for d in STALLS]
+    for d in STALLS:
+        pairs = [stall_pair(tmp, side, d) for side in ("robot", "supervisor")]
         try:
             for pair in pairs:
                 stop_for(pair)

@@ -212,21 +212,32 @@ _STALL_WHAT = {
           "current period",
     "robot-silent": "no STATUS for {n} period(s) (the robot or the radio stalled), then "
                     "statuses again",
-    "robot-behind": "the robot's clock fell {n} period(s) behind (it lost ticks): "
-                    "followed it",
+    "schedule-late": "this schedule was {n} period(s) late on the robot's statuses: "
+                     "anchored again on them",
+    "robot-behind": "the robot's statuses came {n} period(s) later than the schedule (it "
+                    "lost ticks, or runs late): followed it",
 }
+_STALL_LINES = 10  # at most this many lines; the summary has them all
 
 
 def _stall_lines(summary: dict, T_s: float) -> list[str]:
-    """One line per stall the supervisor re-synchronised after (Supervisor._stall)."""
-    out = []
+    """One line per stall the supervisor re-synchronised after (Supervisor._stall), for
+    those longer than a period or that the motors felt; the rest are counted."""
+    out, quiet = [], 0
     for st in summary.get("stalls", []):
+        if st["periods"] < 2 and not (st.get("motors_held_off") or st["robot_watchdog"]):
+            quiet += 1
+            continue
         what = _STALL_WHAT[st["side"]].format(n=st["periods"])
         if st.get("motors_held_off"):
             what += ", the motors commanded off meanwhile"
         if st["robot_watchdog"]:
             what += "; the robot's watchdog had zeroed the motors, re-enabled"
         out.append(f"t = {st['period'] * T_s:.2f} s: {what}")
+    more = max(0, len(out) - _STALL_LINES) + quiet
+    out = out[:_STALL_LINES]
+    if more > 0:
+        out.append(f"and {more} more stall(s) of a period or so (summary: stalls)")
     return out
 
 

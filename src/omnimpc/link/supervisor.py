@@ -369,6 +369,15 @@ class Supervisor:
                     misses += ahead
                     k += ahead
                     deadline, resync = t0 + k * T, True
+                    # A status cannot arrive before it is sent: one more than half a period
+                    # earlier than this schedule expects it means the schedule is late (it
+                    # was anchored on a status read late): anchor it on this one, or each
+                    # catch-up would put the next deadline as far in the future again.
+                    early = deadline + self.LEAD - self._arrival
+                    if early > 0.5 * T:
+                        t0 -= early
+                        deadline -= early
+                        self._stall("schedule-late", k, round(early / T))
             elif heard:
                 # Statuses come, but older than the schedule expects.  Once, it is a late
                 # status (the next one catches up); twice in a row, the robot's clock is
@@ -489,9 +498,11 @@ class Supervisor:
     def _stall(self, side: str, k: int, periods: int, **more) -> None:
         """Record an interruption of the periods and how the run went on: ``side`` "pc"
         (this process woke ``periods`` late), "robot-silent" (no STATUS for ``periods``
-        periods, then statuses again) or "robot-behind" (the robot's clock fell ``periods``
-        behind this schedule); ``k`` the period the run went on with, and whether the
-        robot's watchdog had cut the motors (the next command enables them again)."""
+        periods, then statuses again), "robot-behind" (the robot's clock fell ``periods``
+        behind this schedule) or "schedule-late" (the schedule was ``periods`` late on the
+        robot's statuses and was anchored on them again); ``k`` the period the run went on
+        with, and whether the robot's watchdog had cut the motors (the next command enables
+        them again)."""
         self._stall_counts[side] = self._stall_counts.get(side, 0) + 1
         if len(self.stalls) < self.MAX_STALLS:
             self.stalls.append({"side": side, "period": k, "periods": periods,

@@ -50,7 +50,7 @@ class SerialTransport:
             cause = exc.__context__ if isinstance(exc.__context__, OSError) else None
             reason = cause.strerror if cause is not None and cause.strerror else str(exc)
             raise LinkError(errno.ENODEV, f"cannot open {port}: {reason}") from exc
-        self.port = port
+        self.port, self.write_timeout = port, float(write_timeout)
 
     def fileno(self) -> int:
         return self._ser.fileno()
@@ -66,10 +66,22 @@ class SerialTransport:
             raise LinkError(errno.EIO, f"{self.port}: read failed: {exc.strerror or exc}") from exc
 
     def write(self, data: bytes) -> None:
-        try:
-            self._ser.write(data)
-        except (serial.SerialException, OSError) as exc:
-            raise LinkError(errno.EIO, f"{self.port}: write failed: {exc.strerror or exc}") from exc
+        """Send all of ``data``; fail only when the device takes none of it for
+        ``write_timeout`` [s].  (pyserial's own timeout runs on the wall clock from the start
+        of the call: a process stopped or descheduled in the middle of a write that went
+        through would report a timeout for a link that works.)"""
+        fd, view = self._ser.fileno(), memoryview(bytes(data))
+        while view:
+            try:
+                view = view[os.write(fd, view):]
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError as exc:
+                raise LinkError(exc.errno or errno.EIO,
+                                f"{self.port}: write failed: {exc.strerror or exc}") from exc
+            if view and not select.select([], [fd], [], self.write_timeout)[1]:
+                raise LinkError(errno.ETIMEDOUT, f"{self.port}: write failed: the device took "
+                                f"no data for {self.write_timeout:g} s")
 
     def discard_input(self) -> None:
         """Drop bytes received but not read (stale frames from before we started)."""
