@@ -9,6 +9,9 @@
 #                                     unsigned, and signed with the key FILE compiled into the
 #                                     image (build/firmware/<board>-key/; default: e2e.key)
 #   make firmware-qemu-run BOARD=B    the emulated board B, UART0 on a pty (path on stdout)
+#   make fw-e2e                       only the end-to-end checks of the two above (host, QEMU)
+#   make test-stress [STRESS_RUNS=5]  fw-e2e STRESS_RUNS times while two busy processes load
+#                                     both cores (firmware/tools/stress.py); all must pass
 #   make firmware-size                text/data/bss, worst stack depth, what libc is linked
 #   make firmware-bench               instructions per sign / verify on both boards (QEMU -icount)
 #   make footprint                    the exported controller on Cortex-M4F (float) / M7 (double):
@@ -45,7 +48,8 @@ FW_QKEY    := $(or $(KEY),$(FW_E2E_KEY))
 FW_KELF    = $(FW_OUT)/$(1)-key/omnimpc-robot-$(1).elf
 
 .PHONY: firmware firmware-test firmware-qemu firmware-qemu-build firmware-qemu-run \
-        firmware-toolchain firmware-size firmware-bench FW_FORCE footprint export-check
+        firmware-toolchain firmware-size firmware-bench FW_FORCE footprint export-check \
+        fw-e2e fw-e2e-host fw-e2e-qemu test-stress
 
 firmware: $(FW_HOST)
 
@@ -94,6 +98,13 @@ firmware-test: $(FW_OUT)/test_fw $(FW_OUT)/test_fw_onboard $(FW_HOST) $(FW_HOST_
 	./$(FW_OUT)/test_fw
 	./$(FW_OUT)/test_fw_onboard
 	$(PY) -m pytest -q tests/test_firmware_key.py
+	@$(MAKE) --no-print-directory fw-e2e-host
+
+# The end-to-end checks (firmware/tools/e2e.py), judged in robot time: the host firmware
+# unsigned, signed, onboard; the emulated boards unsigned, keyed, onboard.
+fw-e2e: fw-e2e-host fw-e2e-qemu
+
+fw-e2e-host: $(FW_HOST) $(FW_HOST_ONB) $(STAMP) $(FW_E2E_KEY)
 	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty
 	$(PY) firmware/tools/e2e.py --name host-key --key $(FW_E2E_KEY) \
 	  --out $(FW_OUT)/e2e-host-key.json -- ./$(FW_HOST) --port pty --key $(FW_E2E_KEY)
@@ -152,6 +163,10 @@ firmware-qemu-run:
 	@exec python3 firmware/tools/qemu_run.py --board $(BOARD) --kernel $(call FW_ELF,$(BOARD))
 
 firmware-qemu: firmware-qemu-build $(STAMP)
+	@$(MAKE) --no-print-directory fw-e2e-qemu
+	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)))
+
+fw-e2e-qemu: firmware-qemu-build $(STAMP)
 	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b) --out $(FW_OUT)/e2e-$(b).json \
 	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_ELF,$(b)) &&) true
 	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b)-key --key $(FW_QKEY) \
@@ -160,7 +175,12 @@ firmware-qemu: firmware-qemu-build $(STAMP)
 	$(PY) firmware/tools/e2e.py --onboard --no-kill --name mps2-an386-onboard \
 	  --out $(FW_OUT)/e2e-mps2-an386-onboard.json -- python3 firmware/tools/qemu_run.py \
 	  --board mps2-an386 --kernel $(call FW_ELF_ONB,mps2-an386)
-	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)))
+
+# The end-to-end checks under load: two busy processes on both cores, STRESS_RUNS rounds.
+STRESS_RUNS ?= 5
+test-stress: firmware-qemu-build $(FW_HOST) $(FW_HOST_ONB) $(STAMP) $(FW_E2E_KEY)
+	$(PY) firmware/tools/stress.py --runs $(STRESS_RUNS) --busy 2 --out $(FW_OUT)/stress \
+	  -- $(MAKE) --no-print-directory fw-e2e
 
 firmware-size: firmware-qemu-build
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)))

@@ -69,11 +69,20 @@ print(frames)
 ATTACKER = r"""
 import os, random, sys, time
 from omnimpc.link import codec
-port, seconds, start = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
-flood = sys.argv[4] == "1"
+port, seconds, start = sys.argv[1], float(sys.argv[2]), int(sys.argv[3])
+flood, run_log = sys.argv[4] == "1", sys.argv[5]
 rng = random.Random(5)
 fd = os.open(port, os.O_WRONLY | os.O_NOCTTY)
-time.sleep(start)
+# start once the supervisor has driven `start` periods (its log, flushed per row): robot
+# time, however long a loaded machine takes to start it; 120 s is only a hang guard
+guard = time.monotonic() + 120
+while time.monotonic() < guard:
+    try:
+        if open(run_log).read().count("\n") > start:
+            break
+    except OSError:
+        pass
+    time.sleep(0.01)
 end, i, sent = time.monotonic() + seconds, 0, 0
 while time.monotonic() < end:
     os.write(fd, codec.encode_command(30000 + i % 30000, (6.0, 6.0, 6.0)))
@@ -117,12 +126,13 @@ def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):
     att = None
     try:
         sup = subprocess.Popen([*PY, "run", "--port", pc_port, "--quiet", "--link-loss", "20",
+                                "--connect-timeout", "30",
                                 "--log", str(tmp_path / "run.csv"), "--summary",
                                 str(tmp_path / "run.json"), *run_args],
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         if attacker is not None:
-            att = subprocess.Popen([sys.executable, "-c", ATTACKER, robot_port, *attacker],
-                                   stdout=subprocess.PIPE, text=True)
+            att = subprocess.Popen([sys.executable, "-c", ATTACKER, robot_port, *attacker,
+                                    str(tmp_path / "run.csv")], stdout=subprocess.PIPE, text=True)
         _, sup_err = sup.communicate(timeout=150)
         sent = int(att.communicate(timeout=60)[0]) if att is not None else 0
         stop_file.write_text("")
@@ -138,7 +148,7 @@ def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):
 
 
 def test_without_a_key_a_takeover_is_detected_within_3_periods(tmp_path):
-    r = run_square(tmp_path, [], [], attacker=["10", "2.0", "0"])
+    r = run_square(tmp_path, [], [], attacker=["10", "40", "0"])  # after 40 periods driven
     finish(r["emu"], r["emu_err"])
     assert r["rc"] == 3, r["err"][-1500:]
     assert "another transmitter is commanding the robot" in r["err"]
@@ -177,7 +187,7 @@ def keyed(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("keyed")
     key = keys.generate_key_file(tmp / "robot.key")
     r = run_square(tmp, ["--key", str(key)], ["--key", str(key)],
-                   attacker=["8", "3.0", "1"], replay_delay=1.0)
+                   attacker=["8", "60", "1"], replay_delay=1.0)
     r["tmp"], r["key"] = tmp, key
     try:  # after the run: the whole capture once more, into the same robot
         r["rows_before_replay"] = len(rows(tmp / "emu.csv"))

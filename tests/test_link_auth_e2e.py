@@ -129,8 +129,10 @@ def test_tools_with_a_key_over_a_pty(tmp_path):
     assert os.stat(key).st_mode & 0o777 == 0o600 and len(keys.load_key(key)) == 32
     emu, port, err = start_robot(tmp_path, "--key", str(key))
     try:
+        # --timeout: a hang guard, a PONG counts however late it comes (a loaded machine)
         lt = subprocess.run([*PY, "link-test", "--port", port, "--count", "10", "--json",
-                             "--key", str(key)], capture_output=True, text=True, timeout=60)
+                             "--timeout", "30", "--key", str(key)], capture_output=True,
+                            text=True, timeout=120)
         assert lt.returncode == 0, lt.stderr
         assert "unauthenticated" not in lt.stderr
         rep = json.loads(lt.stdout)
@@ -141,11 +143,13 @@ def test_tools_with_a_key_over_a_pty(tmp_path):
         bare = subprocess.run([*PY, "link-test", "--port", port, "--count", "3", "--timeout",
                                "0.2"], capture_output=True, text=True, timeout=60)
         assert bare.returncode == 3 and "unauthenticated" in bare.stderr
-        # the supervisor drives it with signed commands for 2 s
-        run = subprocess.run([*PY, "run", "--port", port, "--key", str(key), "--duration", "2",
-                              "--quiet", "--summary", str(tmp_path / "run.json")],
-                             capture_output=True, text=True, timeout=90)
-        assert run.returncode in (0, 1), run.stderr  # 1: the square is not done in 2 s
+        # the supervisor drives it with signed commands for 4 s (20 periods are checked:
+        # room for the periods a loaded machine costs)
+        run = subprocess.run([*PY, "run", "--port", port, "--key", str(key), "--duration", "4",
+                              "--quiet", "--connect-timeout", "30", "--summary",
+                              str(tmp_path / "run.json")],
+                             capture_output=True, text=True, timeout=120)
+        assert run.returncode in (0, 1), run.stderr  # 1: the square is not done in 4 s
         summary = json.loads((tmp_path / "run.json").read_text())
         assert summary["link"]["bad_signature"] == 0 and summary["link"]["stale"] == 0
     finally:
@@ -201,7 +205,8 @@ def test_keyed_square_completes_under_attack(tmp_path):
                                  str(tmp_path / "emu.json"))
     try:
         sup = subprocess.Popen([*PY, "run", "--port", port, "--key", str(key), "--quiet",
-                                "--link-loss", "20", "--summary", str(tmp_path / "run.json")],
+                                "--link-loss", "20", "--connect-timeout", "30", "--summary",
+                                str(tmp_path / "run.json")],
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         attacker = subprocess.run([sys.executable, "-c", ATTACKER, port,
                                    keys.load_key(key).hex(), "20"],

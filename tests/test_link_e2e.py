@@ -4,7 +4,9 @@ Process tests run ``python -m omnimpc.cli robot-sim --port pty`` and ``... run``
 as separate processes talking over a pseudo-terminal, in real time (50 ms
 periods), two pairs at a time to keep the file near 40 s.  Nothing asserts
 on wall-clock timing: the emulator's and the supervisor's logs say what
-happened in each period, and the assertions are about that.
+happened in each period, and the assertions are about that.  Waits on the
+wall clock are hang guards only (generous, never what a check is judged on):
+a loaded machine may stop a process for a second and the test still passes.
 """
 
 import csv
@@ -125,6 +127,7 @@ def test_emulator_refuses_what_it_cannot_emulate():
 # ---- real processes on a pty --------------------------------------------------------
 PY = [sys.executable, "-m", "omnimpc.cli"]
 LINK_LOSS = "20"  # periods; a loaded CI machine may stall a process for 100+ ms
+HANG = "30"  # s: --connect-timeout / --timeout of the tools, a hang guard (they return at once)
 
 
 class Pair:
@@ -149,7 +152,7 @@ class Pair:
         self.sup = subprocess.Popen(
             [*PY, "run", "--port", self.port, "--controller", "MPC-COMP", "--trajectory",
              "square", "--log", str(self.run_log), "--summary", str(self.dir / "run.json"),
-             "--quiet", "--link-loss", LINK_LOSS, *args],
+             "--quiet", "--link-loss", LINK_LOSS, "--connect-timeout", HANG, *args],
             stdout=subprocess.DEVNULL, stderr=self._files[1])
         return self.sup
 
@@ -194,6 +197,16 @@ def enabled_periods(pair):
         return sum(r["enabled"] == 1 for r in pair.emu_rows())
     except (FileNotFoundError, KeyError, ValueError, TypeError):
         return 0
+
+
+def periods_after_last_command(pair):
+    """Robot periods logged after the last one in which a command arrived."""
+    try:
+        rows = pair.emu_rows()
+    except (FileNotFoundError, KeyError, ValueError, TypeError):
+        return 0
+    fresh = [i for i, r in enumerate(rows) if r["fresh"] == 1]
+    return len(rows) - 1 - fresh[-1] if fresh else 0
 
 
 @pytest.fixture(scope="module")
@@ -327,7 +340,8 @@ def stops(tmp_path_factory):
     killed, termed = Pair(tmp, name="killed"), Pair(tmp, name="termed")
     try:
         lt = subprocess.run([*PY, "link-test", "--port", killed.port, "--count", "20",
-                             "--json"], capture_output=True, text=True, timeout=60)
+                             "--timeout", HANG, "--json"], capture_output=True, text=True,
+                            timeout=120)
         killed.start_supervisor()
         termed.start_supervisor()
         for pair in (killed, termed):
@@ -336,7 +350,8 @@ def stops(tmp_path_factory):
         termed.sup.send_signal(signal.SIGTERM)
         rc_term = termed.wait_supervisor(30)
         killed.sup.wait(10)
-        time.sleep(10 * T)  # let the watchdog run out, in the emulators' own time base
+        for pair in (killed, termed):  # let the watchdog run out, in the emulators' own time
+            wait_for(lambda p=pair: periods_after_last_command(p) >= 10, 60, "10 periods")
         killed.stop_emulator()
         termed.stop_emulator()
         yield {"killed": killed, "termed": termed, "rc_term": rc_term, "link_test": lt}
@@ -372,7 +387,10 @@ def test_sigterm_stops_the_supervisor_with_motors_off(stops):
     assert off["fresh"] == 1 and off["enabled"] == 0 and off["watchdog"] == 0
     assert off["u1"] == off["u2"] == off["u3"] == 0.0
     log = read_log(pair.run_log)
-    assert len(log["t_s"]) > 40 and np.all(np.isfinite(log["u1"]))  # flushed as it went
+    # flushed as it went: a row per command, so at least one per period the robot drove
+    # on a fresh command (robot time: the supervisor may skip periods on a loaded machine)
+    driven = sum(r["enabled"] == 1 and r["fresh"] == 1 for r in rows)
+    assert driven >= 40 and len(log["t_s"]) >= driven and np.all(np.isfinite(log["u1"]))
 
 
 def test_link_test_reports_latency_and_no_errors(stops):

@@ -34,6 +34,11 @@ sec. 8) the supervisor and this script sign, and, after those checks:
 
 Prints one JSON object (arrivals, per-goal times, watchdog numbers) on stdout
 and exits 1 on a failed check.
+
+Every check is judged in robot time (the STATUS frames' t_ms, sequence
+numbers, periods counted), never on a wall-clock window: a wait on the wall
+clock (``HANG``) is a hang guard that returns as soon as what it waits for has
+come, so a loaded machine (``make test-stress``) only makes it slower.
 """
 
 from __future__ import annotations
@@ -57,6 +62,7 @@ from omnimpc.link import codec  # noqa: E402
 from omnimpc.link.codec import StatusFlag  # noqa: E402
 
 OMNIMPC = str(ROOT / ".venv" / "bin" / "omnimpc")
+HANG = 30.0  # s: the longest wait for anything the robot should send (a hang guard)
 
 
 class Robot:
@@ -88,8 +94,9 @@ def open_raw(port):
     return fd
 
 
-def read_frames(fd, seconds, dec):
-    """(wall time, message) for every frame received within ``seconds``."""
+def read_frames(fd, seconds, dec, until=None):
+    """(wall time, message) for every frame received within ``seconds``, or up to the first
+    batch in which ``until(message)`` holds for one (then ``seconds`` is a hang guard)."""
     out, end = [], time.monotonic() + seconds
     while (now := time.monotonic()) < end:
         r, _, _ = select.select([fd], [], [], end - now)
@@ -99,8 +106,35 @@ def read_frames(fd, seconds, dec):
             except BlockingIOError:
                 continue
             t = time.monotonic()
-            out += [(t, m) for m in dec.feed(data)]
+            got = [(t, m) for m in dec.feed(data)]
+            out += got
+            if until is not None and any(until(m) for _, m in got):
+                break
     return out
+
+
+def statuses(n):
+    """A predicate for read_frames: true at the ``n``-th STATUS it is shown."""
+    seen = []
+
+    def enough(m):
+        if isinstance(m, codec.Status):
+            seen.append(m)
+        return len(seen) >= n
+    return enough
+
+
+def statuses_until_watchdog(fd, dec, period_ms, after=3):
+    """Frames up to ``after`` periods past the first STATUS with WATCHDOG (robot time: the
+    periods the robot counts; HANG is only a hang guard)."""
+    seen = []
+
+    def enough(m):
+        if isinstance(m, codec.Status) and m.flags & StatusFlag.WATCHDOG and not seen:
+            seen.append(m.t_ms)
+        return bool(seen) and isinstance(m, codec.Status) and \
+            m.t_ms >= seen[0] + after * period_ms
+    return read_frames(fd, HANG, dec, until=enough)
 
 
 ONBOARD = []  # ["--onboard"] with --onboard
@@ -114,7 +148,7 @@ def run_square(port, tmp, key=None):
     summary = tmp / "run.json"
     summary.unlink(missing_ok=True)
     p = subprocess.run([OMNIMPC, "run", *ONBOARD, "--port", port, "--trajectory", "square",
-                        "--quiet",
+                        "--quiet", "--connect-timeout", str(HANG),
                         "--link-loss", "20", "--summary", str(summary),
                         "--log", str(tmp / "run.csv"), *key_args(key)],
                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=120)
@@ -129,7 +163,8 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms, key=None):
     err_path = tmp / "kill.err"
     with open(err_path, "w") as err:
         sup = subprocess.Popen([OMNIMPC, "run", *ONBOARD, "--port", port, "--trajectory", "square",
-                                "--quiet", "--link-loss", "20", "--log", str(log),
+                                "--quiet", "--link-loss", "20", "--connect-timeout", str(HANG),
+                                "--log", str(log),
                                 *key_args(key)], stdout=subprocess.DEVNULL, stderr=err)
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:  # 40 periods driven (the log is flushed per row)
@@ -146,7 +181,7 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms, key=None):
                 "stderr": err_path.read_text()[-1000:]}
     fd = open_raw(port)
     try:
-        msgs = [m for _, m in read_frames(fd, 1.5, codec.Decoder())]
+        msgs = [m for _, m in statuses_until_watchdog(fd, codec.Decoder(), period_ms)]
     finally:
         os.close(fd)
     st = [m for m in msgs if isinstance(m, codec.Status)]
@@ -187,7 +222,7 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms, key=None):
 def handshake(fd, dec, auth, seq, token):
     """PING (signed with ``auth``) until the PONG, and with a key its SESSION, of ``token``
     come (docs/protocol.md sec. 6 and 8): (pong, session or None, next seq)."""
-    end = time.monotonic() + 3.0
+    end = time.monotonic() + HANG  # a hang guard: the PONG ends the wait
     pong = session = None
     while time.monotonic() < end and (pong is None or (auth is not None and session is None)):
         if auth is not None:
@@ -212,7 +247,7 @@ def measured_watchdog(port, auth=None, record=None):
         if pong is None or (auth is not None and _session is None):
             return {"ok": False, "error": "no PONG" if pong is None else "no SESSION"}
         last_cmd, n = None, 0
-        end = time.monotonic() + 2.0
+        end = time.monotonic() + HANG
         while n < 20 and time.monotonic() < end:  # 20 periods driven, one COMMAND per STATUS
             for _t, m in read_frames(fd, 0.06, dec):
                 if isinstance(m, codec.Status):
@@ -223,7 +258,9 @@ def measured_watchdog(port, auth=None, record=None):
                     if record is not None:
                         record.append(frame)
                     last_cmd, seq, n = time.monotonic(), seq + 1, n + 1
-        for t, m in read_frames(fd, 1.0, dec):
+        if n < 20:
+            return {"ok": False, "error": f"only {n} STATUS frames to answer in {HANG:g} s"}
+        for t, m in statuses_until_watchdog(fd, dec, pong.period_ms, after=0):
             if isinstance(m, codec.Status) and m.flags & StatusFlag.WATCHDOG:
                 # the STATUS ends the first zeroed period: zero from one period earlier
                 zero = t - pong.period_ms * 1e-3
@@ -243,7 +280,7 @@ def attack_checks(port, key, recorded):
     res = {"ok": False}
     p = subprocess.run([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
                         "--link-loss", "20"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                       text=True, timeout=60)
+                       text=True, timeout=120)
     res["unsigned_run_exit"] = p.returncode
     res["unsigned_run_error"] = p.stderr.strip().splitlines()[-1:] if p.stderr else []
     auth = codec.Auth(load_key(key), link_id=0)
@@ -256,7 +293,7 @@ def attack_checks(port, key, recorded):
             return res
         # the attacker's view: no key, signed frames delivered unverified
         spy, statuses, sent_unsigned, sent_replayed = codec.Decoder(), [], 0, 0
-        end = time.monotonic() + 5.0
+        end = time.monotonic() + HANG  # one frame per STATUS: robot time; HANG a guard
         while (sent_unsigned < 20 or sent_replayed < len(recorded)) and time.monotonic() < end:
             for _t, m in read_frames(fd, 0.06, spy):
                 if not isinstance(m, codec.Status):
@@ -268,14 +305,19 @@ def attack_checks(port, key, recorded):
                 elif sent_replayed < len(recorded):
                     os.write(fd, recorded[sent_replayed])
                     sent_replayed += 1
-        statuses += [m for _t, m in read_frames(fd, 0.2, spy) if isinstance(m, codec.Status)]
+        # and the robot's next 4 periods, in which the last frames sent were handled
+        last_ms = statuses[-1].t_ms if statuses else 0
+        statuses += [m for _t, m in read_frames(
+            fd, HANG, spy, until=lambda m: isinstance(m, codec.Status)
+            and m.t_ms >= last_ms + 4 * 50) if isinstance(m, codec.Status)]
         dec = codec.Decoder(auth)  # the spy read the bytes: start a clean decoder
         _p, after, seq = handshake(fd, dec, auth, seq, 7002)
         if after is None:
             res["error"] = "no SESSION after the attacks"
             return res
         # check 6: what the robot sends verifies under the key (the supervisor's decoder)
-        verified = [m for _t, m in read_frames(fd, 0.3, dec)]
+        # the next 3 STATUS frames, and what came with them
+        verified = [m for _t, m in read_frames(fd, HANG, dec, until=statuses(3))]
     finally:
         os.close(fd)
     moved = [m for m in statuses if not m.flags & StatusFlag.WATCHDOG

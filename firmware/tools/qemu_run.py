@@ -41,7 +41,7 @@ def main():
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     found = False
-    end = time.monotonic() + 30
+    end = time.monotonic() + 120  # a hang guard: QEMU under load may start slowly
     while not found and qemu.poll() is None and time.monotonic() < end:
         r, _, _ = select.select([qemu.stdout], [], [], 1.0)
         if not r:

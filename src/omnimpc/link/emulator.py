@@ -180,8 +180,8 @@ class RobotEmulator:
                     continue
                 wake = min(next_tick, self._outq[0][0]) if self._outq else next_tick
                 data = self.transport.read(max(0.0, wake - now))
-                if data:
-                    self._receive(data, self.clock())
+                if data:  # came before the tick (not yet handled) even if read after it
+                    self._receive(data, self.clock(), t_max=(tick + 1) * T)
                 self._flush(self.clock())
         finally:
             self.close()

@@ -153,6 +153,7 @@ class Supervisor:
     LAST_CALL = 0.9     # ... but never past this point of the period [T_s]
     NOT_ONBOARD = 5     # onboard: periods of REFERENCEs no STATUS acknowledges -> stop
     BEHIND = 2          # periods in a row with only older statuses: the robot's clock is behind
+    EARLY = 2           # a status this many periods early: the schedule is late, anchor again
     MAX_STALLS = 100    # stall records kept in the summary (stall_counts counts them all)
 
     def __init__(self, session: LinkSession, controller, guidance, params: RobotParams, *,
@@ -369,12 +370,12 @@ class Supervisor:
                     misses += ahead
                     k += ahead
                     deadline, resync = t0 + k * T, True
-                    # A status cannot arrive before it is sent: one more than half a period
+                    # A status cannot arrive before it is sent: one more than EARLY periods
                     # earlier than this schedule expects it means the schedule is late (it
-                    # was anchored on a status read late): anchor it on this one, or each
-                    # catch-up would put the next deadline as far in the future again.
+                    # was anchored on a robot making up ticks): anchor it on this one, or
+                    # each catch-up would put the next deadline as far in the future again.
                     early = deadline + self.LEAD - self._arrival
-                    if early > 0.5 * T:
+                    if early > self.EARLY * T:
                         t0 -= early
                         deadline -= early
                         self._stall("schedule-late", k, round(early / T))
@@ -387,9 +388,8 @@ class Supervisor:
                     behind = want - self.odo.periods
                     lag, behind_run, fresh, resync = lag + behind, 0, True, True
                     self._stall("robot-behind", k, behind)
-                    if self._arrival > wake:  # its ticks have a new phase: take it
-                        t0 = self._arrival - self.LEAD - k * T
-                        deadline = t0 + k * T
+                    # (its ticks may have a new phase too: the slew follows it; a status
+                    # that comes after the window is taken at the next wake-up meanwhile)
             want = k + 1 - lag
             if fresh:
                 if not resync:
