@@ -113,7 +113,7 @@ def read_frames(fd, seconds, dec, until=None):
     return out
 
 
-def statuses(n):
+def nth_status(n):
     """A predicate for read_frames: true at the ``n``-th STATUS it is shown."""
     seen = []
 
@@ -317,7 +317,7 @@ def attack_checks(port, key, recorded):
             return res
         # check 6: what the robot sends verifies under the key (the supervisor's decoder)
         # the next 3 STATUS frames, and what came with them
-        verified = [m for _t, m in read_frames(fd, HANG, dec, until=statuses(3))]
+        verified = [m for _t, m in read_frames(fd, HANG, dec, until=nth_status(3))]
     finally:
         os.close(fd)
     moved = [m for m in statuses if not m.flags & StatusFlag.WATCHDOG
