@@ -127,10 +127,9 @@ def test_the_link_verbs_on_a_plain_install(plain, tmp_path):
                    cwd=tmp_path)
         assert res.returncode == 0, res.stderr[-2000:]
         res = _run(exe, "run", "--port", port, "--key", "robot.key", "--trajectory", "square",
-                   "--duration", "3", "--quiet", "--summary", "run.json", "--link-loss", "40",
-                   cwd=tmp_path)
+                   "--quiet", "--summary", "run.json", "--link-loss", "40", cwd=tmp_path)
         assert res.returncode == 0, res.stderr[-2000:]
-        assert json.loads((tmp_path / "run.json").read_text())["controller"]
+        assert json.loads((tmp_path / "run.json").read_text())["completed"] is True
     finally:
         if sim.poll() is None:
             sim.send_signal(signal.SIGTERM)

@@ -148,7 +148,10 @@ def plant_spec(args, *, model_config=None, extra=None):
     cpr = getattr(args, "cpr", None)
     noise = getattr(args, "noise", None)
     if args.plant == "mujoco":
+        from ..errors import require_extra
         from ..mujoco_robot import MuJoCoConfig
+
+        require_extra("mujoco", "the MuJoCo robot (--plant mujoco)")  # before any work
 
         kw = {"seed": args.plant_seed, "input_delay": args.plant_delay}
         kw.update(extra or {})

@@ -61,10 +61,10 @@ def _cmd_robot_sim(args) -> int:
         output_file(path, what)
     faults = FaultConfig(drop=args.drop, corrupt=args.corrupt, delay=args.delay,
                          delay_jitter=args.delay_jitter, drop_rx=args.drop_rx, seed=args.seed)
+    spec = plant_spec(args)  # a missing extra is the one line, before anything is said
     key = _key(args, "robot-sim")
     transport = open_transport(args.port, args.baud)  # a LinkError: exit 3 (omnimpc.cli)
     stop = StopFlag()
-    spec = plant_spec(args)
     emu = RobotEmulator(transport, params, spec.model_config, watchdog=args.watchdog,
                         apply=args.apply, faults=faults, log_path=args.log,
                         fault_log_path=args.fault_log, key=key,
