@@ -180,7 +180,7 @@ fw-e2e-qemu: firmware-qemu-build $(STAMP)
 STRESS_RUNS ?= 5
 test-stress: firmware-qemu-build $(FW_HOST) $(FW_HOST_ONB) $(STAMP) $(FW_E2E_KEY)
 	$(PY) firmware/tools/stress.py --runs $(STRESS_RUNS) --busy 2 --out $(FW_OUT)/stress \
-	  -- $(MAKE) --no-print-directory fw-e2e
+	  --collect '$(FW_OUT)/e2e-*.json' -- $(MAKE) -k --no-print-directory fw-e2e
 
 firmware-size: firmware-qemu-build
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)))

@@ -153,7 +153,6 @@ class Supervisor:
     LAST_CALL = 0.9     # ... but never past this point of the period [T_s]
     NOT_ONBOARD = 5     # onboard: periods of REFERENCEs no STATUS acknowledges -> stop
     BEHIND = 2          # periods in a row with only older statuses: the robot's clock is behind
-    EARLY = 2           # a status this many periods early: the schedule is late, anchor again
     MAX_STALLS = 100    # stall records kept in the summary (stall_counts counts them all)
 
     def __init__(self, session: LinkSession, controller, guidance, params: RobotParams, *,
@@ -331,13 +330,7 @@ class Supervisor:
             if deadline > now:
                 self.sleep(deadline - now)
             wake = clock()
-            late = math.floor((wake - deadline) / T)
-            if late >= 1:  # this process did not run for a period or more: go on from the
-                k, misses = k + late, misses + late  # current period, never make up the
-                deadline += late * T                 # lost ones in a burst
-                if k >= n:
-                    reason = "duration"
-                    break
+            late = math.floor((wake - deadline) / T)  # this process did not run (the record)
             want = k + 1 - lag  # the status that ends robot period k - lag
             had = self.odo.periods
             # Woken late, the robot may have been held up by the same hiccup: give its status
@@ -360,7 +353,6 @@ class Supervisor:
             if heard:
                 consecutive = 0
             fresh = self.odo.periods >= want
-            resync = False
             if fresh:
                 behind_run = 0
                 if self.odo.periods > want:  # the robot is ahead of us: catch up
@@ -369,16 +361,7 @@ class Supervisor:
                     lag, ahead = lag - back, ahead - back
                     misses += ahead
                     k += ahead
-                    deadline, resync = t0 + k * T, True
-                    # A status cannot arrive before it is sent: one more than EARLY periods
-                    # earlier than this schedule expects it means the schedule is late (it
-                    # was anchored on a robot making up ticks): anchor it on this one, or
-                    # each catch-up would put the next deadline as far in the future again.
-                    early = deadline + self.LEAD - self._arrival
-                    if early > self.EARLY * T:
-                        t0 -= early
-                        deadline -= early
-                        self._stall("schedule-late", k, round(early / T))
+                    deadline = t0 + k * T
             elif heard:
                 # Statuses come, but older than the schedule expects.  Once, it is a late
                 # status (the next one catches up); twice in a row, the robot's clock is
@@ -386,16 +369,15 @@ class Supervisor:
                 behind_run += 1
                 if behind_run >= self.BEHIND:
                     behind = want - self.odo.periods
-                    lag, behind_run, fresh, resync = lag + behind, 0, True, True
+                    lag, behind_run, fresh = lag + behind, 0, True
                     self._stall("robot-behind", k, behind)
                     # (its ticks may have a new phase too: the slew follows it; a status
                     # that comes after the window is taken at the next wake-up meanwhile)
             want = k + 1 - lag
             if fresh:
-                if not resync:
-                    err = (self._arrival - deadline - self.LEAD) if self._arrival > wake \
-                        else -self.LEAD
-                    t0 += min(max(self.SLEW_GAIN * err, -self.MAX_SLEW), self.MAX_SLEW)
+                err = (self._arrival - deadline - self.LEAD) if self._arrival > wake \
+                    else -self.LEAD
+                t0 += min(max(self.SLEW_GAIN * err, -self.MAX_SLEW), self.MAX_SLEW)
                 x, pose = self.odo.x.copy(), self.odo.pose.copy()
             else:
                 timeouts += 1
