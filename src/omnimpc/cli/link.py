@@ -209,11 +209,9 @@ def _cmd_run(args) -> int:
 
 _STALL_WHAT = {
     "pc": "this process ran {n} period(s) late (a stall on the PC): went on from the "
-          "current period",
+          "robot's newest status",
     "robot-silent": "no STATUS for {n} period(s) (the robot or the radio stalled), then "
                     "statuses again",
-    "schedule-late": "this schedule was {n} period(s) late on the robot's statuses: "
-                     "anchored again on them",
     "robot-behind": "the robot's statuses came {n} period(s) later than the schedule (it "
                     "lost ticks, or runs late): followed it",
 }

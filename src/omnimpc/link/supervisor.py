@@ -24,12 +24,11 @@ same log row), with the plant replaced by the link:
    that was only stalled reads a stop first when it runs again; after
    ``link_timeout`` seconds without a STATUS the run stops ("link-lost").
    Stalls on either side (docs/protocol.md section 6) re-synchronise the
-   schedule: this process woken a period or more late goes on from the
-   current period (the periods lost are counted, never made up in a
-   burst); a robot ahead (statuses queued while this process stalled, or
-   an emulator making up its ticks) is caught up with; a robot behind (its
-   clock lost ticks: statuses come regularly but older than expected, two
-   periods in a row) is followed from its next tick.  When statuses come
+   schedule: a robot ahead (statuses queued while this process stalled, or
+   an emulator making up its ticks) is caught up with, from its newest
+   STATUS (the periods skipped are counted, never made up in a burst); a
+   robot behind (its clock lost ticks: statuses come regularly but older
+   than expected, two periods in a row) is followed from its next tick.  When statuses come
    back, the next command enables the motors again (the robot's watchdog
    may have zeroed them) and the guidance goes on from the measured pose.
    Each stall is recorded in the summary (``stalls``).
@@ -480,11 +479,10 @@ class Supervisor:
     def _stall(self, side: str, k: int, periods: int, **more) -> None:
         """Record an interruption of the periods and how the run went on: ``side`` "pc"
         (this process woke ``periods`` late), "robot-silent" (no STATUS for ``periods``
-        periods, then statuses again), "robot-behind" (the robot's clock fell ``periods``
-        behind this schedule) or "schedule-late" (the schedule was ``periods`` late on the
-        robot's statuses and was anchored on them again); ``k`` the period the run went on
-        with, and whether the robot's watchdog had cut the motors (the next command enables
-        them again)."""
+        periods, then statuses again) or "robot-behind" (the robot's clock fell
+        ``periods`` behind this schedule); ``k`` the period the run went on with, and
+        whether the robot's watchdog had cut the motors (the next command enables them
+        again)."""
         self._stall_counts[side] = self._stall_counts.get(side, 0) + 1
         if len(self.stalls) < self.MAX_STALLS:
             self.stalls.append({"side": side, "period": k, "periods": periods,
