@@ -104,10 +104,16 @@ firmware-test: $(FW_OUT)/test_fw $(FW_OUT)/test_fw_onboard $(FW_HOST) $(FW_HOST_
 # unsigned, signed, onboard; the emulated boards unsigned, keyed, onboard.
 fw-e2e: fw-e2e-host fw-e2e-qemu
 
-fw-e2e-host: $(FW_HOST) $(FW_HOST_ONB) $(STAMP) $(FW_E2E_KEY)
+# One target per check, so that `make -k` runs every one whatever fails.
+.PHONY: fw-e2e-host-plain fw-e2e-host-key fw-e2e-host-onboard-key
+fw-e2e-host: fw-e2e-host-plain fw-e2e-host-key fw-e2e-host-onboard-key
+
+fw-e2e-host-plain: $(FW_HOST) $(STAMP)
 	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty
+fw-e2e-host-key: $(FW_HOST) $(STAMP) $(FW_E2E_KEY)
 	$(PY) firmware/tools/e2e.py --name host-key --key $(FW_E2E_KEY) \
 	  --out $(FW_OUT)/e2e-host-key.json -- ./$(FW_HOST) --port pty --key $(FW_E2E_KEY)
+fw-e2e-host-onboard-key: $(FW_HOST_ONB) $(STAMP) $(FW_E2E_KEY)
 	$(PY) firmware/tools/e2e.py --onboard --name host-onboard-key --key $(FW_E2E_KEY) \
 	  --out $(FW_OUT)/e2e-host-onboard-key.json -- ./$(FW_HOST_ONB) --port pty --key $(FW_E2E_KEY)
 
@@ -166,12 +172,22 @@ firmware-qemu: firmware-qemu-build $(STAMP)
 	@$(MAKE) --no-print-directory fw-e2e-qemu
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)))
 
-fw-e2e-qemu: firmware-qemu-build $(STAMP)
-	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b) --out $(FW_OUT)/e2e-$(b).json \
-	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_ELF,$(b)) &&) true
-	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b)-key --key $(FW_QKEY) \
-	  --out $(FW_OUT)/e2e-$(b)-key.json \
-	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_KELF,$(b)) &&) true
+# One target per check, so that `make -k` runs every one whatever fails.
+FW_E2E_QEMU := $(foreach b,$(FW_BOARDS),fw-e2e-$(b) fw-e2e-$(b)-key) fw-e2e-mps2-an386-onboard
+.PHONY: $(FW_E2E_QEMU)
+fw-e2e-qemu: $(FW_E2E_QEMU)
+
+define FW_E2E_QEMU_RULE
+fw-e2e-$(1): firmware-qemu-build $(STAMP)
+	$(PY) firmware/tools/e2e.py --name $(1) --out $(FW_OUT)/e2e-$(1).json \
+	  -- python3 firmware/tools/qemu_run.py --board $(1) --kernel $(call FW_ELF,$(1))
+fw-e2e-$(1)-key: firmware-qemu-build $(STAMP)
+	$(PY) firmware/tools/e2e.py --name $(1)-key --key $(FW_QKEY) --out $(FW_OUT)/e2e-$(1)-key.json \
+	  -- python3 firmware/tools/qemu_run.py --board $(1) --kernel $(call FW_KELF,$(1))
+endef
+$(foreach b,$(FW_BOARDS),$(eval $(call FW_E2E_QEMU_RULE,$(b))))
+
+fw-e2e-mps2-an386-onboard: firmware-qemu-build $(STAMP)
 	$(PY) firmware/tools/e2e.py --onboard --no-kill --name mps2-an386-onboard \
 	  --out $(FW_OUT)/e2e-mps2-an386-onboard.json -- python3 firmware/tools/qemu_run.py \
 	  --board mps2-an386 --kernel $(call FW_ELF_ONB,mps2-an386)

@@ -28,9 +28,10 @@ same log row), with the plant replaced by the link:
    an emulator making up its ticks) is caught up with, from its newest
    STATUS (the periods skipped are counted, never made up in a burst); a
    robot behind (its clock lost ticks: statuses come regularly but older
-   than expected, two periods in a row) is followed from its next tick.  When statuses come
-   back, the next command enables the motors again (the robot's watchdog
-   may have zeroed them) and the guidance goes on from the measured pose.
+   than expected, two periods in a row) is followed from its next tick.
+   When statuses come back, the next command enables the motors again (the
+   robot's watchdog may have zeroed them) and the guidance goes on from the
+   measured pose.
    Each stall is recorded in the summary (``stalls``).
 4. Every STATUS of a driven period must report a command this supervisor
    sent, with its voltages: else another transmitter is commanding the robot
@@ -336,10 +337,15 @@ class Supervisor:
             # a moment, but leave the command time to reach the robot before its next tick.
             listen = max(deadline + self.window * T, min(wake + self.MIN_WAIT * T,
                                                          deadline + self.LAST_CALL * T))
+            # Following a robot behind (lag), listen for its next status too: when it has
+            # caught up that one comes in the window, and taking the older one waiting
+            # would answer every status a period late from then on.
+            wait_for = want + (lag > 0)
             try:
                 self._absorb(s.receive_until(
                     listen,
-                    lambda m, w=want: isinstance(m, codec.Status) and self._periods_of(m) >= w))
+                    lambda m, w=wait_for: isinstance(m, codec.Status)
+                    and self._periods_of(m) >= w))
             except LinkError as exc:
                 reason, self.link_error = "link-error", exc.strerror or str(exc)
                 break
