@@ -142,17 +142,19 @@ def _cmd_run(args) -> int:
     from ..params import load_params
 
     params = load_params(args.params)
+    settle = args.settle
     if args.onboard and args.plan:
         raise ParameterError("--onboard", "--plan", "a plan plays voltages: run it without "
                              "--onboard")
     if args.plan:  # identification: play the plan's voltages, log what the robot does
-        from ..guidance import VelocityProfile
-        from ..identify.plan import PlanPlayer, read_plan
+        from ..identify.plan import PlanGuidance, PlanPlayer, read_plan
 
         plan = read_plan(args.plan)
         controller = PlanPlayer(plan)
-        guidance = VelocityProfile(lambda t: (0.0, 0.0, 0.0), params.T_s)  # unused
-        default_duration = float(plan.t[-1]) + 2 * params.T_s
+        # done when every row was played (periods a loaded PC skips do not cut the plan
+        # short), then two periods of zeros; the duration is only a bound
+        guidance, settle = PlanGuidance(controller), 2 * params.T_s
+        default_duration = 2 * float(plan.t[-1]) + 10.0
     elif args.onboard:  # the robot runs the controller; the name is only the log's
         from ..link.supervisor import OnboardReference
 
@@ -168,7 +170,7 @@ def _cmd_run(args) -> int:
     stop = StopFlag()
     live = _LiveLine(args.quiet)
     sup = Supervisor(LinkSession(transport, key=key), controller, guidance, params,
-                     duration=args.duration or default_duration, settle_time=args.settle,
+                     duration=args.duration or default_duration, settle_time=settle,
                      pose_source=args.pose, link_loss=args.link_loss,
                      link_timeout=args.link_timeout, window=args.window,
                      log_path=args.log, on_period=live, should_stop=stop,

@@ -238,7 +238,7 @@ class Supervisor:
         finally:
             self._stop_motors()
         g = self.guidance
-        completed = bool(g.done) if hasattr(g, "goals") else reason == "duration"
+        completed = bool(g.done) if hasattr(g, "goals") else reason in ("duration", "done")
         self.summary["reason"], self.summary["completed"] = reason, completed
         return SupervisorResult(reason=reason, completed=completed, log=data,
                                 controller=getattr(self.controller, "name", "controller"),
