@@ -211,11 +211,17 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms, key=None):
                "zero_after_last_period_ms": t_zero - t_last,
                "stop_after_last_command_ms": [t_zero - t_last, t_zero - t_last + period_ms],
                "held_periods": len(held)}
+        # QEMU's pty drops what the robot sends while no one holds the port (between the
+        # kill and the reopen, longer on a loaded machine): judge on the statuses that came,
+        # by their robot time - the first zeroed period is wd[0]'s if the period before it
+        # was seen (held or driven), and every held one seen kept the voltages
+        seen = {m.t_ms for m in st}
+        res["first_zero_is_seen"] = wd[0].t_ms - period_ms in seen
         res["ok"] = (t_zero - t_last == watchdog_ms and wd[0].u == (0.0, 0.0, 0.0)
-                     and not wd[0].flags & StatusFlag.ENABLED
+                     and not wd[0].flags & StatusFlag.ENABLED and res["first_zero_is_seen"]
                      and all(m.flags & StatusFlag.STALE and m.flags & StatusFlag.ENABLED
                              for m in held)
-                     and len(held) == watchdog_ms // period_ms)
+                     and len(held) <= watchdog_ms // period_ms)
     return res
 
 
