@@ -24,14 +24,14 @@ same log row), with the plant replaced by the link:
    that was only stalled reads a stop first when it runs again; after
    ``link_timeout`` seconds without a STATUS the run stops ("link-lost").
    Stalls on either side (docs/protocol.md section 6) re-synchronise the
-   schedule: this process woken a period or more late goes on from the
-   current period (the periods lost are counted, never made up in a
-   burst); a robot ahead (statuses queued while this process stalled, or
-   an emulator making up its ticks) is caught up with; a robot behind (its
-   clock lost ticks: statuses come regularly but older than expected, two
-   periods in a row) is followed from its next tick.  When statuses come
-   back, the next command enables the motors again (the robot's watchdog
-   may have zeroed them) and the guidance goes on from the measured pose.
+   schedule: a robot ahead (statuses queued while this process stalled, or
+   an emulator making up its ticks) is caught up with, from its newest
+   STATUS (the periods skipped are counted, never made up in a burst); a
+   robot behind (its clock lost ticks: statuses come regularly but older
+   than expected, two periods in a row) is followed from its next tick.
+   When statuses come back, the next command enables the motors again (the
+   robot's watchdog may have zeroed them) and the guidance goes on from the
+   measured pose.
    Each stall is recorded in the summary (``stalls``).
 4. Every STATUS of a driven period must report a command this supervisor
    sent, with its voltages: else another transmitter is commanding the robot
@@ -153,7 +153,6 @@ class Supervisor:
     LAST_CALL = 0.9     # ... but never past this point of the period [T_s]
     NOT_ONBOARD = 5     # onboard: periods of REFERENCEs no STATUS acknowledges -> stop
     BEHIND = 2          # periods in a row with only older statuses: the robot's clock is behind
-    EARLY = 2           # a status this many periods early: the schedule is late, anchor again
     MAX_STALLS = 100    # stall records kept in the summary (stall_counts counts them all)
 
     def __init__(self, session: LinkSession, controller, guidance, params: RobotParams, *,
@@ -239,7 +238,7 @@ class Supervisor:
         finally:
             self._stop_motors()
         g = self.guidance
-        completed = bool(g.done) if hasattr(g, "goals") else reason == "duration"
+        completed = bool(g.done) if hasattr(g, "goals") else reason in ("duration", "done")
         self.summary["reason"], self.summary["completed"] = reason, completed
         return SupervisorResult(reason=reason, completed=completed, log=data,
                                 controller=getattr(self.controller, "name", "controller"),
@@ -331,23 +330,22 @@ class Supervisor:
             if deadline > now:
                 self.sleep(deadline - now)
             wake = clock()
-            late = math.floor((wake - deadline) / T)
-            if late >= 1:  # this process did not run for a period or more: go on from the
-                k, misses = k + late, misses + late  # current period, never make up the
-                deadline += late * T                 # lost ones in a burst
-                if k >= n:
-                    reason = "duration"
-                    break
+            late = math.floor((wake - deadline) / T)  # this process did not run (the record)
             want = k + 1 - lag  # the status that ends robot period k - lag
             had = self.odo.periods
             # Woken late, the robot may have been held up by the same hiccup: give its status
             # a moment, but leave the command time to reach the robot before its next tick.
             listen = max(deadline + self.window * T, min(wake + self.MIN_WAIT * T,
                                                          deadline + self.LAST_CALL * T))
+            # Following a robot behind (lag), listen for its next status too: when it has
+            # caught up that one comes in the window, and taking the older one waiting
+            # would answer every status a period late from then on.
+            wait_for = want + (lag > 0)
             try:
                 self._absorb(s.receive_until(
                     listen,
-                    lambda m, w=want: isinstance(m, codec.Status) and self._periods_of(m) >= w))
+                    lambda m, w=wait_for: isinstance(m, codec.Status)
+                    and self._periods_of(m) >= w))
             except LinkError as exc:
                 reason, self.link_error = "link-error", exc.strerror or str(exc)
                 break
@@ -360,7 +358,6 @@ class Supervisor:
             if heard:
                 consecutive = 0
             fresh = self.odo.periods >= want
-            resync = False
             if fresh:
                 behind_run = 0
                 if self.odo.periods > want:  # the robot is ahead of us: catch up
@@ -369,16 +366,7 @@ class Supervisor:
                     lag, ahead = lag - back, ahead - back
                     misses += ahead
                     k += ahead
-                    deadline, resync = t0 + k * T, True
-                    # A status cannot arrive before it is sent: one more than EARLY periods
-                    # earlier than this schedule expects it means the schedule is late (it
-                    # was anchored on a robot making up ticks): anchor it on this one, or
-                    # each catch-up would put the next deadline as far in the future again.
-                    early = deadline + self.LEAD - self._arrival
-                    if early > self.EARLY * T:
-                        t0 -= early
-                        deadline -= early
-                        self._stall("schedule-late", k, round(early / T))
+                    deadline = t0 + k * T
             elif heard:
                 # Statuses come, but older than the schedule expects.  Once, it is a late
                 # status (the next one catches up); twice in a row, the robot's clock is
@@ -386,16 +374,15 @@ class Supervisor:
                 behind_run += 1
                 if behind_run >= self.BEHIND:
                     behind = want - self.odo.periods
-                    lag, behind_run, fresh, resync = lag + behind, 0, True, True
+                    lag, behind_run, fresh = lag + behind, 0, True
                     self._stall("robot-behind", k, behind)
                     # (its ticks may have a new phase too: the slew follows it; a status
                     # that comes after the window is taken at the next wake-up meanwhile)
             want = k + 1 - lag
             if fresh:
-                if not resync:
-                    err = (self._arrival - deadline - self.LEAD) if self._arrival > wake \
-                        else -self.LEAD
-                    t0 += min(max(self.SLEW_GAIN * err, -self.MAX_SLEW), self.MAX_SLEW)
+                err = (self._arrival - deadline - self.LEAD) if self._arrival > wake \
+                    else -self.LEAD
+                t0 += min(max(self.SLEW_GAIN * err, -self.MAX_SLEW), self.MAX_SLEW)
                 x, pose = self.odo.x.copy(), self.odo.pose.copy()
             else:
                 timeouts += 1
@@ -498,11 +485,10 @@ class Supervisor:
     def _stall(self, side: str, k: int, periods: int, **more) -> None:
         """Record an interruption of the periods and how the run went on: ``side`` "pc"
         (this process woke ``periods`` late), "robot-silent" (no STATUS for ``periods``
-        periods, then statuses again), "robot-behind" (the robot's clock fell ``periods``
-        behind this schedule) or "schedule-late" (the schedule was ``periods`` late on the
-        robot's statuses and was anchored on them again); ``k`` the period the run went on
-        with, and whether the robot's watchdog had cut the motors (the next command enables
-        them again)."""
+        periods, then statuses again) or "robot-behind" (the robot's clock fell
+        ``periods`` behind this schedule); ``k`` the period the run went on with, and
+        whether the robot's watchdog had cut the motors (the next command enables them
+        again)."""
         self._stall_counts[side] = self._stall_counts.get(side, 0) + 1
         if len(self.stalls) < self.MAX_STALLS:
             self.stalls.append({"side": side, "period": k, "periods": periods,
