@@ -120,6 +120,39 @@ CASES = [
     ("MPC-COMP", lambda: path("circle"), replace(ROBOT, encoder_cpr=1216)),
     ("MPC-COMP", lambda: path("figure8"), replace(ROBOT, electrical=False, encoder_cpr=None)),
 ]
+# MPC-COMP-W and MPC-COMP-OF: the robust sign in wheel coordinates, the per-wheel
+# compensation and (OF) the observer's state and steady-state target, all carried from
+# step to step inside core's omc_controller
+ROBUST = [
+    (name, make_guidance, config)
+    for name in ("MPC-COMP-W", "MPC-COMP-OF")
+    for make_guidance, config in (
+        (square, ROBOT),
+        (lambda: steps("ab"), ROBOT),
+        (lambda: steps("cd"), ROBOT),
+        (deadzone, ROBOT),
+        (deadzone, replace(ROBOT, noise_std=0.05, seed=3, input_delay=1)),
+        (square, replace(ROBOT, noise_std=0.02, seed=1, input_delay=1)),
+        (lambda: path("circle"), ROBOT),
+        (lambda: path("figure8"), replace(ROBOT, electrical=False, encoder_cpr=None)),
+    )
+] + [
+    # a coarse encoder.  Not MPC-COMP-OF: the C plant agrees with omnimpc.plant to about
+    # 1e-14 (its per-sample affine maps, firmware/sim/omc_plant.c), and with 1216 counts the
+    # quantised measurement hides those differences from the observer, so the two loops'
+    # true states drift apart unseen: 1e-9 after 10 s of the circle, 2e-8 on the figure
+    # eight (exact speeds or 38 912 counts: below 1e-11)
+    ("MPC-COMP-W", lambda: path("circle"), replace(ROBOT, encoder_cpr=1216)),
+    ("MPC-COMP-W", lambda: path("figure8"), replace(ROBOT, encoder_cpr=1216)),
+]
+CASES += ROBUST
+# the PID baseline (omnimpc.baselines.pid): integrators and anti-windup carried in C
+CASES += [
+    ("PID", square, ROBOT),
+    ("PID", lambda: steps("ab"), ROBOT),
+    ("PID", deadzone, replace(ROBOT, noise_std=0.05, seed=3, input_delay=1)),
+    ("PID", lambda: path("figure8"), replace(ROBOT, encoder_cpr=1216)),
+]
 
 
 @pytest.mark.parametrize(("name", "make_guidance", "config"), CASES)
@@ -136,6 +169,10 @@ def test_same_log_as_python_loop(monkeypatch, name, make_guidance, config):
     ("MPC-COMP", square, replace(ROBOT, encoder_cpr=None)),           # exact velocities
     ("MPC-COMP", deadzone, replace(ROBOT, encoder_cpr=None, noise_std=0.05, seed=7)),
     ("MPC-COMP", lambda: steps("cd"), replace(ROBOT, encoder_cpr=None, input_delay=1)),
+    # the robust sign takes no sign of a speed inside its thresholds: +-1e-17 is rest
+    ("MPC-COMP-W", square, ROBOT),
+    ("MPC-COMP-OF", square, ROBOT),
+    ("MPC-COMP-OF", deadzone, replace(ROBOT, noise_std=0.05, seed=7, input_delay=1)),
 ])
 def test_same_log_as_unmodified_python_plant(name, make_guidance, config):
     ref, fast = both(name, make_guidance, config)
@@ -204,10 +241,18 @@ def test_batch_runs_are_independent():
 
 def test_unsupported_parts_are_refused():
     g, d, _, _ = square()
+    class Zero:  # a Python controller with no C adapter
+        name, H_p = "zero", 1
+
     with pytest.raises(ParameterError, match="fast loop"):
-        fastloop.run_batch([fastloop.FastRun(make_controller("PID", P), g, P, ROBOT, d)])
-    assert not fastloop.supports(make_controller("PID", P))
-    assert fastloop.supports(make_controller("MPC-COMP-REF", P))
+        fastloop.run_batch([fastloop.FastRun(Zero(), g, P, ROBOT, d)])
+    assert not fastloop.supports(Zero())
+    for name in ("MPC-COMP-REF", "MPC-COMP-W", "MPC-COMP-OF", "PID"):
+        assert fastloop.supports(make_controller(name, P))
+    wheel = P.replace(Bw1=0.001)  # viscous friction at wheel 1
+    with pytest.raises(ParameterError, match="wheels"):
+        fastloop.run_batch([fastloop.FastRun(make_controller("MPC-COMP", P), g, wheel, ROBOT,
+                                             d)])
     with pytest.raises(ParameterError, match="guidance"):
         fastloop.run_batch([fastloop.FastRun(make_controller("MPC-COMP", P),
                                              VelocityProfile(lambda t: [0.1, 0, 0]), P, ROBOT,

@@ -15,11 +15,13 @@
 unsigned long oms_sizeof_run(void) { return (unsigned long)sizeof(oms_run); }
 unsigned long oms_sizeof_metrics(void) { return (unsigned long)sizeof(oms_metrics); }
 unsigned long oms_sizeof_controller(void) { return (unsigned long)sizeof(oms_controller); }
+unsigned long oms_sizeof_pid(void) { return (unsigned long)sizeof(oms_pid); }
 
 /* ---- the MPC adapter: omc_step of core/src/mpc.c -------------------------------- */
 
 static void mpc_config(const oms_mpc_spec *s, omc_config *c)
 {
+    int i;
     omc_default_config(c);
     c->hp = s->hp;
     c->hu = s->hu;
@@ -36,6 +38,13 @@ static void mpc_config(const oms_mpc_spec *s, omc_config *c)
     c->qp.tol = s->tol;
     c->qp.tau = s->tau;
     c->qp.polish = s->polish;
+    for (i = 0; i < 3; i++) {
+        c->sign_on[i] = s->sign_on[i];
+        c->sign_off[i] = s->sign_off[i];
+        c->sign_ref[i] = s->sign_ref[i];
+    }
+    c->observer = s->observer;
+    c->d_max = s->d_max;
 }
 
 size_t oms_mpc_size(const oms_mpc_spec *spec)
@@ -84,6 +93,10 @@ int oms_mpc_init(const oms_mpc_spec *spec, void *memory, size_t size, oms_contro
     d.Gr = spec->Gr;
     d.Pz = spec->Pz;
     d.Pp = spec->Pp;
+    d.S = spec->S;
+    d.Ad = spec->Ad;
+    d.Bd = spec->Bd;
+    d.L = spec->L;
     err = omc_setup(ctrl, &d);
     if (err != OMC_OK)
         return err;
@@ -92,6 +105,95 @@ int oms_mpc_init(const oms_mpc_spec *spec, void *memory, size_t size, oms_contro
     out->step = mpc_step;
     out->reset = mpc_reset;
     return OMC_OK;
+}
+
+/* ---- the PID adapter: omnimpc.baselines.pid.PID.step, operation for operation ---- */
+
+static double sign_of(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); } /* np.sign */
+
+/* mix @ v for a row-major 3x3 */
+static void mat3_vec(const double *A, const double v[3], double out[3])
+{
+    int i;
+    for (i = 0; i < 3; i++)
+        out[i] = A[3 * i] * v[0] + A[3 * i + 1] * v[1] + A[3 * i + 2] * v[2];
+}
+
+static int pid_step(void *self, const double x[3], const double *xbar, oms_control *out)
+{
+    oms_pid *p = (oms_pid *)self;
+    const oms_pid_spec *s = &p->spec;
+    double e[3], de[3], c[3], sg[3], u_f[3], u_c[3], u_raw[3];
+    int i, j, saturated[3], any = 0;
+    memset(out, 0, sizeof(*out));
+    for (i = 0; i < 3; i++)
+        if (!isfinite(x[i]) || !isfinite(xbar[i])) {
+            out->status = OMC_STATUS_INVALID_INPUT;
+            out->fallback = 1;
+            return 0;
+        }
+    for (i = 0; i < 3; i++) {
+        e[i] = xbar[i] - x[i];
+        de[i] = p->have_prev ? (e[i] - p->e_prev[i]) / s->T_s : 0.0;
+        p->e_prev[i] = e[i];
+    }
+    p->have_prev = 1;
+    for (i = 0; i < 3; i++) {
+        c[i] = s->Kp[i] * e[i] + s->Ki[i] * p->integral[i] + s->Kd[i] * de[i];
+        sg[i] = sign_of(x[i]);
+    }
+    if (s->friction_feedforward)
+        mat3_vec(s->F, sg, u_f);
+    else
+        u_f[0] = u_f[1] = u_f[2] = 0.0;
+    mat3_vec(s->mix, c, u_c);
+    for (i = 0; i < 3; i++) {
+        u_raw[i] = u_c[i] + u_f[i];
+        out->u[i] = u_raw[i] < -s->u_max ? -s->u_max : (u_raw[i] > s->u_max ? s->u_max : u_raw[i]);
+        saturated[i] = fabs(u_raw[i]) > s->u_max;
+        any |= saturated[i];
+    }
+    if (any) { /* integrate only axes whose error does not push a saturated wheel further */
+        for (j = 0; j < 3; j++) {
+            double push = 0.0;
+            for (i = 0; i < 3; i++)
+                if (saturated[i])
+                    push += s->mix[3 * i + j] * sign_of(u_raw[i]);
+            p->integral[j] += s->T_s * e[j] * (sign_of(e[j]) * sign_of(push) <= 0.0 ? 1.0 : 0.0);
+        }
+    } else {
+        for (j = 0; j < 3; j++)
+            p->integral[j] += s->T_s * e[j];
+    }
+    for (i = 0; i < 3; i++) {
+        out->u_c[i] = out->u[i] - u_f[i];
+        out->u_f[i] = u_f[i];
+    }
+    return 0;
+}
+
+static void pid_reset(void *self)
+{
+    oms_pid *p = (oms_pid *)self;
+    int i;
+    for (i = 0; i < 3; i++)
+        p->integral[i] = p->e_prev[i] = 0.0;
+    p->have_prev = 0;
+}
+
+int oms_pid_init(const oms_pid_spec *spec, oms_pid *pid, oms_controller *out)
+{
+    if (spec == NULL || pid == NULL || out == NULL)
+        return OMS_ERR_NULL;
+    if (!(spec->u_max > 0.0) || !(spec->T_s > 0.0))
+        return OMS_ERR_PARAM;
+    pid->spec = *spec;
+    pid_reset(pid);
+    out->hp = 1;
+    out->self = pid;
+    out->step = pid_step;
+    out->reset = pid_reset;
+    return OMS_OK;
 }
 
 /* ---- guidance (omnimpc.guidance) ---------------------------------------------- */

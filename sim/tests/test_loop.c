@@ -145,6 +145,39 @@ int main(void)
     CHECK(oms_run_one(&r, &ctrl, NULL, 0, &m) == OMS_ERR_PARAM);
     CHECK(oms_sizeof_run() == sizeof(oms_run));
 
+    /* PID: zero gains and no feed-forward give 0 V (the robot stays at rest); NaN in is
+     * no output and a fallback; bad u_max / T_s are refused */
+    {
+        oms_pid_spec ps;
+        oms_pid pid;
+        oms_controller pc;
+        oms_control out;
+        const double x_nan[3] = {NAN, 0.0, 0.0}, ref[3] = {0.1, 0.0, 0.0};
+        memset(&ps, 0, sizeof(ps));
+        ps.u_max = 6.0;
+        ps.T_s = 0.05;
+        CHECK(oms_pid_init(&ps, &pid, &pc) == OMS_OK && pc.hp == 1);
+        square_run(&r);
+        r.duration = 2.0;
+        CHECK(oms_run_one(&r, &pc, NULL, 0, &m) == OMS_OK);
+        CHECK(m.max_abs_u == 0.0 && m.n_arrivals == 0 && m.rows == 40);
+        CHECK(pc.step(pc.self, x_nan, ref, &out) == 0 && out.fallback == 1
+              && out.status == OMC_STATUS_INVALID_INPUT && out.u[0] == 0.0);
+        /* a pure integrator: Ki = 1/s, error 0.1 m/s on v for 2 steps -> c = 0.1 * 0.05 */
+        ps.Ki[0] = 1.0;
+        ps.mix[0] = 1.0;
+        CHECK(oms_pid_init(&ps, &pid, &pc) == OMS_OK);
+        {
+            const double x0[3] = {0.0, 0.0, 0.0};
+            CHECK(pc.step(pc.self, x0, ref, &out) == 0 && out.u[0] == 0.0);
+            CHECK(pc.step(pc.self, x0, ref, &out) == 0 && out.u[0] == 0.1 * 0.05);
+        }
+        ps.u_max = 0.0;
+        CHECK(oms_pid_init(&ps, &pid, &pc) == OMS_ERR_PARAM);
+        CHECK(oms_pid_init(NULL, &pid, &pc) == OMS_ERR_NULL);
+        CHECK(oms_sizeof_pid() == sizeof(oms_pid));
+    }
+
     printf("test_loop: %d checks, %d failed\n", n_checks, n_failed);
     return n_failed != 0;
 }

@@ -244,6 +244,8 @@ def controller_data(model: DiscreteModel, tuning, *, u_max: float = _core.DEFAUL
     if wheel:
         S = wheel_matrix(params.b, params.delta).T / params.r  # omega = G'x/r
         F = wheel_compensation(model, params)
+    # friction identified off per wheel: wheel i's compensation voltage scaled
+    F = np.asarray(getattr(t, "friction_scale", (1.0, 1.0, 1.0)), dtype=float)[:, None] * F
     Mss = Bd_inv @ (np.eye(3) - model.Ad)  # steady input of eq. (17)
     Phi, Theta = prediction_matrices(model, t.H_p, t.H_u)
     Qc = np.kron(np.eye(t.H_p), t.Qm)

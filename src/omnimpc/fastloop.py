@@ -13,9 +13,10 @@ with the same log (``tests/test_fastloop.py`` compares them) and the metrics
 of :mod:`omnimpc.sweep.metrics` computed in C as the run goes.
 
 Controllers that run in C: every :class:`omnimpc.mpc.MPCComp` (MPC-COMP,
-MPC-COMP-REF, MPC-NOCOMP and any tuning) except ``ubar="given"``.  Another
-controller needs a C adapter (an ``oms_controller``) and an entry in
-:data:`ADAPTERS`.  MPC-LMI and PID run in :func:`omnimpc.loop.run_closed_loop`.
+MPC-COMP-REF, MPC-NOCOMP, MPC-COMP-W, MPC-COMP-OF and any tuning) except
+``ubar="given"``, and the PID baseline.  Another controller needs a C adapter (an
+``oms_controller``) and an entry in :data:`ADAPTERS`.  MPC-LMI runs in
+:func:`omnimpc.loop.run_closed_loop`.
 
 Wheel-speed noise is drawn here from the generator omnimpc.plant uses
 (``numpy.random.default_rng(seed)``, three draws per sample) and passed to C.
@@ -43,7 +44,7 @@ from .guidance import (
     VelocityProfile,
 )
 from .log import COLUMNS
-from .mpc import _BOUNDS, _SIGN, _SOLVERS, _UBAR, MPCComp
+from .mpc import MPCComp
 from .params import RobotParams
 from .plant import PlantConfig
 
@@ -91,7 +92,20 @@ class _MPCSpec(ctypes.Structure):
                 ("u_max", ctypes.c_double), ("method", ctypes.c_int),
                 ("max_iter", ctypes.c_int), ("tol", ctypes.c_double), ("tau", ctypes.c_double),
                 ("polish", ctypes.c_int), ("F", _DP), ("Mss", _DP), ("Hr", _DP), ("Gr", _DP),
-                ("Pz", _DP), ("Pp", _DP)]
+                ("Pz", _DP), ("Pp", _DP), ("sign_on", _D3), ("sign_off", _D3),
+                ("sign_ref", _D3), ("S", _DP), ("observer", ctypes.c_int),
+                ("d_max", ctypes.c_double), ("Ad", _DP), ("Bd", _DP), ("L", _DP)]
+
+
+class _PIDSpec(ctypes.Structure):
+    _fields_ = [("Kp", _D3), ("Ki", _D3), ("Kd", _D3), ("mix", ctypes.c_double * 9),
+                ("F", ctypes.c_double * 9), ("friction_feedforward", ctypes.c_int),
+                ("u_max", ctypes.c_double), ("T_s", ctypes.c_double)]
+
+
+class _PID(ctypes.Structure):
+    _fields_ = [("spec", _PIDSpec), ("integral", _D3), ("e_prev", _D3),
+                ("have_prev", ctypes.c_int)]
 
 
 class _Run(ctypes.Structure):
@@ -141,7 +155,7 @@ def library() -> ctypes.CDLL:
                              "(or pip install .) to build the package's C libraries")
     lib = ctypes.CDLL(str(found[0]))
     for name, struct in (("oms_sizeof_run", _Run), ("oms_sizeof_metrics", _Metrics),
-                         ("oms_sizeof_controller", _Controller)):
+                         ("oms_sizeof_controller", _Controller), ("oms_sizeof_pid", _PID)):
         fn = getattr(lib, name)
         fn.restype = ctypes.c_ulong
         if fn() != ctypes.sizeof(struct):  # the header and this mirror must agree
@@ -150,6 +164,9 @@ def library() -> ctypes.CDLL:
     lib.oms_mpc_size.argtypes = [ctypes.POINTER(_MPCSpec)]
     lib.oms_mpc_init.restype = ctypes.c_int
     lib.oms_mpc_init.argtypes = [ctypes.POINTER(_MPCSpec), ctypes.c_void_p, ctypes.c_size_t,
+                                 ctypes.POINTER(_Controller)]
+    lib.oms_pid_init.restype = ctypes.c_int
+    lib.oms_pid_init.argtypes = [ctypes.POINTER(_PIDSpec), ctypes.POINTER(_PID),
                                  ctypes.POINTER(_Controller)]
     lib.oms_run_batch.restype = ctypes.c_int
     lib.oms_run_batch.argtypes = [ctypes.c_int, ctypes.POINTER(_Run),
@@ -166,17 +183,25 @@ def _ptr(a):
 
 
 def _mpc_adapter(ctrl: MPCComp, keep: list) -> _Controller:
-    """An omc_controller in numpy-owned memory, set up with MPCComp's arrays."""
-    t = ctrl.tuning
-    arrays = [None if a is None else np.ascontiguousarray(a, dtype=float)
-              for a in (ctrl.F, ctrl.Mss, ctrl.Hr, ctrl.Gr, ctrl.Pz, ctrl.Pp)]
-    spec = _MPCSpec(hp=t.H_p, hu=t.H_u, bound_all=int(_BOUNDS[t.bound] == 1 or t.H_u == 1),
-                    compensate=int(ctrl.compensation), sign_mode=_SIGN[t.sign_at_rest],
-                    ubar_mode=_UBAR[t.ubar], sign_threshold=_D3(*map(float, t.sign_threshold)),
-                    u_max=ctrl.u_max, method=_SOLVERS[t.solver], max_iter=t.max_iter,
-                    tol=t.tol, tau=t.tau, polish=t.polish,
-                    F=_ptr(arrays[0]), Mss=_ptr(arrays[1]), Hr=_ptr(arrays[2]),
-                    Gr=_ptr(arrays[3]), Pz=_ptr(arrays[4]), Pp=_ptr(arrays[5]))
+    """An omc_controller in numpy-owned memory, set up with MPCComp's data (the robust
+    sign's thresholds and map, the observer's model and gain included)."""
+    d = ctrl.data
+    arrays = {**d.arrays(), **{k: v for k, v in d.config_extra.items()
+                               if k.startswith("sign_")}}
+    arrays = {k: None if v is None else np.ascontiguousarray(v, dtype=float)
+              for k, v in arrays.items()}
+    keep.extend(a for a in arrays.values() if a is not None)
+    spec = _MPCSpec(hp=d.hp, hu=d.hu, bound_all=d.bound_all, compensate=d.compensate,
+                    sign_mode=d.sign_mode, ubar_mode=d.ubar_mode,
+                    sign_threshold=_D3(*map(float, d.sign_threshold)), u_max=d.u_max,
+                    method=d.method, max_iter=d.max_iter, tol=d.tol, tau=d.tau,
+                    polish=d.polish, observer=int(d.config_extra.get("observer", 0)),
+                    d_max=float(d.config_extra.get("d_max", 0.0)))
+    for name in ("F", "Mss", "Hr", "Gr", "Pz", "Pp", "S", "Ad", "Bd", "L"):
+        setattr(spec, name, _ptr(arrays.get(name)))
+    for name in ("sign_on", "sign_off", "sign_ref"):
+        if arrays.get(name) is not None:
+            setattr(spec, name, _D3(*map(float, arrays[name])))
     lib = library()
     size = lib.oms_mpc_size(ctypes.byref(spec))
     mem = np.zeros(size // 8 + 1)  # float64: 8-byte aligned
@@ -188,14 +213,37 @@ def _mpc_adapter(ctrl: MPCComp, keep: list) -> _Controller:
     return out
 
 
+def _pid_adapter(ctrl, keep: list) -> _Controller:
+    """oms_pid (sim/src/loop.c) with the gains and matrices of a PID object."""
+    def row_major(a):
+        return (ctypes.c_double * 9)(*map(float, np.asarray(a, dtype=float).ravel()))
+
+    spec = _PIDSpec(Kp=_D3(*map(float, ctrl.Kp)), Ki=_D3(*map(float, ctrl.Ki)),
+                    Kd=_D3(*map(float, ctrl.Kd)), mix=row_major(ctrl.mix), F=row_major(ctrl.F),
+                    friction_feedforward=int(bool(ctrl.tuning.friction_feedforward)),
+                    u_max=ctrl.u_max, T_s=ctrl.T_s)
+    pid, out = _PID(), _Controller()
+    err = library().oms_pid_init(ctypes.byref(spec), ctypes.byref(pid), ctypes.byref(out))
+    if err != 0:
+        raise ParameterError("controller", ctrl.name, f"rejected by the C loop (oms error {err})")
+    keep.append(pid)  # the state lives here: it must outlive the run
+    return out
+
+
+def _is_pid(c) -> bool:
+    from .baselines.pid import PID
+
+    return type(c) is PID  # a subclass may step differently
+
+
 #: type -> (test, adapter): how a controller object becomes an oms_controller.
 ADAPTERS = [
-    # the robust sign, per-wheel compensation and the observer (MPC-COMP-W, MPC-COMP-OF;
-    # docs/mpc.md sec. 11-12) need omc_config/omc_data members _MPCSpec does not carry:
-    # those controllers run in the Python loop
-    (lambda c: isinstance(c, MPCComp) and c.tuning.ubar != "given"
-     and c.tuning.sign_at_rest != "robust" and not c.tuning.offset_free
-     and c.tuning.compensation_model == "axis", _mpc_adapter),
+    # every MPCComp but ubar="given" (the loop has no input references to give): MPC-COMP,
+    # -REF, -NOCOMP, and -W, -OF with the robust sign, per-wheel compensation and the
+    # observer (docs/mpc.md sec. 11-12), all in core's omc_step
+    (lambda c: isinstance(c, MPCComp) and c.tuning.ubar != "given", _mpc_adapter),
+    # the PID baseline (omnimpc.baselines.pid)
+    (_is_pid, _pid_adapter),
 ]
 
 
@@ -310,6 +358,9 @@ def run_batch(runs, log: bool = False) -> list[FastResult]:
             raise ParameterError("controller", getattr(r.controller, "name", r.controller),
                                  "does not run in the fast loop (use omnimpc.loop)")
         p, c = r.params, r.config
+        if p.has_wheel_friction:  # omnimpc.plant has it, firmware/sim/omc_plant.c not
+            raise ParameterError("params", "Cw1..3, Bw1..3", "the fast loop's plant has no "
+                                 "friction at the wheels (use omnimpc.loop)")
         cr = c_runs[i]
         for f, _ in _PlantParams._fields_:
             setattr(cr.plant, f, float(getattr(p, f)))

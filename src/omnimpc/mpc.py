@@ -131,6 +131,11 @@ class MPCTuning:
         Kalman filter standard deviations: process noise on the rim speeds
         [m/s per sample], random walk of d [V per sample], measurement noise of
         the rim speeds [m/s]; the y entry None uses one encoder count, r q.
+    friction_scale : (3,)
+        The identified friction against the model's, per wheel: the compensation's
+        voltage on wheel i (row i of F, u_f = F sgn) is scaled by friction_scale[i].
+        Default (1, 1, 1); (0.5, 1, 2) is friction identified 50 % low at wheel 1 and
+        100 % high at wheel 3 (the robustness study of benchmarks/sweep_friction.toml).
     polish : {0, 1, 2}
         Interior point only: 0 is the paper's method alone (eqs. 24-29);
         1 adds a crossover to the active set after convergence (exact
@@ -160,6 +165,7 @@ class MPCTuning:
     sign_counts: tuple = (2.5, 0.5, 0.5)
     offset_free: bool = False
     observer_sigma: tuple = (0.01, 0.05, None)
+    friction_scale: tuple = (1.0, 1.0, 1.0)
     Qm: np.ndarray = field(init=False, repr=False, compare=False)
     Rm: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -205,6 +211,9 @@ class MPCTuning:
                                  "need (on, off, ref) >= 0 with on >= off")
         if not isinstance(self.offset_free, bool):
             raise ParameterError("offset_free", self.offset_free, "must be True or False")
+        fs = np.asarray(self.friction_scale, dtype=float)
+        if fs.shape != (3,) or not np.all(np.isfinite(fs)) or np.any(fs < 0):
+            raise ParameterError("friction_scale", self.friction_scale, "need 3 values >= 0")
         osg = tuple(self.observer_sigma)
         if len(osg) != 3 or any(v is not None and not (isinstance(v, (int, float))
                                                        and math.isfinite(v) and v > 0)

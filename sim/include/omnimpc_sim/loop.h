@@ -71,8 +71,11 @@ typedef struct {
     void (*reset)(void *self);
 } oms_controller;
 
-/* MPC-COMP / MPC-COMP-REF / MPC-NOCOMP: the flat description of omc_config plus the
- * arrays of omc_data that omnimpc.mpc.MPCComp computes at construction. */
+/* Every omnimpc.mpc.MPCComp (MPC-COMP, -REF, -NOCOMP, -W, -OF): the flat description of
+ * omc_config plus the arrays of omc_data that omnimpc.design.controller_data computes.
+ * The robust sign (sign_on/off/ref, S: per-wheel with S = G'/r) and the observer
+ * (observer, d_max, Ad, Bd, L) are core's own (core/src/mpc.c): its state lives in the
+ * omc_controller, so a run's reset is omc_reset. */
 typedef struct {
     int hp, hu, bound_all, compensate, sign_mode, ubar_mode;
     double sign_threshold[3];
@@ -81,6 +84,13 @@ typedef struct {
     double tol, tau;
     int polish;
     const double *F, *Mss, *Hr, *Gr, *Pz, *Pp;
+    /* OMC_SIGN_ROBUST (docs/mpc.md sec. 11); S NULL: the body axes */
+    double sign_on[3], sign_off[3], sign_ref[3];
+    const double *S;
+    /* offset-free MPC (docs/mpc.md sec. 12): observer 1 reads d_max, Ad, Bd, L */
+    int observer;
+    double d_max;
+    const double *Ad, *Bd, *L;
 } oms_mpc_spec;
 
 /* Bytes for oms_mpc_init (0: bad horizons). */
@@ -88,6 +98,27 @@ size_t oms_mpc_size(const oms_mpc_spec *spec);
 /* Assign and set up an omc_controller in memory (aligned to 8), and describe it as an
  * oms_controller.  Returns an omc_error. */
 int oms_mpc_init(const oms_mpc_spec *spec, void *memory, size_t size, oms_controller *out);
+
+/* PID: omnimpc.baselines.pid.PID (PI(D) per body axis, wheel mixing u = mix c,
+ * conditional-integration anti-windup, optional friction feed-forward F sgn(x)), with its
+ * gains and matrices as the Python object holds them.  Caller-owned, no heap. */
+typedef struct {
+    double Kp[3], Ki[3], Kd[3];
+    double mix[9];              /* 3x3 row-major: axis command c -> wheel voltages */
+    double F[9];                /* 3x3 row-major: -Bd^-1 Kd (eq. 16) */
+    int friction_feedforward;
+    double u_max, T_s;
+} oms_pid_spec;
+
+typedef struct {
+    oms_pid_spec spec;
+    double integral[3], e_prev[3];
+    int have_prev;
+} oms_pid;
+
+/* Copy spec into pid and describe it as an oms_controller (H_p = 1).  Returns OMS_OK or
+ * OMS_ERR_NULL / OMS_ERR_PARAM (u_max or T_s not > 0). */
+int oms_pid_init(const oms_pid_spec *spec, oms_pid *pid, oms_controller *out);
 
 /* Everything a run needs besides its controller. */
 typedef struct {
@@ -147,6 +178,7 @@ int oms_run_batch(int n, const oms_run *runs, oms_controller *ctrl, double *cons
 unsigned long oms_sizeof_run(void);
 unsigned long oms_sizeof_metrics(void);
 unsigned long oms_sizeof_controller(void);
+unsigned long oms_sizeof_pid(void);
 
 #ifdef __cplusplus
 }

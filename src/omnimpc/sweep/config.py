@@ -27,6 +27,9 @@ plant ``noise_std`` [rad/s], ``encoder_cpr`` (0: exact speeds), ``cs_ratio``
 (break-away / Coulomb, >= 1), ``input_delay`` (0, 1), ``mismatch_M``,
 ``mismatch_I_n``, ``mismatch_B``, ``mismatch_C`` (the plant's value is the
 controller's times 1 + m, |m| <= 0.5; B and C scale all three axes),
+``friction_error_1``..``_3`` (the friction the controller identified at wheel i is
+the true one times 1 + e, e in [-0.5, 1]: its compensation voltage on wheel i is
+scaled, ``MPCTuning.friction_scale``; controllers without a friction model ignore it),
 ``floor_friction`` (MuJoCo only; cs_ratio, mismatch_B and mismatch_C are
 the simulated robot's only); tuning ``Q``, ``R``, ``H_p``, ``H_u``,
 ``bound``, ``sign_at_rest`` (MPC controllers; MPC-COMP-REF always uses the
@@ -89,6 +92,9 @@ AXES = {
     "mismatch_I_n": (0.0, _real(-0.5, 0.5), "real"),
     "mismatch_B": (0.0, _real(-0.5, 0.5), "real"),
     "mismatch_C": (0.0, _real(-0.5, 0.5), "real"),
+    "friction_error_1": (0.0, _real(-0.5, 1.0), "real"),
+    "friction_error_2": (0.0, _real(-0.5, 1.0), "real"),
+    "friction_error_3": (0.0, _real(-0.5, 1.0), "real"),
     "floor_friction": (1.0, _real(0.0, 10.0, lo_open=True), "real"),
     "Q": (100.0, _real(0.0, 1e9, lo_open=True), "real"),
     "R": (0.01, _real(0.0, 1e9, lo_open=True), "real"),
@@ -305,7 +311,8 @@ EXAMPLE = """\
 [sweep]
 design = "grid"
 experiments = ["deadzone"]
-controllers = ["MPC-COMP", "MPC-COMP-REF", "MPC-NOCOMP", "MPC-LMI", "PID"]
+controllers = ["MPC-COMP", "MPC-COMP-REF", "MPC-COMP-W", "MPC-COMP-OF", "MPC-NOCOMP",
+               "MPC-LMI", "PID"]
 seeds = 3
 seed = 0
 plant = "simulated"

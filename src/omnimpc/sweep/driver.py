@@ -106,11 +106,13 @@ class _Progress:
 def _batches(todo, c_batch: int = 40, py_batch: int = 2):
     """Runs of the fast loop in big batches (one C call each), Python-loop runs in small
     ones (they take 100-1000x longer), each in point order."""
-    from .runner import MPC_FAMILY
+    from .runner import C_CONTROLLERS
 
-    fast = [it for it in todo if it[1].controller in MPC_FAMILY and it[1].plant == "simulated"]
-    slow = [it for it in todo if not (it[1].controller in MPC_FAMILY
-                                      and it[1].plant == "simulated")]
+    def in_c(point):
+        return point.controller in C_CONTROLLERS and point.plant == "simulated"
+
+    fast = [it for it in todo if in_c(it[1])]
+    slow = [it for it in todo if not in_c(it[1])]
     out = [slow[i:i + py_batch] for i in range(0, len(slow), py_batch)]
     out += [fast[i:i + c_batch] for i in range(0, len(fast), c_batch)]
     return out

@@ -1,8 +1,8 @@
 """One sweep point -> one results row: build the run, run it (C batch or Python loop), measure.
 
-Runs whose controller runs in C (:func:`omnimpc.fastloop.supports`) on the
-simulated robot go through :func:`omnimpc.fastloop.run_batch`, all of a batch
-in one C call; the others (MPC-LMI, PID, the MuJoCo robot) through
+Runs whose controller runs in C (:func:`omnimpc.fastloop.supports`: every MPC-COMP
+variant and PID) on the simulated robot go through :func:`omnimpc.fastloop.run_batch`,
+all of a batch in one C call; the others (MPC-LMI, the MuJoCo robot) through
 :func:`omnimpc.loop.run_closed_loop`.  Both give the raw metrics of
 :mod:`omnimpc.sweep.metrics`; a run is the same whichever way it goes (the
 fast loop is tested against the Python loop).
@@ -17,6 +17,7 @@ of ``omnimpc compare``).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from functools import lru_cache
 
 from .. import fastloop
@@ -36,7 +37,7 @@ from ..guidance import (
 )
 from ..loop import run_closed_loop
 from ..model import continuous_model
-from ..mpc import MPCComp, MPCTuning
+from ..mpc import MPCComp
 from ..params import RobotParams
 from ..plant import Plant, PlantConfig
 from .config import Point
@@ -44,9 +45,13 @@ from .metrics import flatten, raw_from_log
 
 __all__ = ["run_points", "build", "MPC_FAMILY"]
 
-#: controllers that take the tuning axes (Q, R, H_p, H_u, bound, sign_at_rest)
-MPC_FAMILY = {"MPC-COMP": (True, None), "MPC-COMP-REF": (True, "reference"),
-              "MPC-NOCOMP": (False, None)}
+#: controllers that take the tuning axes (Q, R, H_p, H_u, bound, sign_at_rest): every
+#: MPCComp of omnimpc.controllers; the value is the sign_at_rest they keep whatever the
+#: axis says (None: the axis's)
+MPC_FAMILY = {"MPC-COMP": None, "MPC-COMP-REF": "reference", "MPC-NOCOMP": None,
+              "MPC-COMP-W": "robust", "MPC-COMP-OF": "robust"}
+#: controllers the sweep runs in the C loop (omnimpc.fastloop) on the simulated robot
+C_CONTROLLERS = (*MPC_FAMILY, "PID")
 
 
 def experiment(name: str, T_s: float):
@@ -69,20 +74,27 @@ def experiment(name: str, T_s: float):
 
 
 @lru_cache(maxsize=256)
-def _controller(name: str, params: RobotParams, Q, R, H_p, H_u, bound, sign_at_rest):
-    compensate, sign = MPC_FAMILY[name]
-    tuning = MPCTuning(Q=Q, R=R, H_p=H_p, H_u=H_u, bound=bound,
-                       sign_at_rest=sign or sign_at_rest)
+def _controller(name: str, params: RobotParams, cpr: int, noise_std: float, Q, R, H_p, H_u,
+                bound, sign_at_rest, friction_scale):
+    # the controller of omnimpc.controllers (its tuning: robust sign, observer, ...) for the
+    # robot's encoder and measured noise, with the swept tuning on top
+    base = make_controller(name, params, encoder_cpr=cpr or None, noise_std=noise_std)
+    tuning = replace(base.tuning, Q=Q, R=R, H_p=H_p, H_u=H_u, bound=bound,
+                     sign_at_rest=MPC_FAMILY[name] or sign_at_rest,
+                     friction_scale=friction_scale)
     return MPCComp(discretize(continuous_model(params)), tuning, u_max=params.u_max,
-                   compensation=compensate, name=name, params=params)
+                   compensation=base.compensation, name=name, params=params)
 
 
 def controller_for(point: Point, params: RobotParams):
-    """The controller of a point, built on the controller's (nominal) parameters."""
+    """The controller of a point, built on the controller's (nominal) parameters, for the
+    point's encoder and noise (the robust sign's thresholds) and identified friction."""
     v = point.values
     if point.controller in MPC_FAMILY:
-        return _controller(point.controller, params, float(v["Q"]), float(v["R"]),
-                           int(v["H_p"]), int(v["H_u"]), v["bound"], v["sign_at_rest"])
+        scale = tuple(1.0 + float(v[f"friction_error_{i}"]) for i in (1, 2, 3))
+        return _controller(point.controller, params, int(v["encoder_cpr"]),
+                           float(v["noise_std"]), float(v["Q"]), float(v["R"]),
+                           int(v["H_p"]), int(v["H_u"]), v["bound"], v["sign_at_rest"], scale)
     return make_controller(point.controller, params)
 
 
