@@ -80,6 +80,69 @@ def test_example_is_a_valid_config():
     c = parse_config(tomllib.loads(EXAMPLE))
     assert set(c.swept) == {"noise_std", "cs_ratio"}
     assert "MPC-LMI" in c.controllers and "PID" in c.controllers
+    assert "MPC-COMP-W" in c.controllers and "MPC-COMP-OF" in c.controllers
+
+
+def test_friction_study_config_is_valid():
+    from pathlib import Path
+
+    from omnimpc.sweep.config import load_config
+
+    c = load_config(Path(__file__).parent.parent / "benchmarks" / "sweep_friction.toml")
+    assert {"friction_error_1", "friction_error_2", "friction_error_3", "encoder_cpr",
+            "noise_std", "input_delay"} <= set(c.swept)
+    assert c.seeds == 3 and len(c.controllers) == 5
+
+
+def test_friction_error_scales_the_identified_compensation_per_wheel():
+    """friction_error_i = e scales row i of u_f = F sgn (the voltage the compensation puts on
+    wheel i) by 1 + e, and nothing else of the controller; the sensor axes set the robust
+    sign's thresholds as omnimpc.controllers does for that encoder and noise."""
+    from omnimpc.controllers import make_controller
+
+    for name in ("MPC-COMP", "MPC-COMP-W", "MPC-COMP-OF"):
+        fixed = {"friction_error_1": -0.5, "friction_error_3": 1.0, "encoder_cpr": 1216,
+                 "noise_std": 0.02}
+        ctrl = controller_for(cfg(sweep={"controllers": [name]}, fixed=fixed).points()[0],
+                              TABLE_I)
+        ref = make_controller(name, TABLE_I, encoder_cpr=1216, noise_std=0.02)
+        assert ctrl.F.tolist() == [[0.5 * v for v in ref.F[0]], list(ref.F[1]),
+                                   [2.0 * v for v in ref.F[2]]]
+        assert (ctrl.Hr == ref.Hr).all() and (ctrl.Gr == ref.Gr).all()
+        assert repr(ctrl.sign_on) == repr(ref.sign_on)
+        assert ctrl.tuning.offset_free == ref.tuning.offset_free
+        if ref.L is not None:
+            assert (ctrl.L == ref.L).all()
+    pid = controller_for(cfg(sweep={"controllers": ["PID"]},
+                             fixed={"friction_error_1": 1.0}).points()[0], TABLE_I)
+    assert not pid.tuning.friction_feedforward  # no friction model: the axis does nothing
+
+
+@pytest.mark.parametrize("name", ["MPC-COMP-OF", "PID"])
+def test_square_row_of_the_c_loop_matches_the_python_loop(name):
+    """A square point of the study (coarse encoder, noise, delay, friction off per wheel)
+    through run_points (the C loop) against the same run in omnimpc.loop."""
+    from omnimpc.experiments.fig6 import square_metrics
+
+    fixed = {"friction_error_1": -0.5, "friction_error_2": 1.0, "encoder_cpr": 1216,
+             "noise_std": 0.02, "input_delay": 1}
+    p = cfg(sweep={"controllers": [name], "experiments": ["square"]}, fixed=fixed).points()[0]
+    (row,) = run_points([(0, p)], TABLE_I)
+    assert row["engine"] == "c"
+    ctrl, g, pp, pc, duration, pose0, stop, _, _ = build(p, TABLE_I)
+    plant = Plant(pp, pc)
+    plant.reset(pose=pose0)
+    ctrl.reset()
+    res = run_closed_loop(ctrl, g, plant, duration, stop_when_done=stop)
+    assert bool(row["completed"]) == res.completed
+    m = square_metrics(res)
+    # the C plant agrees with omnimpc.plant to ~1e-14 per sample; goal arrivals are
+    # whole periods, so equal (the row's times are per leg), and the peak error agrees
+    # far inside 1e-6 m
+    legs = [b - a for a, b in zip([0.0, *res.arrivals], res.arrivals, strict=False)]
+    for i, t in enumerate(legs):
+        assert row[f"time_to_goal_G{i + 1}_s"] == pytest.approx(t, abs=1e-9)
+    assert row["peak_position_error_m"] == pytest.approx(m["peak_position_error_m"], abs=1e-6)
 
 
 def test_defaults_are_the_demo_robot_and_controller():
@@ -142,8 +205,8 @@ def small_config(tmp_path_factory):
     d = tmp_path_factory.mktemp("sweepcfg")
     path = d / "c.toml"
     path.write_text(
-        '[sweep]\nexperiments = ["deadzone", "fig4ab"]\n'
-        'controllers = ["MPC-COMP", "MPC-NOCOMP", "PID"]\nseeds = 2\n'
+        '[sweep]\nexperiments = ["fig4ab", "deadzone"]\n'
+        'controllers = ["MPC-COMP", "MPC-NOCOMP", "MPC-LMI"]\nseeds = 2\n'
         '[grid]\nnoise_std = [0.0, 0.05]\ncs_ratio = [1.0, 1.5]\n')
     return path
 
@@ -156,7 +219,7 @@ def _read(path):
 
 def test_sweep_cli_runs_resumes_and_is_deterministic(small_config, tmp_path, capsys):
     out = tmp_path / "a"
-    # PID runs in the Python loop: keep them few with --limit (the first 20 runs)
+    # MPC-LMI runs in the Python loop (an SDP per step): keep them few with --limit
     assert main(["sweep", str(small_config), "--out", str(out), "--limit", "20",
                  "--workers", "2", "--quiet"]) == 0
     err = capsys.readouterr().err

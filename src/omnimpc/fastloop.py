@@ -47,6 +47,7 @@ from .log import COLUMNS
 from .mpc import MPCComp
 from .params import RobotParams
 from .plant import PlantConfig
+from .threads import one_core
 
 __all__ = ["FastRun", "FastResult", "run_batch", "supports", "library", "ADAPTERS",
            "MAX_GOALS"]
@@ -341,10 +342,16 @@ def run_batch(runs, log: bool = False) -> list[FastResult]:
     step and solve times are 0, the C loop does not time itself).
     """
     runs = list(runs)
-    lib = library()
     n = len(runs)
     if n == 0:
         return []
+    with one_core():  # no BLAS thread spinning beside the batch (omnimpc.threads)
+        return _run_batch(runs, log)
+
+
+def _run_batch(runs: list, log: bool) -> list[FastResult]:
+    lib = library()
+    n = len(runs)
     c_runs = (_Run * n)()
     ctrls = (_Controller * n)()
     keep: list = []

@@ -40,6 +40,7 @@ from ..model import continuous_model
 from ..mpc import MPCComp
 from ..params import RobotParams
 from ..plant import Plant, PlantConfig
+from ..threads import one_core
 from .config import Point
 from .metrics import flatten, raw_from_log
 
@@ -152,8 +153,13 @@ def _row(point: Point, index: int, engine: str, wall: float, raw: dict) -> dict:
 
 
 def run_points(items, params: RobotParams) -> list[dict]:
-    """``items``: (index, Point) pairs -> their results rows (same order)."""
-    items = list(items)
+    """``items``: (index, Point) pairs -> their results rows (same order), on one core's
+    worth of CPU (:func:`omnimpc.threads.one_core`: a Dask worker per core stays there)."""
+    with one_core():
+        return _run_points(list(items), params)
+
+
+def _run_points(items: list, params: RobotParams) -> list[dict]:
     rows: dict[int, dict] = {}
     fast = []
     for k, (index, point) in enumerate(items):
