@@ -11,6 +11,8 @@ for motion; ``spin`` |w| 1 rad/s beyond any |wbar|; a run may stall and spin).
 from __future__ import annotations
 
 import argparse
+import math
+import statistics
 import sys
 from pathlib import Path
 
@@ -36,7 +38,13 @@ def cell(rs: list) -> str:
     return " / ".join(f"{p:.0f}" for p in pct)
 
 
-def table(rows: list, key, title: str) -> list[str]:
+def median_cell(rs: list, metric: str, scale: float) -> str:
+    vals = sorted(float(r[metric]) * scale for r in rs
+                  if r[metric] is not None and math.isfinite(float(r[metric])))
+    return f"{statistics.median(vals):.3g}" if vals else "-"
+
+
+def table(rows: list, key, title: str, cell=cell) -> list[str]:
     groups = sorted({key(r) for r in rows}, key=str)
     ctrls = [c for c in ORDER if any(r["controller"] == c for r in rows)]
     out = [f"| {title} | " + " | ".join(ctrls) + " |", "|---|" + "---|" * len(ctrls)]
@@ -61,6 +69,13 @@ def main(argv=None) -> int:
     lines += table(rows, lambda r: f"{r['encoder_cpr']} counts, delay {r['input_delay']}",
                    "encoder, input delay") + [""]
     lines += table(rows, lambda r: f"noise {r['noise_std']:g} rad/s", "wheel-speed noise")
+    lines += ["", "Median peak distance from the square's sides [mm], and median largest |w| "
+              "[rad/s] (the square asks for at most 1.57 rad/s):", ""]
+    lines += table(rows, friction_class, "friction identified (peak error, mm)",
+                   cell=lambda rs: median_cell(rs, "peak_position_error_m", 1e3)) + [""]
+    lines += table(rows, lambda r: f"{r['encoder_cpr']} counts, delay {r['input_delay']}",
+                   "encoder, input delay (max abs w)",
+                   cell=lambda rs: median_cell(rs, "max_abs_w", 1.0))
     print("\n".join(lines))
     return 0
 
