@@ -1,5 +1,6 @@
 """The tables of benchmarks/sweep_friction.toml's results: where each controller completes the
-square, stalls or spins, by how the friction was identified, by encoder and by input delay.
+square, stalls or spins, by how the friction was identified, by encoder and by input delay
+(and of benchmarks/sweep_mujoco.toml's: by break-away and floor friction).
 
     .venv/bin/python benchmarks/sweep_friction_report.py sweep-friction/
 
@@ -65,6 +66,15 @@ def main(argv=None) -> int:
         return 1
     lines = [f"{len(rows)} runs; each cell: completed / stalled / spin [% of runs]", ""]
     lines += table(rows, lambda r: "all", "runs") + [""]
+    if rows[0]["plant"] == "mujoco":  # benchmarks/sweep_mujoco.toml
+        key = lambda r: (f"break-away {r['wheel_breakaway_V']:g} V, "  # noqa: E731
+                         f"floor {r['floor_friction']:g}")
+        lines += table(rows, key, "MuJoCo robot") + ["", "Median peak distance from the "
+                                                     "square's sides [mm]:", ""]
+        lines += table(rows, key, "MuJoCo robot (peak error, mm)",
+                       cell=lambda rs: median_cell(rs, "peak_position_error_m", 1e3))
+        print("\n".join(lines))
+        return 0
     lines += table(rows, friction_class, "friction identified") + [""]
     lines += table(rows, lambda r: f"{r['encoder_cpr']} counts, delay {r['input_delay']}",
                    "encoder, input delay") + [""]

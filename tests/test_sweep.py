@@ -49,6 +49,9 @@ def cfg(**sections):
     ({"grid": {"Q": [1.0]}, "fixed": {"Q": 2.0}}, r"fixed\.Q = 2\.0: is also swept"),
     ({"grid": {"floor_friction": [0.5]}},
      r"grid\.floor_friction = \[0\.5\]: not an axis of plant = \"simulated\""),
+    ({"grid": {"wheel_breakaway_V": [1.0]}},
+     r"grid\.wheel_breakaway_V = \[1\.0\]: not an axis of plant = \"simulated\""),
+    ({"fixed": {"friction_error_2": 1.5}}, r"friction_error_2 = 1\.5: must be in \[-0\.5, 1\.0\]"),
     ({"sweep": {"plant": "mujoco"}, "fixed": {"cs_ratio": 1.5}},
      r"fixed\.cs_ratio = 1\.5: not an axis of plant = \"mujoco\""),
 ])
@@ -92,6 +95,36 @@ def test_friction_study_config_is_valid():
     assert {"friction_error_1", "friction_error_2", "friction_error_3", "encoder_cpr",
             "noise_std", "input_delay"} <= set(c.swept)
     assert c.seeds == 3 and len(c.controllers) == 5
+
+
+def test_mujoco_study_reaches_the_physics_robot(monkeypatch):
+    """benchmarks/sweep_mujoco.toml is valid, and a point's break-away and floor friction and
+    encoder reach omnimpc.mujoco_robot.MuJoCoConfig (the run itself is the Python loop,
+    tested with that robot in test_mujoco_control.py)."""
+    from pathlib import Path
+
+    import omnimpc.mujoco_robot as mj
+    from omnimpc.sweep import runner
+    from omnimpc.sweep.config import load_config
+
+    c = load_config(Path(__file__).parent.parent / "benchmarks" / "sweep_mujoco.toml")
+    assert c.plant == "mujoco" and set(c.swept) == {"wheel_breakaway_V", "floor_friction"}
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def plant(params, config):
+        seen.append(config)
+        raise Stop
+
+    monkeypatch.setattr(mj, "MuJoCoPlant", plant)
+    p = [q for q in c.points() if q.values["wheel_breakaway_V"] == 2.0
+         and q.values["floor_friction"] == 0.5][0]
+    with pytest.raises(Stop):
+        runner.run_points([(0, p)], TABLE_I)
+    assert seen[0].wheel_breakaway_V == (2.0, 2.0, 2.0) and seen[0].floor_friction == 0.5
+    assert seen[0].encoder_cpr == 1216
 
 
 def test_friction_error_scales_the_identified_compensation_per_wheel():

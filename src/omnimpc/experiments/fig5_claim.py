@@ -5,10 +5,10 @@ On the noise-free simulated robot it is not (``omnimpc reproduce fig5``).  The
 compensation u_f = F sgn(x) (eq. 16) acts through the sign of a *measured*
 speed, and a robot at rest measures exactly 0 without noise, so sgn(0) = 0
 gives it no compensation until it has already broken away.  This sweep runs
-the fast C loop (:mod:`omnimpc.fastloop`) for MPC-COMP, MPC-COMP-REF and
-MPC-NOCOMP over wheel-speed noise :data:`NOISE` x break-away/Coulomb ratio
-:data:`CS_RATIO` x :data:`SEEDS` noise seeds (the demo's robot otherwise) and
-judges the claim - width <= :data:`omnimpc.sweep.plots.CLAIM_MARGIN` x
+the fast C loop (:mod:`omnimpc.fastloop`) for MPC-COMP, MPC-COMP-REF,
+MPC-COMP-W, MPC-COMP-OF and MPC-NOCOMP over wheel-speed noise :data:`NOISE` x
+break-away/Coulomb ratio :data:`CS_RATIO` x :data:`SEEDS` noise seeds (the demo's
+robot otherwise) and judges the claim - width <= :data:`omnimpc.sweep.plots.CLAIM_MARGIN` x
 MPC-LMI's, for every seed - against MPC-LMI's width from the Fig. 5 run
 (noise-free, Cs/C = 1.25: an SDP per step is too slow to sweep in
 ``make demo``; ``omnimpc sweep --example`` sweeps MPC-LMI and PID over the
@@ -26,7 +26,7 @@ __all__ = ["run", "NOISE", "CS_RATIO", "SEEDS", "CONTROLLERS"]
 NOISE = (0.0, 0.01, 0.02, 0.05, 0.1)
 CS_RATIO = (1.0, 1.25, 1.5, 2.0)
 SEEDS = 3
-CONTROLLERS = ("MPC-COMP", "MPC-COMP-REF", "MPC-NOCOMP")
+CONTROLLERS = ("MPC-COMP", "MPC-COMP-REF", "MPC-COMP-W", "MPC-COMP-OF", "MPC-NOCOMP")
 FIG5_CS = 1.25  # the plant of Fig. 5 (omnimpc.params.TABLE_I: Cs = 1.25 C)
 
 
@@ -101,7 +101,11 @@ def run(out: Path, params: RobotParams, lmi_width: float | None) -> tuple[dict, 
         "the same signs, hence the same widths (the rows above from 0.01 to 0.05 rad/s are "
         "identical); the seeds differ by where the helpful signs fall.  MPC-NOCOMP takes no "
         "sign and does not change with noise; MPC-COMP-REF (the reference's sign at rest) "
-        "needs no noise.  More static friction (larger Cs/C) widens every dead zone: the "
+        "needs no noise, nor do MPC-COMP-W and MPC-COMP-OF (the robust sign of docs/mpc.md "
+        "sec. 11: at rest the sign of the reference's wheel speeds; a measured speed inside "
+        "its thresholds, noise included, is rest); MPC-COMP-OF's disturbance estimate also "
+        "takes up part of the break-away excess, which keeps its dead zone the narrowest at "
+        "large Cs/C.  More static friction (larger Cs/C) widens every dead zone: the "
         "compensation cancels Coulomb friction C, not the break-away level Cs.  MPC-LMI "
         "takes no sign: its integral action raises the voltage until the robot breaks away, "
         "whatever the measured speed's sign.",

@@ -30,7 +30,9 @@ controller's times 1 + m, |m| <= 0.5; B and C scale all three axes),
 ``friction_error_1``..``_3`` (the friction the controller identified at wheel i is
 the true one times 1 + e, e in [-0.5, 1]: its compensation voltage on wheel i is
 scaled, ``MPCTuning.friction_scale``; controllers without a friction model ignore it),
-``floor_friction`` (MuJoCo only; cs_ratio, mismatch_B and mismatch_C are
+``floor_friction`` and ``wheel_breakaway_V`` (MuJoCo only: the floor's
+friction coefficient, and the wheels' break-away friction as the motor voltage
+that balances it at stall, omnimpc.mujoco_robot; cs_ratio, mismatch_B and mismatch_C are
 the simulated robot's only); tuning ``Q``, ``R``, ``H_p``, ``H_u``,
 ``bound``, ``sign_at_rest`` (MPC controllers; MPC-COMP-REF always uses the
 reference's sign).  Every error names the key, the value and the rule.
@@ -96,6 +98,7 @@ AXES = {
     "friction_error_2": (0.0, _real(-0.5, 1.0), "real"),
     "friction_error_3": (0.0, _real(-0.5, 1.0), "real"),
     "floor_friction": (1.0, _real(0.0, 10.0, lo_open=True), "real"),
+    "wheel_breakaway_V": (1.5, _real(0.0, 6.0), "real"),
     "Q": (100.0, _real(0.0, 1e9, lo_open=True), "real"),
     "R": (0.01, _real(0.0, 1e9, lo_open=True), "real"),
     "H_p": (3, _integer(1, 64), "int"),
@@ -276,7 +279,7 @@ def parse_config(data: dict, where: str = "") -> SweepConfig:
             _fail(where, f"fixed.{name}", v, "is also swept")
     # axes the chosen plant does not have: the simulated robot has no floor; the MuJoCo
     # robot's friction is at its wheels (omnimpc.mujoco_robot), not the body-axis B, C, Cs
-    unused = ("floor_friction",) if plant == "simulated" else \
+    unused = ("floor_friction", "wheel_breakaway_V") if plant == "simulated" else \
         ("cs_ratio", "mismatch_B", "mismatch_C")
     for section in ("grid", "random", "fixed"):
         for name in unused:

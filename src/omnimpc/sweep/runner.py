@@ -133,6 +133,8 @@ def _python_run(point: Point, params: RobotParams) -> dict:
         from ..mujoco_robot import MuJoCoConfig, MuJoCoPlant
 
         plant = MuJoCoPlant(pp, MuJoCoConfig(floor_friction=float(point.values["floor_friction"]),
+                                             wheel_breakaway_V=float(
+                                                 point.values["wheel_breakaway_V"]),
                                              encoder_cpr=cfg.encoder_cpr,
                                              noise_std=cfg.noise_std,
                                              input_delay=cfg.input_delay, seed=cfg.seed))
