@@ -4,16 +4,19 @@ A log is a table of :class:`Column` (name, unit, meaning).  :data:`RUN_SCHEMA`
 is the row of one control period of the cascade (written by
 :mod:`omnimpc.cascade` for the simulator, the supervisor and the plan
 player); the supervisor, the robot emulator and the fault injector declare
-their own tables here too.  :class:`CsvLog` is the one writer: a header,
-then one row per call, flushed at once so nothing is lost on a crash
-(PlotJuggler reads the files as they are).
+their own tables here too (:data:`TABLES`).  :class:`CsvLog` is the one writer: a
+header, then one row per call, flushed at once so nothing is lost on a crash
+(PlotJuggler reads the files as they are).  The same writer records MCAP and
+serves a Foxglove live view (:mod:`omnimpc.viz`, the ``omnimpc[viz]`` extra): a
+path ending in ``.mcap``, or a :class:`LogTarget`, chooses where rows go.
 """
 
 from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +24,8 @@ import numpy as np
 __all__ = [
     "Column", "RUN_SCHEMA", "COLUMNS", "SUPERVISOR_SCHEMA", "SUPERVISOR_COLUMNS",
     "EMULATOR_SCHEMA", "EMULATOR_COLUMNS", "FAULT_SCHEMA", "FAULT_COLUMNS",
-    "CsvLog", "read_log", "names",
+    "TABLES", "CsvLog", "LogTarget", "log_target", "log_defaults", "format_cell", "read_log",
+    "names", "resolve_columns",
 ]
 
 
@@ -122,30 +126,149 @@ FAULT_SCHEMA = (
 )
 FAULT_COLUMNS = names(FAULT_SCHEMA)
 
+#: The tables by name: (schema, the column that is the run's own time [s]).  The name is
+#: the table's MCAP topic (``/run``, ``/robot``, ``/faults``); a log's time column gives its
+#: messages' log and publish times.
+TABLES = {
+    "run": (RUN_SCHEMA, "t_s"),
+    "robot": (EMULATOR_SCHEMA, "t_start_s"),
+    "faults": (FAULT_SCHEMA, "wall_s"),
+}
+
+
+def resolve_columns(schema) -> tuple[Column, ...]:
+    """The :class:`Column` of each entry of ``schema`` (Columns, or names of declared ones).
+
+    A name is looked up in the declared tables (the supervisor's extra columns first after
+    the entries that are Columns); an undeclared name gets no unit and no meaning."""
+    given = [c for c in schema if isinstance(c, Column)]
+    known: dict[str, Column] = {}
+    for table in (given, SUPERVISOR_SCHEMA, RUN_SCHEMA, EMULATOR_SCHEMA, FAULT_SCHEMA):
+        for c in table:
+            known.setdefault(c.name, c)
+    return tuple(c if isinstance(c, Column) else known.get(str(c), Column(str(c), "", ""))
+                 for c in schema)
+
+
+def table_of(columns) -> str:
+    """The name in :data:`TABLES` of a schema (``"log"`` for one declared elsewhere)."""
+    return next((name for name, (schema, _) in TABLES.items() if columns is schema), "log")
+
+
+def format_cell(v):
+    """A value as the CSV log writes it: a float to 10 significant digits, else as it is."""
+    return f"{v:.10g}" if isinstance(v, float) else v
+
+
+@dataclass(frozen=True)
+class LogTarget:
+    """Where one log's rows go besides memory.
+
+    Parameters
+    ----------
+    csv, mcap : path or None
+        The CSV file; the MCAP file (needs ``omnimpc[viz]``).
+    live : omnimpc.viz.live.LiveServer or None
+        A Foxglove WebSocket server that serves the rows as they are written.
+    meta : dict
+        The run's parameters and tuning: the MCAP's metadata record.
+    scene : omnimpc.viz.scene.Scene or None
+        Goals and reference path, drawn in the 3D view.
+    compress : bool
+        Compress the MCAP's chunks (zstd).
+    """
+
+    csv: Path | None = None
+    mcap: Path | None = None
+    live: object | None = None
+    meta: dict = field(default_factory=dict)
+    scene: object | None = None
+    compress: bool = True
+
+
+#: What :func:`log_defaults` adds to every log opened meanwhile.
+_DEFAULTS: dict = {}
+
+
+@contextmanager
+def log_defaults(*, mcap_beside: bool = False, live=None, meta=None):
+    """Within the block, every log written to a CSV also gets an MCAP beside it
+    (``mcap_beside``; ``NAME.csv`` -> ``NAME.mcap``) and is served on ``live``: how a verb
+    that writes many logs deep in its experiments records them all."""
+    old = dict(_DEFAULTS)
+    _DEFAULTS.update(mcap_beside=mcap_beside, live=live, meta=dict(meta or {}))
+    try:
+        yield
+    finally:
+        _DEFAULTS.clear()
+        _DEFAULTS.update(old)
+
+
+def log_target(path) -> LogTarget | None:
+    """The :class:`LogTarget` of a ``log_path`` argument: None, a path (``.mcap``: an MCAP
+    file, else CSV) or a LogTarget; with :func:`log_defaults` applied."""
+    if path is None:
+        target = None
+    elif isinstance(path, LogTarget):
+        target = path
+    else:
+        p = Path(path)
+        target = LogTarget(mcap=p) if p.suffix.lower() == ".mcap" else LogTarget(csv=p)
+    if not _DEFAULTS:
+        return target
+    if target is None:
+        target = LogTarget()
+    if _DEFAULTS["mcap_beside"] and target.csv is not None and target.mcap is None:
+        target = replace(target, mcap=target.csv.with_suffix(".mcap"))
+    if _DEFAULTS["live"] is not None and target.live is None:
+        target = replace(target, live=_DEFAULTS["live"])
+    if _DEFAULTS["meta"]:
+        target = replace(target, meta={**_DEFAULTS["meta"], **target.meta})
+    return target
+
 
 class CsvLog:
-    """Append rows to a CSV file, flushing each one (nothing is lost on a crash).
+    """Append rows to a CSV file, flushing each one (nothing is lost on a crash); and to an
+    MCAP file and a live Foxglove view, when asked (:mod:`omnimpc.viz`).
 
     Use as a context manager; ``path=None`` keeps rows in memory only.
 
     Parameters
     ----------
-    path : path or None
-        File to write (its directory is created).
+    path : path, LogTarget or None
+        File to write (its directory is created): CSV, or MCAP if it ends in ``.mcap``; a
+        :class:`LogTarget` for several destinations.
     extra : schema
         Columns appended after ``columns``.
     columns : schema
         The table (default :data:`RUN_SCHEMA`).
     keep : bool
         Keep the rows in memory for :meth:`array` (default True).
+    table : str or None
+        The table's name (its MCAP topic); default: the name of ``columns`` in
+        :data:`TABLES`.
     """
 
-    def __init__(self, path: str | Path | None, extra=(), *, columns=RUN_SCHEMA,
-                 keep: bool = True) -> None:
+    def __init__(self, path, extra=(), *, columns=RUN_SCHEMA, keep: bool = True,
+                 table: str | None = None) -> None:
         self.columns = names(columns) + names(extra)
         self.rows: list[tuple] = []
         self.keep = keep
         self._fh = None
+        self._viz = None
+        target = log_target(path)
+        if target is not None and (target.mcap is not None or target.live is not None):
+            try:
+                from .viz.sink import VizSink
+            except ImportError as exc:
+                from .errors import InputError
+
+                raise InputError(f"an MCAP log or --live needs omnimpc[viz] (pip install "
+                                 f"'omnimpc[viz]'): {exc}") from None
+            name = table or table_of(columns)
+            self._viz = VizSink(name, resolve_columns((*columns, *extra)), target,
+                                time_column=TABLES.get(name, (None, None))[1])
+        path = target.csv if target is not None else None
         if path is not None:
             path = Path(path)
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -161,15 +284,18 @@ class CsvLog:
         if self.keep:
             self.rows.append(tuple(row))
         if self._fh is not None:
-            self._writer.writerow(
-                [f"{v:.10g}" if isinstance(v, float) else v for v in row]
-            )
+            self._writer.writerow([format_cell(v) for v in row])
             self._fh.flush()
+        if self._viz is not None:
+            self._viz.write(row)
 
     def close(self) -> None:
         if self._fh is not None:
             self._fh.close()
             self._fh = None
+        if self._viz is not None:
+            self._viz.close()
+            self._viz = None
 
     def __enter__(self) -> CsvLog:
         return self

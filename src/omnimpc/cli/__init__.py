@@ -9,6 +9,7 @@ module         verbs
 ``identify``   ``identify plan|simulate|fit``
 ``export``     ``export``
 ``sweep``      ``sweep``
+``logs``       ``log convert`` (and ``--mcap``/``--live`` of the verbs above)
 =============  ==========================================
 
 Every user error -- a bad value, file, line or option, an unreadable or
@@ -23,7 +24,7 @@ import argparse
 import sys
 
 from ..errors import InputError, ParameterError
-from . import export, identify, link, model, reproduce, sweep
+from . import export, identify, link, logs, model, reproduce, sweep
 from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, error, shorten
 
 __all__ = ["main", "build_parser"]
@@ -46,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
                "130 interrupted",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    for group in (model, reproduce, link, identify, export, sweep):
+    for group in (model, reproduce, link, identify, export, sweep, logs):
         group.add_parsers(sub)
     return parser
 

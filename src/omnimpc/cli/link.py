@@ -25,6 +25,7 @@ from ._common import (
     positive_int,
     write_json,
 )
+from .logs import add_viz_options, viz_session
 
 #: ``omnimpc run``'s controller: MPC-COMP-OF (per-wheel compensation, the robust sign and
 #: offset-free action) is the variant that works best on the MuJoCo robot (friction at
@@ -62,12 +63,13 @@ def _cmd_robot_sim(args) -> int:
     faults = FaultConfig(drop=args.drop, corrupt=args.corrupt, delay=args.delay,
                          delay_jitter=args.delay_jitter, drop_rx=args.drop_rx, seed=args.seed)
     key = _key(args, "robot-sim")
+    viz = viz_session(args, "robot-sim", params=params)
     transport = open_transport(args.port, args.baud)  # a LinkError: exit 3 (omnimpc.cli)
     stop = StopFlag()
     spec = plant_spec(args)
     emu = RobotEmulator(transport, params, spec.model_config, watchdog=args.watchdog,
-                        apply=args.apply, faults=faults, log_path=args.log,
-                        fault_log_path=args.fault_log, key=key,
+                        apply=args.apply, faults=faults, log_path=viz.target(args.log),
+                        fault_log_path=viz.target(args.fault_log, main=False), key=key,
                         plant=spec.make(params) if spec.kind == "mujoco" else None)
     if args.port == "pty":
         print(transport.port, flush=True)  # the one line on stdout: where to connect
@@ -78,6 +80,7 @@ def _cmd_robot_sim(args) -> int:
         summary = emu.run(duration=args.duration, should_stop=stop)
     finally:
         transport.close()
+        viz.close()
     print(f"omnimpc robot-sim: stopped; {dumps(summary)}", file=sys.stderr, flush=True)
     write_json(args.summary, summary)
     return stop.exit_code
@@ -163,6 +166,7 @@ def _cmd_run(args) -> int:
         guidance, default_duration = _guidance(args, params)
     output_file(args.log, "--log")
     output_file(args.summary, "--summary")
+    viz = viz_session(args, "run", params=params, guidance=guidance)
     key = _key(args, "run")
     transport = SerialTransport(args.port, args.baud)
     stop = StopFlag()
@@ -170,13 +174,14 @@ def _cmd_run(args) -> int:
     sup = Supervisor(LinkSession(transport, key=key), controller, guidance, params,
                      duration=args.duration or default_duration, settle_time=args.settle,
                      pose_source=args.pose, link_loss=args.link_loss, window=args.window,
-                     log_path=args.log, on_period=live, should_stop=stop,
+                     log_path=viz.target(args.log), on_period=live, should_stop=stop,
                      connect_timeout=args.connect_timeout, onboard=args.onboard)
     try:
         result = sup.run()
     finally:
         live.end()
         transport.close()
+        viz.close()
     summary = dict(result.summary, arrivals=result.arrivals,
                    controller="identify-plan" if args.plan else args.controller,
                    trajectory=args.plan or args.trajectory)
@@ -290,12 +295,13 @@ def add_parsers(sub) -> None:
     p.add_argument("--drop-rx", type=float, default=0.0, metavar="P",
                    help="ignore each received command with probability P")
     p.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
-    p.add_argument("--log", metavar="FILE.csv", help="per-period log (applied voltages, watchdog, "
-                                                     "true pose, counters)")
+    p.add_argument("--log", metavar="FILE.csv|.mcap",
+                   help="per-period log (applied voltages, watchdog, true pose, counters)")
     p.add_argument("--fault-log", metavar="FILE.csv", help="one row per injected fault")
     p.add_argument("--summary", metavar="FILE.json", help="counters at exit")
     p.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
                    help="stop after this much robot time (default: run until SIGINT/SIGTERM)")
+    add_viz_options(p)
     p.set_defaults(func=_cmd_robot_sim)
 
     p = sub.add_parser("run", help="supervisor: the cascade driving a robot over the serial "
@@ -320,7 +326,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--waypoints", metavar="FILE.csv", help="t,x,y,theta rows (--trajectory "
                                                            "waypoints)")
     add_params(p, "controller's robot model (default Table I)")
-    p.add_argument("--log", metavar="FILE.csv", help="per-period log, flushed row by row")
+    p.add_argument("--log", metavar="FILE.csv|.mcap", help="per-period log, flushed row by "
+                                                          "row (MCAP by extension)")
     p.add_argument("--summary", metavar="FILE.json", help="counters and timing at the end")
     p.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
                    help="longest run (default: 40 s for the square, the path's length else)")
@@ -334,6 +341,7 @@ def add_parsers(sub) -> None:
                    help="wait this fraction of a period past the deadline for the status")
     p.add_argument("--connect-timeout", type=positive_float, default=3.0, metavar="SECONDS")
     p.add_argument("--quiet", action="store_true", help="no live statistics line")
+    add_viz_options(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("link-test", help="bring-up: round-trip latency and error counts")
