@@ -279,3 +279,36 @@ def test_a_live_server_without_clients_costs_no_waiting():
             done.set()
         threading.Thread(target=write, daemon=True).start()
         assert done.wait(600)
+
+
+def test_layout_panels_read_only_channels_and_columns_the_logs_have():
+    """docs/foxglove-layout.json: every panel of the tree is configured and every configured
+    panel is placed; every message path is a topic the writer makes and a column of its
+    table (omnimpc.log: the run's table with the supervisor's columns)."""
+    from pathlib import Path
+
+    from omnimpc.log import SUPERVISOR_COLUMNS, names
+
+    layout = json.loads((Path(__file__).parent.parent / "docs" / "foxglove-layout.json")
+                        .read_text())
+    cfg = layout["configById"]
+
+    def placed(node):
+        if isinstance(node, str):
+            yield node
+            for tab in cfg[node].get("tabs", ()):
+                yield from placed(tab["layout"])
+        else:
+            yield from placed(node["first"])
+            yield from placed(node["second"])
+
+    panels = list(placed(layout["layout"]))
+    assert sorted(panels) == sorted(cfg)
+    columns = set(names(RUN_SCHEMA)) | set(SUPERVISOR_COLUMNS)
+    paths = [p["value"] for c in cfg.values() for p in c.get("paths", ())]
+    paths += [c["topicPath"] for c in cfg.values() if "topicPath" in c]
+    assert len(paths) > 30
+    for p in paths:
+        topic, _, field = p.partition(".")
+        assert topic == "/run" and (field == "" or field in columns), p
+    assert set(cfg["3D!world"]["topics"]) == {"/scene", "/pose", "/pose_true", "/tf"}

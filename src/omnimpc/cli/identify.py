@@ -27,6 +27,7 @@ from ._common import (
     warn,
     write_text,
 )
+from .logs import add_viz_options, viz_session
 
 __all__ = ["add_parsers"]
 
@@ -93,7 +94,8 @@ def _cmd_simulate(args) -> int:
             args.noise = 0.02
     args.plant_seed, args.plant_delay = args.seed, args.input_delay
     spec = plant_spec(args, model_config=PlantConfig(electrical=True))
-    simulate_plan(plan, spec.make(params), args.out)
+    simulate_plan(plan, spec.make(params),
+                  viz_session(args, "identify simulate", params=params).target(args.out))
     info(f"wrote {args.out} ({plan.t.size} rows, {plan.duration:.1f} s simulated on "
          f"{spec.describe()})")
     return EXIT_OK
@@ -171,12 +173,13 @@ def add_parsers(sub) -> None:
 
     q = isub.add_parser("simulate", help="play a plan on the simulated robot, write a log")
     q.add_argument("plan", metavar="PLAN.csv")
-    q.add_argument("--out", required=True, metavar="LOG.csv")
+    q.add_argument("--out", required=True, metavar="LOG.csv|.mcap")
     add_params(q, "the simulated robot's true parameters")
     # --cpr, --noise: model plant 38912 counts/rev and 0.02 rad/s, MuJoCo 1216 and 0
     add_plant(q, seed_delay=False)
     q.add_argument("--input-delay", type=int, default=0, choices=[0, 1])
     q.add_argument("--seed", type=int, default=0)
+    add_viz_options(q, live=False)
     q.set_defaults(func=_cmd_simulate)
 
     q = isub.add_parser("fit", help="identify B, C, M, I_n from a log; write parameter TOML")

@@ -7,6 +7,7 @@ import importlib
 from ..errors import ParameterError
 from ..params import load_params
 from ._common import EXIT_OK, add_params, add_plant, info, output_dir, plant_spec, write_text
+from .logs import add_viz_options, viz_session
 
 __all__ = ["add_parsers", "FIGURES"]
 
@@ -28,17 +29,19 @@ def _cmd_reproduce(args) -> int:
     metrics_path = out / "metrics.json"
     if metrics_path.exists() and args.figure == "all":
         metrics_path.unlink()
+    viz = viz_session(args, "reproduce", params=params)
     for name in names:
         module = importlib.import_module(f"..experiments.{FIGURES[name]}", __package__)
         info(f"reproducing {name} ...")
-        if plant.kind != "model":
-            if name not in CLOSED_LOOP:  # open-loop model figures: no plant to choose
-                info(f"  {name} uses the model only; --plant {plant.kind} does not apply")
-                metrics, report = module.run(out, params=params)
+        with viz.defaults():
+            if plant.kind != "model":
+                if name not in CLOSED_LOOP:  # open-loop model figures: no plant to choose
+                    info(f"  {name} uses the model only; --plant {plant.kind} does not apply")
+                    metrics, report = module.run(out, params=params)
+                else:
+                    metrics, report = module.run(out, params=params, plant=plant)
             else:
-                metrics, report = module.run(out, params=params, plant=plant)
-        else:
-            metrics, report = module.run(out, params=params)
+                metrics, report = module.run(out, params=params)
         write_metrics(metrics_path, metrics)
         sections.append(report)
     write_text(out / "report.md", "\n".join(sections))
@@ -57,8 +60,13 @@ def _cmd_compare(args) -> int:
         if n not in CONTROLLERS:
             raise ParameterError("controllers", n, f"unknown; choose from {', '.join(CONTROLLERS)}")
     out = output_dir(args.out)
-    metrics, report = compare.run(out, names, args.experiment, params, args.waypoints,
-                                  plant=plant_spec(args))
+    viz = viz_session(args, "compare", params=params)
+    try:
+        with viz.defaults():
+            metrics, report = compare.run(out, names, args.experiment, params, args.waypoints,
+                                          plant=plant_spec(args))
+    finally:
+        viz.close()
     write_metrics(out / "metrics.json", metrics)
     write_text(out / "report.md", report)
     print(report)
@@ -71,6 +79,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", required=True, metavar="DIR")
     add_params(p)
     add_plant(p)
+    add_viz_options(p, mcap_file=False, live=False)
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("compare", help="compare controllers on one experiment")
@@ -82,4 +91,5 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", required=True, metavar="DIR")
     add_params(p)
     add_plant(p)
+    add_viz_options(p, mcap_file=False)
     p.set_defaults(func=_cmd_compare)
