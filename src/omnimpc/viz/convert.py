@@ -99,31 +99,68 @@ def _json_value(v):
     return math.nan if v is None else v
 
 
-def _read_mcap(path: Path) -> LogTable:
+def _records(path: Path):
+    """(channels, messages, metadata) of an MCAP: through its index, or -- a file cut short,
+    its writer killed -- record by record up to the cut (with a warning)."""
+    import struct
+    import warnings
+
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
+    from mcap.records import Channel, Message, Metadata
+    from mcap.stream_reader import StreamReader
 
+    errors = (McapError, ValueError, KeyError, TypeError, EOFError, struct.error)
     try:
         with open(path, "rb") as fh:
             reader = make_reader(fh)
             summary = reader.get_summary()
-            channels = summary.channels.values() if summary is not None else ()
-            table = next((c for c in channels if META_TABLE in c.metadata), None)
-            if table is None:
-                raise InputError(f"{path}: no omnimpc table channel (an MCAP written by "
-                                 f"omnimpc has a channel with metadata {META_TABLE!r})")
-            columns = tuple(Column(*c) for c in json.loads(table.metadata[META_COLUMNS]))
-            keys = [c.name for c in columns]
-            rows = []
-            for _, _, msg in reader.iter_messages(topics=[table.topic], log_time_order=False):
-                d = json.loads(msg.data)
+            if summary is None:
+                raise McapError("no summary section")
+            channels = list(summary.channels.values())
+            messages = [m for _, _, m in reader.iter_messages(log_time_order=False)]
+            return channels, messages, list(reader.iter_metadata())
+    except errors as exc:
+        first = exc
+    channels, messages, metadata = [], [], []
+    with open(path, "rb") as fh:
+        try:
+            for r in StreamReader(fh).records:
+                if isinstance(r, Channel):
+                    channels.append(r)
+                elif isinstance(r, Message):
+                    messages.append(r)
+                elif isinstance(r, Metadata):
+                    metadata.append(r)
+        except errors:
+            pass
+    if not channels:
+        raise InputError(f"{path}: not a readable omnimpc MCAP ({first})")
+    warnings.warn(f"{path}: cut short ({first}); read {len(messages)} messages up to the "
+                  f"cut", stacklevel=3)
+    return channels, messages, metadata
+
+
+def _read_mcap(path: Path) -> LogTable:
+    channels, messages, metadata = _records(path)
+    table = next((c for c in channels if META_TABLE in c.metadata), None)
+    if table is None:
+        raise InputError(f"{path}: no omnimpc table channel (an MCAP written by omnimpc has "
+                         f"a channel with metadata {META_TABLE!r})")
+    try:
+        columns = tuple(Column(*c) for c in json.loads(table.metadata[META_COLUMNS]))
+        keys = [c.name for c in columns]
+        rows = []
+        for m in messages:
+            if m.channel_id == table.id:
+                d = json.loads(m.data)
                 rows.append([_json_value(d.get(k)) for k in keys])
-            meta = {}
-            for m in reader.iter_metadata():
-                if m.name == "omnimpc":
-                    meta.update(m.metadata)
-    except (McapError, ValueError, KeyError) as exc:
+    except (ValueError, KeyError, TypeError) as exc:
         raise InputError(f"{path}: not a readable omnimpc MCAP ({exc})") from None
+    meta = {}
+    for m in metadata:
+        if m.name == "omnimpc":
+            meta.update(m.metadata)
     return LogTable(table.metadata[META_TABLE], columns, rows, meta)
 
 

@@ -26,6 +26,9 @@ WORLD = "world"  # the run's fixed frame (REP-105 "map"/"odom" would imply a loc
 BASE = "base_link"  # the robot's body frame, REP-103: x forward, y left, z up
 #: channel metadata keys: what omnimpc log convert reads back
 META_TABLE, META_COLUMNS, META_TIME = "omnimpc.table", "omnimpc.columns", "omnimpc.time_column"
+#: MCAP chunk size: a run killed (SIGKILL) loses at most its last chunk, about 45 periods
+#: (~2 s) of messages (the CSV beside it is flushed row by row); SIGINT/SIGTERM lose nothing
+CHUNK_BYTES = 64 * 1024
 SCENE_EVERY_S = 1.0  # the scene again this often [s of run time], for a viewer joining late
 _POSES = {"/pose": ("x_m", "y_m", "theta_rad"), "/pose_true": ("x_true_m", "y_true_m",
                                                                "theta_true_rad")}
@@ -126,7 +129,7 @@ class VizSink:
             ids = {c.id() for c in self._channels}
             options = MCAPWriteOptions(
                 compression=MCAPCompression.Zstd if target.compress else None,
-                profile="", compression_threads=0)
+                chunk_size=CHUNK_BYTES, profile="", compression_threads=0)
             self.writer = foxglove.open_mcap(
                 path, allow_overwrite=True, context=ctx, writer_options=options,
                 channel_filter=(lambda d: d.id in ids) if live is not None else None)
