@@ -92,6 +92,32 @@ def _sizes(d: Path) -> dict:
             "rows": sum(1 for _ in open(d / "run.csv")) - 1}
 
 
+def _row_cost(tmp: Path, n: int = 2000) -> dict:
+    """Median and 99th percentile [s] of one supervisor row written by the log writer, to
+    each destination (a live server with nobody connected)."""
+    from omnimpc.log import SUPERVISOR_COLUMNS, CsvLog, LogTarget
+    from omnimpc.viz.live import LiveServer
+
+    out = {}
+    with LiveServer("127.0.0.1", 0) as srv:
+        for name, target in (("csv", LogTarget(csv=tmp / "c.csv")),
+                             ("csv + mcap", LogTarget(csv=tmp / "m.csv", mcap=tmp / "m.mcap")),
+                             ("csv + live", LogTarget(csv=tmp / "l.csv", live=srv)),
+                             ("csv + mcap + live", LogTarget(csv=tmp / "a.csv",
+                                                             mcap=tmp / "a.mcap", live=srv))):
+            with CsvLog(target, extra=SUPERVISOR_COLUMNS, keep=False) as log:
+                row = [0.123456789012345] * len(log.columns)
+                ts = []
+                for k in range(n):
+                    row[0] = k * 0.05
+                    t = time.perf_counter()
+                    log.write(row)
+                    ts.append(time.perf_counter() - t)
+            ts.sort()
+            out[name] = {"median": ts[n // 2], "p99": ts[n * 99 // 100]}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=20.0)
@@ -105,6 +131,7 @@ def main() -> None:
             for i, mode in enumerate(modes):
                 rows.append(_one(Path(tmp) / f"{rep}-{i}", mode, args.duration))
         sizes = _sizes(Path(tmp) / "0-0")
+        cost = _row_cost(Path(tmp))
     ms = 1e3
     print(f"| {args.duration:g} s of the square | end | load | periods | misses | jitter median "
           "/ p99 / max [ms] | compute median / p99 / max [ms] | period p99 / max [ms] |")
@@ -123,8 +150,12 @@ def main() -> None:
     for k, v in sizes.items():
         if k != "rows":
             print(f"  {k:24s} {v:9d} bytes")
+    print("\none log row (the supervisor's columns), in-process:")
+    for k, v in cost.items():
+        print(f"  {k:20s} median {v['median'] * 1e6:7.1f} us   p99 {v['p99'] * 1e6:8.1f} us")
     if args.json:
-        Path(args.json).write_text(json.dumps({"runs": rows, "sizes": sizes}, indent=2) + "\n")
+        Path(args.json).write_text(json.dumps({"runs": rows, "sizes": sizes, "row_cost": cost},
+                                              indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -69,7 +69,7 @@ def _cmd_robot_sim(args) -> int:
     spec = plant_spec(args)
     emu = RobotEmulator(transport, params, spec.model_config, watchdog=args.watchdog,
                         apply=args.apply, faults=faults, log_path=viz.target(args.log),
-                        fault_log_path=viz.target(args.fault_log, main=False), key=key,
+                        fault_log_path=args.fault_log, key=key,
                         plant=spec.make(params) if spec.kind == "mujoco" else None)
     if args.port == "pty":
         print(transport.port, flush=True)  # the one line on stdout: where to connect

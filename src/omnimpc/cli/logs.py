@@ -80,12 +80,12 @@ class VizSession:
             info(f"{verb}: live on {self.live.url} (Foxglove: Open connection -> Foxglove "
                  "WebSocket; layout docs/foxglove-layout.json)")
 
-    def target(self, path, *, main: bool = True):
-        """The log target of ``path`` (None: no file): the verb's main log also gets
-        ``--mcap FILE``, the scene and the metadata; every log is served live."""
+    def target(self, path):
+        """The log target of the verb's log ``path`` (None: no file): with ``--mcap FILE``,
+        the live server, the scene and the metadata."""
         from ..log import LogTarget, log_target
 
-        mcap = getattr(self.args, "mcap", None) if main else None
+        mcap = getattr(self.args, "mcap", None)
         mcap = mcap if isinstance(mcap, str) and mcap else None
         if self.live is None and mcap is None and not self.meta:
             return path  # no Foxglove output asked for: the plain path
@@ -94,8 +94,7 @@ class VizSession:
             return None
         base = base or LogTarget()
         return LogTarget(csv=base.csv, mcap=Path(mcap) if mcap else base.mcap, live=self.live,
-                         meta=self.meta if main else {}, scene=self.scene if main else None,
-                         compress=self.compress)
+                         meta=self.meta, scene=self.scene, compress=self.compress)
 
     def defaults(self):
         """A block in which every log the verb writes gets ``--mcap`` and ``--live``."""
