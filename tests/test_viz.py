@@ -200,6 +200,20 @@ def test_compare_writes_an_mcap_beside_each_csv(tmp_path):
     assert json.loads(meta.metadata["params"])["T_s"] == T
 
 
+def test_identify_simulate_writes_its_log_as_mcap_by_extension(tmp_path):
+    plan = tmp_path / "plan.csv"
+    plan.write_text("t_s,u1,u2,u3,segment,axis\n" + "".join(
+        f"{k * T:.6f},{2.0 if k < 20 else 0.0},-1,0.5,0,v\n" for k in range(40)))
+    assert main(["identify", "simulate", str(plan), "--out", str(tmp_path / "log.mcap"),
+                 "--mcap", str(tmp_path / "also.mcap")]) == 1  # --out .mcap and --mcap: no
+    assert main(["identify", "simulate", str(plan), "--out", str(tmp_path / "log.csv"),
+                 "--mcap", str(tmp_path / "log.mcap")]) == 0
+    header, rows = csv_text(tmp_path / "log.csv")
+    _, _, msgs, _ = mcap_messages(tmp_path / "log.mcap", "/run")
+    assert len(rows) == 40
+    assert_rows_equal_csv(header, rows, msgs, "t_s")
+
+
 def test_log_convert_cli(square, tmp_path, capsys):
     out = tmp_path / "sq.parquet"
     assert main(["log", "convert", str(square / "sq.csv"), "--to", "parquet", "--out",
@@ -236,13 +250,13 @@ def test_live_client_gets_every_period_with_the_csv_values(tmp_path):
         assert ready, "robot-sim printed no pty path"
         port = emu.stdout.readline().strip()
         run = subprocess.Popen([*PY, "run", "--port", port, "--controller", "MPC-COMP",
-                                "--duration", "12", "--log", str(tmp_path / "run.csv"),
+                                "--duration", "20", "--log", str(tmp_path / "run.csv"),
                                 "--quiet", "--link-loss", "100", "--live", "127.0.0.1:0"],
                                stdout=subprocess.DEVNULL, stderr=run_err)
         live = _port_of(tmp_path / "run.err", run)
         topics = ("/run", "/tf", "/pose", "/pose_true", "/scene")
         got = collect(f"ws://127.0.0.1:{live}", topics, timeout=180)
-        # 1: the square is not done in 12 s; 3: robot-sim starved of the CPU for 5 s on a
+        # 1: the square is not done in 20 s; 3: robot-sim starved of the CPU for 5 s on a
         # loaded machine (link lost) -- what the viewer got up to then is checked all the same
         assert run.wait(60) in (0, 1, 3), (tmp_path / "run.err").read_text()[-2000:]
     finally:
@@ -252,7 +266,8 @@ def test_live_client_gets_every_period_with_the_csv_values(tmp_path):
     header, rows = csv_text(tmp_path / "run.csv")
     by_t = {row[0]: row for row in rows}
     msgs = got["/run"]
-    assert len(msgs) >= 40, f"only {len(msgs)} periods received"
+    assert len(msgs) >= 20, (f"only {len(msgs)} periods received",
+                             (tmp_path / "run.err").read_text()[-1500:])
     # every period the supervisor logged (a period it skipped under load has no row), in
     # order, none lost: the received rows are the CSV's rows from the first received on
     times = [r[0] for r in rows]

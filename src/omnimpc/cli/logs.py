@@ -69,6 +69,10 @@ class VizSession:
             raise InputError(f"--mcap, --live and .mcap logs need omnimpc[viz] (pip install "
                              f"'omnimpc[viz]'): {exc}") from None
         if isinstance(mcap, str):
+            for k in ("log", "out"):
+                if str(getattr(args, k, None) or "").lower().endswith(".mcap"):
+                    raise InputError(f"--mcap {mcap}: --{k} {getattr(args, k)} is an MCAP "
+                                     "log already; give one of them")
             output_file(mcap, "--mcap")
         self.meta = _meta(args, verb, params)
         if guidance is not None and params is not None:
