@@ -19,6 +19,8 @@ from foxglove.channels import FrameTransformChannel, PoseInFrameChannel, SceneUp
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from foxglove.messages import FrameTransform, Pose, PoseInFrame, Quaternion, Timestamp, Vector3
 
+from ..errors import InputError
+
 __all__ = ["VizSink", "WORLD", "BASE", "row_json", "table_schema", "META_TABLE",
            "META_COLUMNS", "META_TIME", "SCENE_EVERY_S"]
 
@@ -130,9 +132,13 @@ class VizSink:
             options = MCAPWriteOptions(
                 compression=MCAPCompression.Zstd if target.compress else None,
                 chunk_size=CHUNK_BYTES, profile="", compression_threads=0)
-            self.writer = foxglove.open_mcap(
-                path, allow_overwrite=True, context=ctx, writer_options=options,
-                channel_filter=(lambda d: d.id in ids) if live is not None else None)
+            try:
+                self.writer = foxglove.open_mcap(
+                    path, allow_overwrite=True, context=ctx, writer_options=options,
+                    channel_filter=(lambda d: d.id in ids) if live is not None else None)
+            except Exception as exc:  # the SDK's own error type for an unwritable file
+                self.close()
+                raise InputError(f"{path}: cannot write the MCAP log: {exc}") from None
             meta = dict(target.meta)
             if self.scene is not None:
                 meta["scene"] = self.scene.as_meta()
