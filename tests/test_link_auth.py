@@ -27,7 +27,7 @@ NONCE = bytes.fromhex("a1a2a3a4a5a6a7a8")
 
 def ref_signed(plain: bytes, key: bytes, nonce: bytes | None, link_id: int, ts: int) -> bytes:
     """docs/protocol.md section 8: 0xFD 0xB0, bytes 2..29, version, link, ts48, tag, crc."""
-    head = b"\xfd\xb0" + plain[2:30] + bytes([2, link_id]) + ts.to_bytes(6, "little")
+    head = b"\xfd\xb0" + plain[2:30] + bytes([3, link_id]) + ts.to_bytes(6, "little")
     session = plain[2] in (MsgType.COMMAND, MsgType.STATUS, MsgType.POSE)
     n = nonce if session else bytes(8)
     tag = hmac.new(key, n + head, hashlib.sha256).digest()[:8]

@@ -41,7 +41,7 @@ def attack_inbox(pc, evil, us, rng):
     """Per period k: the supervisor's command k, then the attacker's frames."""
     inbox, genuine = [], []
     for k, u in enumerate(us):
-        good = codec.encode_command(k, u, status_seq=2 * k, auth=pc)
+        good = codec.encode_command(k, u, status_seq=2 * k, auth=pc, status_t_ms=50 * k)
         genuine.append(good)
         flipped = bytearray(good)
         bit = rng.randrange(8 * len(good))
@@ -87,17 +87,24 @@ def test_keyed_robot_applies_only_its_supervisor_commands(tmp_path):
 
 
 def test_unkeyed_robot_obeys_the_attacker(tmp_path):
-    """The same attack without a key: the newest command of each period is the attacker's."""
+    """The same attack without a key: an attacker who answers each STATUS before the
+    supervisor (it heard the STATUS too) is obeyed; the supervisor's command, answering a
+    STATUS already answered, is not (docs/protocol.md sec. 6 "Freshness"), and one that
+    names no recent STATUS never is."""
     rng = random.Random(14)
     us = [tuple(rng.uniform(-2, 2) for _ in range(3)) for _ in range(10)]
-    inbox = [(k * T + 0.005, codec.encode_command(k, u, status_seq=2 * k))
+    inbox = [(k * T + 0.005, codec.encode_command(k, u, status_seq=2 * k, status_t_ms=50 * k))
              for k, u in enumerate(us)]
-    inbox += [(k * T + 0.010, codec.encode_command(1000 + k, EVIL)) for k in range(len(us))]
+    inbox += [(k * T + 0.003, codec.encode_command(1000 + k, EVIL, status_t_ms=50 * k))
+              for k in range(len(us))]
+    inbox += [(k * T + 0.010, codec.encode_command(2000 + k, EVIL)) for k in range(1, len(us))]
     link = ScriptedLink(inbox)
     emu = RobotEmulator(link, log_path=tmp_path / "emu.csv", clock=link.clock)
-    emu.run(duration=len(us) * T)
+    summary = emu.run(duration=len(us) * T)
     rows = read_rows(tmp_path / "emu.csv")[:len(us)]
-    assert all((r["u1"], r["u2"], r["u3"]) == EVIL and r["cmd_seq"] >= 1000 for r in rows)
+    assert all((r["u1"], r["u2"], r["u3"]) == EVIL and 1000 <= r["cmd_seq"] < 2000
+               for r in rows)
+    assert summary["late"] == 2 * len(us) - 1  # the supervisor's, and the stale ones
 
 
 def test_new_emulator_is_a_new_session():

@@ -36,7 +36,7 @@ DOC = Path(__file__).resolve().parent.parent / "docs" / "protocol.md"
 # ---- independent references ------------------------------------------------
 def doc_types() -> dict:
     """name -> (code, extra, schema) from the table in docs/protocol.md."""
-    rows = re.findall(r"^(\w+)\s+0x([0-9A-F]{2})\s+0x([0-9A-F]{2})\s+(omnimpc-link/1 .+)$",
+    rows = re.findall(r"^(\w+)\s+0x([0-9A-F]{2})\s+0x([0-9A-F]{2})\s+(omnimpc-link/3 .+)$",
                       DOC.read_text(encoding="utf-8"), flags=re.M)
     return {name: (int(code, 16), int(extra, 16), schema.strip())
             for name, code, extra, schema in rows}
@@ -65,10 +65,10 @@ def ref_valid(window: bytes) -> bool:
 def samples():
     c = MsgType
     out = [
-        (codec.encode_command(7, [1.2344, -5.9996, 0.0], status_seq=6),
-         ref_frame(c.COMMAND, 7, struct.pack("<3hHB16x", 1234, -6000, 0, 6, 1)),
+        (codec.encode_command(7, [1.2344, -5.9996, 0.0], status_seq=6, status_t_ms=2**32 + 150),
+         ref_frame(c.COMMAND, 7, struct.pack("<3hHBI12x", 1234, -6000, 0, 6, 1, 150)),
          {"seq": 7, "u": (1.234, -6.0, 0.0), "u_mV": (1234, -6000, 0), "status_seq": 6,
-          "flags": 1}),
+          "flags": 1, "status_t_ms": 150}),
         (codec.encode_ping(65535, 0xDEADBEEF),
          ref_frame(c.PING, 65535, struct.pack("<I21x", 0xDEADBEEF)),
          {"seq": 65535, "token": 0xDEADBEEF}),
@@ -81,9 +81,9 @@ def samples():
         (codec.encode_pong(1, 42, 999, 50, 150, 38912,
                            {"frames": 70000, "crc_errors": 3, "framing_errors": 2,
                             "seq_lost": 1}),
-         ref_frame(c.PONG, 1, struct.pack("<IIBHHIHHHH", 42, 999, 2, 50, 150, 38912,
+         ref_frame(c.PONG, 1, struct.pack("<IIBHHIHHHH", 42, 999, 3, 50, 150, 38912,
                                            70000 % 65536, 3, 2, 1)),
-         {"seq": 1, "token": 42, "t_ms": 999, "version": 2, "period_ms": 50,
+         {"seq": 1, "token": 42, "t_ms": 999, "version": 3, "period_ms": 50,
           "watchdog_ms": 150, "counts_per_rev": 38912, "rx_frames": 70000 % 65536,
           "rx_crc_errors": 3, "rx_framing_errors": 2, "rx_lost": 1}),
         (codec.encode_pose(2, [1.0, -0.25, 2 * math.pi], [0.5, 0.0, -1.5], 300),
@@ -98,11 +98,13 @@ def samples():
          {"seq": 3, "token": 0xCAFEBABE, "nonce": bytes(range(1, 9)),
           "rx_bad_signature": 70001 % 65536, "rx_stale": 2, "rx_unsigned": 3}),
         # onboard mode: 0.1 mm/s and 1 mrad/s, half away from zero, the last row held
-        (codec.encode_reference(4, [[0.30004, -0.12345, 1.2345], [-3.2767, 3.2767, -32.767]]),
-         ref_frame(c.REFERENCE, 4, struct.pack("<12hB", 3000, -1235, 1235, -32767, 32767,
-                                               -32767, -32767, 32767, -32767, -32767, 32767,
-                                               -32767, 1)),
-         {"seq": 4, "raw": (3000, -1235, 1235, *(-32767, 32767, -32767) * 3), "flags": 1}),
+        (codec.encode_reference(4, [[0.30004, -0.12345, 1.2345], [-3.2767, 3.2767, -32.767]],
+                                status_seq=0xA1B2, status_t_ms=0x0C0D0E0F),
+         ref_frame(c.REFERENCE, 4, struct.pack("<9hHIB", 3000, -1235, 1235, -32767, 32767,
+                                               -32767, -32767, 32767, -32767, 0xA1B2,
+                                               0x0C0D0E0F, 1)),
+         {"seq": 4, "raw": (3000, -1235, 1235, *(-32767, 32767, -32767) * 2), "flags": 1,
+          "status_seq": 0xA1B2, "status_t_ms": 0x0C0D0E0F}),
     ]
     return out
 

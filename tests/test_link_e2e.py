@@ -47,7 +47,8 @@ def read_rows(path):
 
 def commands(us, delay=0.005, first_seq=0):
     """COMMAND k arriving ``delay`` after tick k, answering STATUS k (seq 2k: STATUS + POSE)."""
-    return [(k * T + delay, codec.encode_command(first_seq + k, u, status_seq=2 * k))
+    return [(k * T + delay, codec.encode_command(first_seq + k, u, status_seq=2 * k,
+                                               status_t_ms=round(k * T * 1000)))
             for k, u in enumerate(us)]
 
 
@@ -93,7 +94,7 @@ def test_arrival_mode_cuts_exactly_at_the_watchdog_time(tmp_path):
 
 def test_ping_motor_off_and_crossed_frames(tmp_path):
     inbox = [(0.010, codec.encode_ping(0, 77)),
-             (0.060, codec.encode_command(1, [3.0, 3.0, 3.0], 2)),
+             (0.060, codec.encode_command(1, [3.0, 3.0, 3.0], 2, status_t_ms=50)),
              (0.110, codec.encode_stop(2, 4)),
              (0.160, codec.encode_status(0, 0, [0, 0, 0], [0, 0, 0], 0, 0))]  # an echo
     link = ScriptedLink(inbox)

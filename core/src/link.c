@@ -36,23 +36,25 @@ typedef struct {
  * payload layout changes its string, hence its CRC_EXTRA, so old and new
  * firmware reject each other's frames instead of misreading them. */
 static const type_info TYPES[] = {
-    {OML_MSG_COMMAND, 0xE8, "COMMAND",
-     "omnimpc-link/1 COMMAND int16 u_mV[3] uint16 status_seq uint8 flags zero[16]"},
-    {OML_MSG_PING, 0x91, "PING", "omnimpc-link/1 PING uint32 token zero[21]"},
-    {OML_MSG_STATUS, 0x6B, "STATUS",
-     "omnimpc-link/1 STATUS uint32 t_ms int32 counts[3] int16 u_mV[3] uint16 cmd_seq "
+    {OML_MSG_COMMAND, 0xB5, "COMMAND",
+     "omnimpc-link/3 COMMAND int16 u_mV[3] uint16 status_seq uint8 flags uint32 status_t_ms "
+     "zero[12]"},
+    {OML_MSG_PING, 0x28, "PING", "omnimpc-link/3 PING uint32 token zero[21]"},
+    {OML_MSG_STATUS, 0xEB, "STATUS",
+     "omnimpc-link/3 STATUS uint32 t_ms int32 counts[3] int16 u_mV[3] uint16 cmd_seq "
      "uint8 flags"},
-    {OML_MSG_PONG, 0xE4, "PONG",
-     "omnimpc-link/1 PONG uint32 token uint32 t_ms uint8 version uint16 period_ms "
+    {OML_MSG_PONG, 0x7C, "PONG",
+     "omnimpc-link/3 PONG uint32 token uint32 t_ms uint8 version uint16 period_ms "
      "uint16 watchdog_ms uint32 counts_per_rev uint16 rx_frames uint16 rx_crc_errors "
      "uint16 rx_framing_errors uint16 rx_lost"},
-    {OML_MSG_POSE, 0x14, "POSE",
-     "omnimpc-link/1 POSE float32 pose[3] float32 twist[3] uint8 tick"},
-    {OML_MSG_SESSION, 0xD0, "SESSION",
-     "omnimpc-link/1 SESSION uint32 token uint8 nonce[8] uint16 rx_bad_signature "
+    {OML_MSG_POSE, 0x8F, "POSE",
+     "omnimpc-link/3 POSE float32 pose[3] float32 twist[3] uint8 tick"},
+    {OML_MSG_SESSION, 0xDB, "SESSION",
+     "omnimpc-link/3 SESSION uint32 token uint8 nonce[8] uint16 rx_bad_signature "
      "uint16 rx_stale uint16 rx_unsigned zero[7]"},
-    {OML_MSG_REFERENCE, 0x30, "REFERENCE",
-     "omnimpc-link/1 REFERENCE int16 xbar[4][3] uint8 flags"},
+    {OML_MSG_REFERENCE, 0xA8, "REFERENCE",
+     "omnimpc-link/3 REFERENCE int16 xbar[3][3] uint16 status_seq uint32 status_t_ms "
+     "uint8 flags"},
 };
 
 #define N_TYPES (sizeof(TYPES) / sizeof(TYPES[0]))
@@ -256,7 +258,7 @@ int oml_frame_validate(const oml_frame *f)
     p = f->payload;
     switch (f->type) {
     case OML_MSG_COMMAND:
-        if ((p[8] & OML_CMD_RESERVED) || !zero_from(p, 9)) return OML_ERR_RESERVED;
+        if ((p[8] & OML_CMD_RESERVED) || !zero_from(p, 13)) return OML_ERR_RESERVED;
         return OML_OK;
     case OML_MSG_PING:
         return zero_from(p, 4) ? OML_OK : OML_ERR_RESERVED;
@@ -303,6 +305,7 @@ int oml_pack_command(const oml_command *m, oml_frame *f)
     for (i = 0; i < 3; ++i) put_u16(f->payload + 2 * i, (uint16_t)m->u_mV[i]);
     put_u16(f->payload + 6, m->status_seq);
     f->payload[8] = m->flags;
+    put_u32(f->payload + 9, m->status_t_ms);
     return oml_frame_validate(f);
 }
 
@@ -313,6 +316,7 @@ int oml_unpack_command(const oml_frame *f, oml_command *m)
     for (i = 0; i < 3; ++i) m->u_mV[i] = get_i16(f->payload + 2 * i);
     m->status_seq = get_u16(f->payload + 6);
     m->flags = f->payload[8];
+    m->status_t_ms = get_u32(f->payload + 9);
     return OML_OK;
 }
 
@@ -322,6 +326,8 @@ int oml_pack_reference(const oml_reference *m, oml_frame *f)
     if (!m || begin(f, OML_MSG_REFERENCE)) return OML_ERR_NULL;
     for (i = 0; i < OML_REF_ROWS; ++i)
         for (j = 0; j < 3; ++j) put_u16(f->payload + 6 * i + 2 * j, (uint16_t)m->xbar[i][j]);
+    put_u16(f->payload + 18, m->status_seq);
+    put_u32(f->payload + 20, m->status_t_ms);
     f->payload[24] = m->flags;
     return oml_frame_validate(f);
 }
@@ -332,6 +338,8 @@ int oml_unpack_reference(const oml_frame *f, oml_reference *m)
     if (err) return err;
     for (i = 0; i < OML_REF_ROWS; ++i)
         for (j = 0; j < 3; ++j) m->xbar[i][j] = get_i16(f->payload + 6 * i + 2 * j);
+    m->status_seq = get_u16(f->payload + 18);
+    m->status_t_ms = get_u32(f->payload + 20);
     m->flags = f->payload[24];
     return OML_OK;
 }
@@ -593,6 +601,18 @@ int oml_auth_verify(oml_auth *a, oml_frame *f)
     }
     f->auth = OML_AUTH_VERIFIED;
     return OML_OK;
+}
+
+int oml_answers_status(uint32_t status_t_ms, uint32_t now_t_ms, uint16_t period_ms,
+                       int have_last, uint32_t last_t_ms)
+{
+    /* ages in ms, mod 2^32: 0 the newest STATUS, period_ms the one before, ... */
+    uint32_t age = now_t_ms - status_t_ms;
+    if (period_ms == 0u || age % period_ms != 0u) return 0; /* not a STATUS time stamp */
+    if (age / period_ms >= (uint32_t)OML_FRESH_STATUSES) return 0; /* too old (or ahead) */
+    /* in order: newer than the one last applied (whose age is below 2^31 ms) */
+    if (have_last && (uint32_t)(status_t_ms - last_t_ms) - 1u >= 0x7FFFFFFFu) return 0;
+    return 1;
 }
 
 int oml_volts_to_mV(double volts, int16_t *mV)

@@ -41,7 +41,8 @@ static void sample_frame(int type, uint16_t seq, uint8_t out[OML_FRAME_SIZE])
     int err = OML_ERR_TYPE;
     f.seq = seq;
     if (type == OML_MSG_COMMAND) {
-        oml_command m = {{1234, -5999, (int16_t)(seq % 6000)}, (uint16_t)(seq - 1), OML_CMD_ENABLE};
+        oml_command m = {{1234, -5999, (int16_t)(seq % 6000)}, (uint16_t)(seq - 1), OML_CMD_ENABLE,
+                         50u * seq};
         err = oml_pack_command(&m, &f);
     } else if (type == OML_MSG_PING) {
         oml_ping m = {0xDEADBEEFu ^ seq};
@@ -59,8 +60,8 @@ static void sample_frame(int type, uint16_t seq, uint8_t out[OML_FRAME_SIZE])
         oml_session m = {0xC0FFEEu ^ seq, {1, 2, 3, 4, 5, 6, 7, (uint8_t)seq}, 1, 2, seq};
         err = oml_pack_session(&m, &f);
     } else if (type == OML_MSG_REFERENCE) {
-        oml_reference m = {{{3000, -2000, 1500}, {3001, -2001, 1501}, {-32767, 32767, 0},
-                            {(int16_t)seq, 0, -1}}, OML_REF_ENABLE};
+        oml_reference m = {{{3000, -2000, 1500}, {-32767, 32767, 0}, {(int16_t)seq, 0, -1}},
+                           (uint16_t)(seq - 1), 50u * seq, OML_REF_ENABLE};
         err = oml_pack_reference(&m, &f);
     }
     CHECK(err == OML_OK);
@@ -153,7 +154,7 @@ static void test_round_trip(void)
 {
     oml_frame f, g;
     uint8_t b[OML_FRAME_SIZE];
-    oml_command c = {{-32767, 32767, 0}, 65535, OML_CMD_ENABLE}, c2;
+    oml_command c = {{-32767, 32767, 0}, 65535, OML_CMD_ENABLE, 0xFFFFFFFFu}, c2;
     oml_ping p = {0xFFFFFFFFu}, p2;
     oml_status s = {4294967295u, {-2147483647 - 1, 2147483647, -1}, {-1, 0, 1}, 7, 0x1F}, s2;
     oml_pong q = {1u, 2u, 1, 50, 150, 38912u, 65535, 0, 1, 2}, q2;
@@ -164,7 +165,7 @@ static void test_round_trip(void)
     CHECK(oml_frame_encode(&f, b) == OML_OK && oml_frame_decode(b, &g) == OML_OK);
     CHECK(oml_unpack_command(&g, &c2) == OML_OK && g.seq == 1);
     CHECK(memcmp(c.u_mV, c2.u_mV, sizeof c.u_mV) == 0 && c2.status_seq == 65535 &&
-          c2.flags == OML_CMD_ENABLE);
+          c2.flags == OML_CMD_ENABLE && c2.status_t_ms == 0xFFFFFFFFu);
     CHECK(oml_unpack_ping(&g, &p2) == OML_ERR_TYPE);
 
     CHECK(oml_pack_ping(&p, &f) == OML_OK);
@@ -195,7 +196,7 @@ static void test_round_trip(void)
 static void test_validation(void)
 {
     oml_frame f;
-    oml_command c = {{0, 0, 0}, 0, 0x02};
+    oml_command c = {{0, 0, 0}, 0, 0x02, 0};
     oml_status s = {0, {0, 0, 0}, {0, 0, 0}, 0, 0x80};
     oml_pose o = {{0.0f, 0.0f, 0.0f}, {0.0f, 0.0f, 0.0f}, 0};
     CHECK(oml_pack_command(&c, &f) == OML_ERR_RESERVED);
@@ -476,7 +477,7 @@ static void test_signed_layout_by_hand(void)
     CHECK(oml_frame_sign(&a, &f, ts, b) == OML_OK);
     memcpy(want, plain, 30);
     want[1] = 0xB0;
-    want[30] = 2;    /* version */
+    want[30] = 3;    /* version */
     want[31] = 7;    /* link id */
     for (i = 0; i < 6; ++i) want[32 + i] = (uint8_t)(ts >> (8 * i));
     memcpy(msg, NONCE, 8);
@@ -494,7 +495,7 @@ static void test_signed_layout_by_hand(void)
     CHECK(oml_frame_sign(&a, &f, 0, b) == OML_OK);
     memcpy(want, plain, 30);
     want[1] = 0xB0;
-    want[30] = 2;
+    want[30] = 3;
     want[31] = 7;
     for (i = 0; i < 6; ++i) want[32 + i] = (uint8_t)((ts + 1u) >> (8 * i)); /* last + 1 */
     memset(msg, 0, 8);
@@ -647,7 +648,7 @@ static void test_signed_bit_flips_and_version(void)
         unsigned crc;
         unsigned char extra = oml_crc_extra(OML_MSG_PING);
         signed_sample(&tx, OML_MSG_PING, 7, 0, good);
-        good[30] = 3;
+        good[30] = 2; /* version 2: the layouts before freshness */
         crc = bitwise_crc(good + 2, 44, 0xFFFFu);
         crc = bitwise_crc(&extra, 1, crc);
         good[46] = (uint8_t)(crc & 0xFFu);
@@ -672,8 +673,9 @@ static void test_session_message(void)
     CHECK(oml_frame_validate(&f) == OML_ERR_RESERVED);
 }
 
-/* REFERENCE by the document: 12 int16 LE row by row, flags at 24; units 0.1 mm/s and
- * 1 mrad/s, rounded half away from zero; out of range and NaN refused. */
+/* REFERENCE by the document: 9 int16 LE row by row, status_seq at 18, status_t_ms at 20,
+ * flags at 24; units 0.1 mm/s and 1 mrad/s, rounded half away from zero; out of range
+ * and NaN refused. */
 static void reference_layout(void)
 {
     oml_reference m, back;
@@ -690,16 +692,22 @@ static void reference_layout(void)
     nan3[2] = 0.0;
     CHECK(oml_reference_row_set(&m, 2, nan3) == OML_ERR_RANGE);
     CHECK(oml_reference_row_set(&m, OML_REF_ROWS, row0) == OML_ERR_RANGE);
-    m.xbar[3][2] = -32768;
+    m.xbar[2][2] = -32768;
+    m.status_seq = 0xA1B2;
+    m.status_t_ms = 0x0C0D0E0Fu;
     m.flags = OML_REF_ENABLE;
     CHECK(oml_pack_reference(&m, &f) == OML_OK && f.type == OML_MSG_REFERENCE);
-    for (i = 0; i < 4; ++i)
+    for (i = 0; i < 3; ++i)
         for (j = 0; j < 3; ++j)
             CHECK((int16_t)(f.payload[6 * i + 2 * j] | (f.payload[6 * i + 2 * j + 1] << 8)) ==
                   m.xbar[i][j]);
+    CHECK(f.payload[18] == 0xB2 && f.payload[19] == 0xA1);
+    CHECK(f.payload[20] == 0x0F && f.payload[21] == 0x0E && f.payload[22] == 0x0D &&
+          f.payload[23] == 0x0C);
     CHECK(f.payload[24] == 1);
     CHECK(oml_unpack_reference(&f, &back) == OML_OK && back.flags == 1);
     CHECK(memcmp(back.xbar, m.xbar, sizeof m.xbar) == 0);
+    CHECK(back.status_seq == 0xA1B2 && back.status_t_ms == 0x0C0D0E0Fu);
     oml_reference_row_get(&back, 0, got);
     CHECK(fabs(got[0] - 0.3) < 1e-15 && fabs(got[1] + 0.1235) < 1e-15 &&
           fabs(got[2] - 1.235) < 1e-15);
@@ -709,12 +717,50 @@ static void reference_layout(void)
     CHECK(strcmp(oml_type_string(OML_MSG_REFERENCE), "REFERENCE") == 0);
 }
 
+/* COMMAND by the document: u_mV[3] at 0, status_seq at 6, flags at 8, status_t_ms at 9,
+ * zero from 13. */
+static void command_layout(void)
+{
+    oml_command m = {{-1000, 6000, 1}, 0xBEEF, OML_CMD_ENABLE, 0x01020304u};
+    oml_frame f;
+    static const uint8_t payload[25] = {0x18, 0xFC, 0x70, 0x17, 0x01, 0x00, 0xEF, 0xBE, 0x01,
+                                        0x04, 0x03, 0x02, 0x01, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                                        0, 0};
+    CHECK(oml_pack_command(&m, &f) == OML_OK);
+    CHECK(memcmp(f.payload, payload, 25) == 0);
+    f.payload[13] = 1;
+    CHECK(oml_frame_validate(&f) == OML_ERR_RESERVED);
+}
+
+/* Freshness (docs/protocol.md sec. 6): with the newest STATUS at t = 1000 ms and 50 ms
+ * periods, the STATUS frames of 1000, 950 and 900 ms are answerable, 850 ms and a time
+ * stamp not on a tick, or ahead of the robot, are not; each one once, in order. */
+static void freshness_rule(void)
+{
+    CHECK(oml_answers_status(1000u, 1000u, 50u, 0, 0u));
+    CHECK(oml_answers_status(950u, 1000u, 50u, 0, 0u));
+    CHECK(oml_answers_status(900u, 1000u, 50u, 0, 0u));
+    CHECK(!oml_answers_status(850u, 1000u, 50u, 0, 0u));
+    CHECK(!oml_answers_status(975u, 1000u, 50u, 0, 0u));
+    CHECK(!oml_answers_status(1050u, 1000u, 50u, 0, 0u));
+    CHECK(!oml_answers_status(0u, 4000000000u, 50u, 0, 0u));
+    CHECK(!oml_answers_status(950u, 1000u, 50u, 1, 950u));  /* answered already */
+    CHECK(!oml_answers_status(900u, 1000u, 50u, 1, 950u));  /* out of order */
+    CHECK(oml_answers_status(1000u, 1000u, 50u, 1, 950u));
+    CHECK(!oml_answers_status(1000u, 1000u, 0u, 0, 0u));
+    /* across the 2^32 ms wrap of t_ms */
+    CHECK(oml_answers_status(0xFFFFFFCEu, 0x00000000u + 0u, 50u, 0, 0u)); /* age 50 ms */
+    CHECK(oml_answers_status(0u, 50u, 50u, 1, 0xFFFFFFCEu)); /* newer across the wrap */
+}
+
 int main(void)
 {
     test_crc();
     test_types();
     test_layout_by_hand();
     reference_layout();
+    command_layout();
+    freshness_rule();
     test_round_trip();
     test_validation();
     test_volts();

@@ -85,6 +85,9 @@ void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3])
     r->missed = 0;
     r->pings = 0;
     r->unexpected = 0;
+    r->have_answered = 0;
+    r->answered_t_ms = 0;
+    r->late = 0;
 #ifdef FW_ONBOARD
     r->onboard = 0;
     r->ctrl_ok = (uint8_t)(omnimpc_robot_setup() == 0);
@@ -118,10 +121,28 @@ static uint32_t robot_ms(const fw_robot *r)
     return r->tick * r->cfg.period_ms + hal_subtick_us() / 1000u;
 }
 
+/* A frame that drives must answer one of the last STATUS frames of this start-up, each
+ * at most once and in order (docs/protocol.md sec. 6, "Freshness"): a command held back
+ * by the radio, or recorded and replayed, is dead within OML_FRESH_STATUSES periods. */
+static int answers_status(fw_robot *r, uint32_t status_t_ms)
+{
+    if (!oml_answers_status(status_t_ms, r->tick * r->cfg.period_ms, r->cfg.period_ms,
+                            r->have_answered, r->answered_t_ms)) {
+        r->late++;
+        return 0;
+    }
+    r->have_answered = 1;
+    r->answered_t_ms = status_t_ms;
+    return 1;
+}
+
 static void on_command(fw_robot *r, const oml_frame *f)
 {
     oml_command m;
     if (oml_unpack_command(f, &m) != OML_OK)
+        return;
+    /* motors off is always obeyed (stopping is safe); driving must be fresh */
+    if ((m.flags & OML_CMD_ENABLE) && !answers_status(r, m.status_t_ms))
         return;
     r->fresh = 1;
     r->missed = 0;
@@ -171,6 +192,8 @@ static void on_reference(fw_robot *r, const oml_frame *f)
     oml_reference m;
     unsigned i;
     if (oml_unpack_reference(f, &m) != OML_OK)
+        return;
+    if ((m.flags & OML_REF_ENABLE) && !answers_status(r, m.status_t_ms))
         return;
     r->fresh = 1; /* feeds the watchdog like a COMMAND */
     r->missed = 0;

@@ -15,12 +15,12 @@
 #include "omnimpc_fw/robot.h"
 
 /* CRC_EXTRA of each type, docs/protocol.md sec. 2 (table) */
-#define EXTRA_COMMAND 0xE8u
-#define EXTRA_PING 0x91u
-#define EXTRA_STATUS 0x6Bu
-#define EXTRA_PONG 0xE4u
-#define EXTRA_POSE 0x14u
-#define EXTRA_SESSION 0xD0u
+#define EXTRA_COMMAND 0xB5u
+#define EXTRA_PING 0x28u
+#define EXTRA_STATUS 0xEBu
+#define EXTRA_PONG 0x7Cu
+#define EXTRA_POSE 0x8Fu
+#define EXTRA_SESSION 0xDBu
 
 static unsigned rd16(const uint8_t *p) { return (unsigned)p[0] | (unsigned)p[1] << 8; }
 static unsigned long rd32(const uint8_t *p)
@@ -32,6 +32,12 @@ static void wr16(uint8_t *p, unsigned v)
 {
     p[0] = (uint8_t)(v & 0xFFu);
     p[1] = (uint8_t)((v >> 8) & 0xFFu);
+}
+
+static void wr32(uint8_t *p, unsigned long v)
+{
+    wr16(p, (unsigned)(v & 0xFFFFu));
+    wr16(p + 2, (unsigned)(v >> 16));
 }
 
 /* A 32-byte frame from the doc's layout: markers, type, seq, payload, CRC. */
@@ -74,6 +80,7 @@ static void send_command(fw_robot *r, unsigned seq, int u1, int u2, int u3, unsi
     wr16(p + 4, (unsigned)(u3 & 0xFFFF));
     wr16(p + 6, 0);
     p[8] = (uint8_t)flags;
+    wr32(p + 9, r->tick * 50u); /* answers the newest STATUS (docs/protocol.md "Freshness") */
     make_frame(f, 0x3C, seq, p, EXTRA_COMMAND);
     feed(r, f, 32);
 }
@@ -206,7 +213,7 @@ static void test_framing(void)
     CHECK(frame_ok(pong, EXTRA_PONG) && pong[2] == 0xA5 && rd16(pong + 3) == 1);
     CHECK(rd32(pong + 5) == 0xDEADBEEFul);         /* token */
     CHECK(rd32(pong + 9) == 12);                     /* t_ms: 0 x 50 + 12 ms into the period */
-    CHECK(pong[13] == 2);                            /* version (docs/protocol.md: 2) */
+    CHECK(pong[13] == 3);                            /* version (docs/protocol.md: 3) */
     CHECK(rd16(pong + 14) == 50 && rd16(pong + 16) == 150); /* period, watchdog 3 x 50 ms */
     CHECK(rd32(pong + 18) == 38912ul);               /* counts per rev */
     CHECK(rd16(pong + 22) == 1 && rd16(pong + 24) == 0 && rd16(pong + 26) == 0);
@@ -288,6 +295,7 @@ static void test_watchdog(void)
     CHECK(last_status()[29] == 0x00);
     /* a direction change goes through duty 0 first */
     send_command(&g_r, 4, 1000, 1000, 1000, 1);
+    fw_robot_tick(&g_r, 13, raw); /* one command per STATUS (docs/protocol.md "Freshness") */
     fake_n_events = 0;
     send_command(&g_r, 5, -1000, 1000, 1000, 1);
     CHECK(fake_n_events >= 3 && fake_events[0].ch == 0 && fake_events[0].what == 'p'
@@ -343,7 +351,7 @@ static void make_signed(uint8_t f[48], unsigned type, unsigned seq, const uint8_
     f[2] = (uint8_t)type;
     wr16(f + 3, seq);
     memcpy(f + 5, payload, 25);
-    f[30] = 2;
+    f[30] = 3;
     f[31] = (uint8_t)link_id;
     for (i = 0; i < 6; i++)
         f[32 + i] = (uint8_t)((ts >> (8 * i)) & 0xFFu);
@@ -361,7 +369,7 @@ static int signed_ok(const uint8_t f[48], unsigned extra, const uint8_t key[32],
     unsigned crc = bitwise_crc(f + 2, 44, 0xFFFFu);
     crc = bitwise_crc(&e, 1, crc);
     doc_tag(key, nonce, f, tag);
-    return f[0] == 0xFD && f[1] == 0xB0 && f[30] == 2 && f[31] == 1 && rd16(f + 46) == crc
+    return f[0] == 0xFD && f[1] == 0xB0 && f[30] == 3 && f[31] == 1 && rd16(f + 46) == crc
            && memcmp(tag, f + 38, 8) == 0;
 }
 
@@ -383,6 +391,7 @@ static void signed_command(fw_robot *r, unsigned seq, int u, unsigned long long 
     wr16(p + 2, (unsigned)(u & 0xFFFF));
     wr16(p + 4, (unsigned)(u & 0xFFFF));
     p[8] = 1; /* ENABLE */
+    wr32(p + 9, r->tick * 50u); /* answers the newest STATUS */
     make_signed(f, 0x3C, seq, p, EXTRA_COMMAND, 0, ts, key, nonce);
     feed(r, f, 48);
     if (out)
@@ -443,7 +452,7 @@ static void test_signing(void)
     pong = fake_tx + 48;
     ses = fake_tx + 96;
     CHECK(signed_ok(pong, EXTRA_PONG, KEY_A, ZERO_NONCE) && pong[2] == 0xA5);
-    CHECK(rd32(pong + 5) == 0x12345678ul && pong[13] == 2 && rd16(pong + 3) == 1);
+    CHECK(rd32(pong + 5) == 0x12345678ul && pong[13] == 3 && rd16(pong + 3) == 1);
     CHECK(signed_ok(ses, EXTRA_SESSION, KEY_A, ZERO_NONCE) && ses[2] == 0x69);
     CHECK(rd16(ses + 3) == 2 && rd32(ses + 5) == 0x12345678ul);  /* seq, token */
     CHECK(memcmp(ses + 9, nonce, 8) == 0);                        /* the nonce */
@@ -464,6 +473,7 @@ static void test_signing(void)
     /* a signed, fresh COMMAND in the session drives the motors */
     signed_command(&g_r, 2, 1500, 1000, KEY_A, nonce, cmd_a);
     CHECK(fake_pwm[0] == 1500 && g_r.state == FW_DRIVE && g_r.cmd_seq == 2);
+    fw_robot_tick(&g_r, 1, raw); /* one command per STATUS (docs/protocol.md "Freshness") */
     signed_command(&g_r, 3, 800, 2000, KEY_A, nonce, NULL);
     CHECK(fake_pwm[0] == 800 && g_r.cmd_seq == 3);
     /* rejected, each counted by its reason, none obeyed: */
@@ -482,8 +492,8 @@ static void test_signing(void)
     signed_command(&g_r, 8, 3000, 9000, KEY_A, ZERO_NONCE, NULL); /* without the nonce */
     CHECK(fake_pwm[0] == 800 && g_r.dec.count.bad_signature == 2);
     /* rejected commands do not feed the watchdog: the last good one came in
-     * period 0, so period 4 on is off (3 periods without one, sec. 6) */
-    for (k = 1; k <= 4; k++) {
+     * period 1, so period 5 on is off (3 periods without one, sec. 6) */
+    for (k = 2; k <= 5; k++) {
         CHECK(fake_pwm[0] == 800);
         fw_robot_tick(&g_r, k, raw);
         feed(&g_r, cmd_a, 48);
@@ -513,6 +523,51 @@ static void test_signing(void)
           && fake_tx[48 + 29] == 0x01);
 }
 
+/* A COMMAND with its status_t_ms (docs/protocol.md sec. 6 "Freshness"). */
+static void command_for(fw_robot *r, unsigned seq, int u, unsigned flags, unsigned long t_ms)
+{
+    uint8_t p[25], f[32];
+    memset(p, 0, sizeof p);
+    wr16(p + 0, (unsigned)(u & 0xFFFF));
+    wr16(p + 2, (unsigned)(u & 0xFFFF));
+    wr16(p + 4, (unsigned)(u & 0xFFFF));
+    p[8] = (uint8_t)flags;
+    wr32(p + 9, t_ms);
+    make_frame(f, 0x3C, seq, p, EXTRA_COMMAND);
+    feed(r, f, 32);
+}
+
+/* Freshness: a driving COMMAND answers one of the last 3 STATUS frames (t = 50 k ms), each
+ * once and in order; a stop is always obeyed. */
+static void test_freshness(void)
+{
+    fw_config c;
+    uint16_t raw[3] = {0, 0, 0};
+    uint32_t k;
+    start(&c);
+    for (k = 1; k <= 10; k++)
+        fw_robot_tick(&g_r, k, raw); /* the newest STATUS: t = 500 ms */
+    command_for(&g_r, 1, 1000, 1, 350u);  /* STATUS 7: three periods old, dead */
+    command_for(&g_r, 2, 1000, 1, 510u);  /* not a STATUS time stamp */
+    command_for(&g_r, 3, 1000, 1, 550u);  /* ahead of the robot */
+    CHECK(fake_pwm[0] == 0 && g_r.state == FW_WATCHDOG && g_r.late == 3);
+    command_for(&g_r, 4, 1000, 1, 400u);  /* STATUS 8, two periods old: applied */
+    CHECK(fake_pwm[0] == 1000 && g_r.state == FW_DRIVE && g_r.cmd_seq == 4);
+    command_for(&g_r, 5, 2000, 1, 400u);  /* the same STATUS again: ignored */
+    command_for(&g_r, 6, 2000, 1, 350u);  /* an older one: ignored */
+    CHECK(fake_pwm[0] == 1000 && g_r.cmd_seq == 4 && g_r.late == 5);
+    command_for(&g_r, 7, 3000, 1, 500u);  /* the newest: applied */
+    CHECK(fake_pwm[0] == 3000 && g_r.cmd_seq == 7);
+    command_for(&g_r, 8, 0, 0, 0u);       /* motors off, whatever STATUS it names */
+    CHECK(fake_pwm[0] == 0 && g_r.state == FW_OFF && g_r.late == 5);
+    /* a held-back stream released later: every command answers a STATUS too old */
+    for (k = 11; k <= 20; k++) {
+        fw_robot_tick(&g_r, k, raw);
+        command_for(&g_r, 20 + k, 4000, 1, (unsigned long)(k - 4) * 50u);
+    }
+    CHECK(fake_pwm[0] == 0 && g_r.late == 15);
+}
+
 int main(void)
 {
     test_hbridge();
@@ -520,6 +575,7 @@ int main(void)
     test_timebase();
     test_framing();
     test_watchdog();
+    test_freshness();
     test_battery_in_robot();
     test_signing();
     printf("test_fw: %d checks, %d failed\n", n_checks, n_failed);

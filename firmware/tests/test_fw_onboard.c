@@ -15,8 +15,8 @@
 #include "omnimpc_fw/robot.h"
 #include "omnimpc_robot.h"
 
-#define EXTRA_COMMAND 0xE8u
-#define EXTRA_REFERENCE 0x30u
+#define EXTRA_COMMAND 0xB5u
+#define EXTRA_REFERENCE 0xA8u
 
 /* ---- the stand-in controller: u = 10 V/(m/s) x the first reference row's v, -v_n,
  * and 1 V/(rad/s) x w; it records the step's inputs */
@@ -53,6 +53,12 @@ static void wr16(uint8_t *p, unsigned v)
     p[1] = (uint8_t)((v >> 8) & 0xFFu);
 }
 
+static void wr32(uint8_t *p, unsigned long v)
+{
+    wr16(p, (unsigned)(v & 0xFFFFu));
+    wr16(p + 2, (unsigned)(v >> 16));
+}
+
 static void frame(fw_robot *r, unsigned type, unsigned seq, const uint8_t payload[25],
                   unsigned extra)
 {
@@ -77,11 +83,12 @@ static void send_reference(fw_robot *r, unsigned seq, int base_mm_s, unsigned fl
     uint8_t p[25];
     int i;
     memset(p, 0, sizeof p);
-    for (i = 0; i < 4; i++) {
+    for (i = 0; i < 3; i++) {
         wr16(p + 6 * i, (unsigned)((1000 * (i + 1) + 10 * base_mm_s) & 0xFFFF));
         wr16(p + 6 * i + 2, (unsigned)((-100 * (i + 1)) & 0xFFFF));
         wr16(p + 6 * i + 4, (unsigned)(500 * (i + 1)));
     }
+    wr32(p + 20, r->tick * 50u); /* answers the newest STATUS (docs/protocol.md "Freshness") */
     p[24] = (uint8_t)flags;
     frame(r, 0x66, seq, p, EXTRA_REFERENCE);
 }
@@ -94,6 +101,7 @@ static void send_command(fw_robot *r, unsigned seq, int u_mV, unsigned flags)
     wr16(p + 2, (unsigned)(u_mV & 0xFFFF));
     wr16(p + 4, (unsigned)(u_mV & 0xFFFF));
     p[8] = (uint8_t)flags;
+    wr32(p + 9, r->tick * 50u);
     frame(r, 0x3C, seq, p, EXTRA_COMMAND);
 }
 
@@ -131,19 +139,19 @@ int main(void)
     /* u = (1 V, 0.1 V, 0.5 V): duty = mV at the default 12 V / top 12 000 */
     CHECK(fake_pwm[0] == 1000 && fake_pwm[1] == 100 && fake_pwm[2] == 500);
     /* tick 1: STATUS reports it (cmd_seq 7, ENABLED, fresh), then x(1) from the
-     * wheels and the step with the rows shifted by one: rows 2, 3, 4 */
+     * wheels and the step with the rows shifted by one: rows 2, 3, 3 (the last held) */
     raw[0] = 100; /* counts in period 0 */
     fw_robot_tick(&g_r, 1, raw);
     st = last_status();
     CHECK(st[29] == 0x01 && (st[27] | st[28] << 8) == 7);
-    CHECK(g_steps == 2 && near(g_xbar[0], 0.2) && near(g_xbar[3], 0.3) && near(g_xbar[6], 0.4));
+    CHECK(g_steps == 2 && near(g_xbar[0], 0.2) && near(g_xbar[3], 0.3) && near(g_xbar[6], 0.3));
     CHECK(fabs(g_omega[0] - 100.0 * 2.0 * 3.14159265358979 / 38912.0 / 0.05) < 1e-4);
     CHECK(near(g_x[0], g_omega[0] + 100.0) && g_omega[1] == 0.0);
     CHECK(fake_pwm[0] == 2000);
-    /* tick 2 without a new REFERENCE: rows 3, 4, 4 (the last held), STALE */
+    /* tick 2 without a new REFERENCE: rows 3, 3, 3 (the last held), STALE */
     fw_robot_tick(&g_r, 2, raw);
     CHECK(last_status()[29] == (0x01 | 0x04));
-    CHECK(g_steps == 3 && near(g_xbar[0], 0.3) && near(g_xbar[3], 0.4) && near(g_xbar[6], 0.4));
+    CHECK(g_steps == 3 && near(g_xbar[0], 0.3) && near(g_xbar[3], 0.3) && near(g_xbar[6], 0.3));
     /* a new REFERENCE: no reset (the run goes on), rows from its own tick */
     send_reference(&g_r, 8, 5, 1); /* v + 5 mm/s */
     CHECK(g_resets == 1 && g_steps == 4 && near(g_xbar[0], 0.105));
@@ -168,10 +176,11 @@ int main(void)
     CHECK((uint32_t)g_steps == k && last_status()[29] == 0x00);
     /* a COMMAND returns to voltage mode: the tick no longer overrides u */
     send_reference(&g_r, 11, 0, 1);
+    fw_robot_tick(&g_r, 9, raw); /* one frame per STATUS (docs/protocol.md "Freshness") */
     send_command(&g_r, 12, 3000, 1);
     CHECK(g_r.onboard == 0 && fake_pwm[0] == 3000);
     k = (uint32_t)g_steps;
-    fw_robot_tick(&g_r, 9, raw);
+    fw_robot_tick(&g_r, 10, raw);
     CHECK((uint32_t)g_steps == k && fake_pwm[0] == 3000);
     /* reserved flag bits: the frame is invalid, ignored */
     send_reference(&g_r, 13, 0, 0x03);

@@ -86,7 +86,7 @@ def motor(link, wheel, volts, seconds):
         if not isinstance(m, codec.Status):
             continue
         if time.monotonic() < t_end:
-            link.write(codec.encode_command(seq, u, m.seq))
+            link.write(codec.encode_command(seq, u, m.seq, status_t_ms=m.t_ms))
             seq += 1
             if start is None and time.monotonic() > t_end - seconds:  # 1 s to spin up
                 start = m

@@ -216,9 +216,11 @@ def measured_watchdog(port, auth=None, record=None):
         while n < 20 and time.monotonic() < end:  # 20 periods driven, one COMMAND per STATUS
             for _t, m in read_frames(fd, 0.06, dec):
                 if isinstance(m, codec.Status):
-                    frame = (codec.encode_reference(seq, [(0.0, 0.1, -0.5)], auth=auth)
+                    frame = (codec.encode_reference(seq, [(0.0, 0.1, -0.5)], auth=auth,
+                                                    status_seq=m.seq, status_t_ms=m.t_ms)
                              if ONBOARD else
-                             codec.encode_command(seq, (0.0, 1.0, -1.0), m.seq, auth=auth))
+                             codec.encode_command(seq, (0.0, 1.0, -1.0), m.seq, auth=auth,
+                                                  status_t_ms=m.t_ms))
                     os.write(fd, frame)
                     if record is not None:
                         record.append(frame)
@@ -263,7 +265,8 @@ def attack_checks(port, key, recorded):
                     continue
                 statuses.append(m)
                 if sent_unsigned < 20:
-                    os.write(fd, codec.encode_command(seq, (3.0, -3.0, 3.0), m.seq))
+                    os.write(fd, codec.encode_command(seq, (3.0, -3.0, 3.0), m.seq,
+                                                      status_t_ms=m.t_ms))
                     seq, sent_unsigned = seq + 1, sent_unsigned + 1
                 elif sent_replayed < len(recorded):
                     os.write(fd, recorded[sent_replayed])

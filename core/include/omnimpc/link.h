@@ -43,7 +43,7 @@
 extern "C" {
 #endif
 
-#define OML_PROTOCOL_VERSION 2
+#define OML_PROTOCOL_VERSION 3
 #define OML_FRAME_SIZE 32
 #define OML_HEADER_SIZE 5
 #define OML_PAYLOAD_SIZE 25
@@ -86,8 +86,13 @@ typedef enum {
 #define OML_CMD_ENABLE 0x01u      /* 1: drive u; 0: motors off (u ignored) */
 #define OML_CMD_RESERVED 0xFEu
 
+/* Freshness (docs/protocol.md sec. 6, "Freshness"): a COMMAND or REFERENCE that drives
+ * is applied only if it answers one of the last OML_FRESH_STATUSES STATUS frames the
+ * robot sent (its status_t_ms), each STATUS answered at most once, in order. */
+#define OML_FRESH_STATUSES 3
+
 /* REFERENCE: rows, units and flags (docs/protocol.md, REFERENCE) */
-#define OML_REF_ROWS 4            /* x(k+1..k+4) of the STATUS it was computed from */
+#define OML_REF_ROWS 3            /* x(k+1..k+3) of the STATUS it was computed from */
 #define OML_REF_V_PER_LSB 1e-4    /* v, v_n: 0.1 mm/s per count (+-3.2767 m/s) */
 #define OML_REF_W_PER_LSB 1e-3    /* w: 1 mrad/s per count (+-32.767 rad/s) */
 #define OML_REF_ENABLE 0x01u      /* 1: track the references; 0: motors off */
@@ -141,13 +146,18 @@ typedef struct {
     int16_t u_mV[3];        /* motor voltages u1..u3 [mV] */
     uint16_t status_seq;    /* seq of the STATUS frame this command was computed from */
     uint8_t flags;          /* OML_CMD_* */
-} oml_command;              /* payload: 0 u_mV[3], 6 status_seq, 8 flags, 9..24 zero */
+    uint32_t status_t_ms;   /* t_ms of that STATUS: the robot's clock, for freshness */
+} oml_command;              /* payload: 0 u_mV[3], 6 status_seq, 8 flags, 9 status_t_ms,
+                               13..24 zero */
 
 typedef struct {
-    int16_t xbar[OML_REF_ROWS][3]; /* [v, v_n, w] of x(k+1..k+4), wire units: v, v_n in
+    int16_t xbar[OML_REF_ROWS][3]; /* [v, v_n, w] of x(k+1..k+3), wire units: v, v_n in
                                       OML_REF_V_PER_LSB, w in OML_REF_W_PER_LSB */
+    uint16_t status_seq;    /* seq of the STATUS frame the references were computed from */
+    uint32_t status_t_ms;   /* t_ms of that STATUS (freshness, as for COMMAND) */
     uint8_t flags;          /* OML_REF_* */
-} oml_reference;            /* payload: 0 xbar[4][3] row by row, 24 flags */
+} oml_reference;            /* payload: 0 xbar[3][3] row by row, 18 status_seq, 20 status_t_ms,
+                               24 flags */
 
 typedef struct {
     uint32_t token;         /* opaque, echoed in PONG (e.g. the PC's clock [us]) */
@@ -290,6 +300,13 @@ int oml_unpack_reference(const oml_frame *f, oml_reference *m);
 int oml_reference_row_set(oml_reference *m, int row, const double x[3]);
 /* Wire units -> [v, v_n, w] of one row. */
 void oml_reference_row_get(const oml_reference *m, int row, double x[3]);
+
+/* Does a frame carrying status_t_ms answer one of the last OML_FRESH_STATUSES STATUS
+ * frames, the newest being now_t_ms (a multiple of period_ms), and a newer one than
+ * last_t_ms, the status_t_ms of the last frame applied (have_last 0: none yet)?  1 if
+ * so (docs/protocol.md sec. 6, "Freshness"); times wrap mod 2^32. */
+int oml_answers_status(uint32_t status_t_ms, uint32_t now_t_ms, uint16_t period_ms,
+                       int have_last, uint32_t last_t_ms);
 
 /* volts -> mV, rounded half away from zero; OML_ERR_RANGE (and *mV = 0) for
  * NaN, inf or |volts| > 32.767 V.  mV -> volts is mV / 1000.0. */

@@ -105,6 +105,9 @@ typedef struct {
     uint8_t missed;           /* periods in a row without a COMMAND (saturates at 255) */
     uint8_t dir[3];           /* direction pins as set */
     uint32_t pings, unexpected;
+    uint8_t have_answered;    /* a driving frame was applied since start-up */
+    uint32_t answered_t_ms;   /* the status_t_ms it answered (docs/protocol.md "Freshness") */
+    uint32_t late;            /* driving frames ignored: not answering a recent STATUS */
     float wheel_speed[3];     /* mean wheel speeds over the last period [rad/s] */
 #ifdef FW_ONBOARD
     /* onboard mode (docs/protocol.md REFERENCE): the exported controller runs here */
@@ -132,9 +135,10 @@ typedef struct {
  * session: nonce from hal_random (docs/protocol.md sec. 8). */
 void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3]);
 /* One received byte: a COMMAND drives the motors at once (docs/protocol.md
- * sec. 6, "--apply arrival"), a PING is answered by a PONG (and, with a key,
- * a SESSION right after it, sec. 8).  With a key only signed, verified, fresh
- * frames get here (sec. 8 "Rules").  Built with
+ * sec. 6, "--apply arrival") if it answers one of the last OML_FRESH_STATUSES
+ * STATUS frames (sec. 6 "Freshness"; else it is counted in r->late), a PING is
+ * answered by a PONG (and, with a key, a SESSION right after it, sec. 8).  With
+ * a key only signed, verified, fresh frames get here (sec. 8 "Rules").  Built with
  * FW_ONBOARD (an exported controller, omnimpc_robot.h), a REFERENCE switches
  * to onboard mode: the controller's step runs at once for the current period
  * and again at every tick (fw_robot_tick) with the references shifted. */

@@ -136,6 +136,7 @@ class _LiveLine:
 
 def _cmd_run(args) -> int:
     from ..controllers import make_controller
+    from ..link import codec
     from ..link.session import LinkSession
     from ..link.supervisor import Supervisor
     from ..link.transport import SerialTransport
@@ -170,6 +171,7 @@ def _cmd_run(args) -> int:
     sup = Supervisor(LinkSession(transport, key=key), controller, guidance, params,
                      duration=args.duration or default_duration, settle_time=args.settle,
                      pose_source=args.pose, link_loss=args.link_loss, window=args.window,
+                     not_applied=args.not_applied,
                      log_path=args.log, on_period=live, should_stop=stop,
                      connect_timeout=args.connect_timeout, onboard=args.onboard)
     try:
@@ -196,6 +198,12 @@ def _cmd_run(args) -> int:
         error("the robot ignores REFERENCE frames: --onboard needs a firmware built with an "
               "exported controller (README \"Onboard mode\")")
         return EXIT_FAILED
+    if result.reason == "not-applied":
+        error(f"the robot applied none of the last {args.not_applied} commands within "
+              f"{codec.FRESH_STATUSES} periods of their STATUS (its STATUS frames report "
+              "STALE: commands held back, jammed or rejected as stale on the way; "
+              "docs/protocol.md sec. 6 \"Freshness\")")
+        return EXIT_LINK
     if result.reason == "link-lost":
         error(f"the robot stopped answering: no STATUS for {args.link_loss} periods in a row")
         return EXIT_LINK
@@ -330,6 +338,9 @@ def add_parsers(sub) -> None:
                    help="pose for the guidance: encoder odometry or the robot's POSE frames")
     p.add_argument("--link-loss", type=positive_int, default=5, metavar="PERIODS",
                    help="stop after this many periods in a row without a status (default 5)")
+    p.add_argument("--not-applied", type=positive_int, default=5, metavar="PERIODS",
+                   help="stop (exit 3) after this many commands in a row the robot did not "
+                        "apply within their freshness window (default 5)")
     p.add_argument("--window", type=float, default=0.5, metavar="FRACTION",
                    help="wait this fraction of a period past the deadline for the status")
     p.add_argument("--connect-timeout", type=positive_float, default=3.0, metavar="SECONDS")

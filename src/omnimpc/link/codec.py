@@ -36,7 +36,7 @@ __all__ = [
     "SeqCounter", "check_voltages", "quantize_voltages",
     "encode_command", "encode_stop", "encode_ping", "encode_status", "encode_pong",
     "encode_pose", "encode_session", "timestamp_now", "Reference", "encode_reference",
-    "REF_ROWS", "quantize_reference",
+    "REF_ROWS", "quantize_reference", "FRESH_STATUSES", "answers_status",
 ]
 
 PROTOCOL_VERSION = lib.OML_PROTOCOL_VERSION
@@ -99,6 +99,7 @@ class Command(NamedTuple):
     status_seq: int
     flags: int
     sig: Signature | None = None
+    status_t_ms: int = 0  # t_ms of the STATUS it answers (freshness, docs/protocol.md sec. 6)
 
 
 class Ping(NamedTuple):
@@ -165,10 +166,12 @@ class Reference(NamedTuple):
     """PC -> robot (onboard mode): references x(k+1..k+4) for the robot's own controller."""
 
     seq: int
-    xbar: tuple  # 4 rows of (v [m/s], v_n [m/s], w [rad/s]), as the robot reads them
-    raw: tuple  # the wire values (12 int16)
+    xbar: tuple  # REF_ROWS rows of (v [m/s], v_n [m/s], w [rad/s]), as the robot reads them
+    raw: tuple  # the wire values (3 REF_ROWS int16)
     flags: int
     sig: Signature | None = None
+    status_seq: int = 0  # the STATUS it was computed from: its seq
+    status_t_ms: int = 0  # and its t_ms (freshness)
 
 
 # ---- checks (the only ones on the Python side) ------------------------------------
@@ -218,6 +221,20 @@ def _floats32(values, name: str) -> tuple:
             raise ValueError(f"{name}[{i}] = {v!r}: must be finite and within float32")
         out.append(f)
     return tuple(out)
+
+
+FRESH_STATUSES = lib.OML_FRESH_STATUSES
+
+
+def answers_status(status_t_ms: int, now_t_ms: int, period_ms: int,
+                   last_t_ms: int | None = None) -> bool:
+    """Does a frame carrying ``status_t_ms`` answer one of the last :data:`FRESH_STATUSES`
+    STATUS frames (the newest stamped ``now_t_ms``), newer than ``last_t_ms`` (the one the
+    last applied frame answered; None: none yet)?  ``oml_answers_status``: the robot's rule
+    (docs/protocol.md sec. 6, "Freshness")."""
+    return bool(lib.oml_answers_status(int(status_t_ms) & 0xFFFFFFFF, int(now_t_ms) & 0xFFFFFFFF,
+                                       int(period_ms) & 0xFFFF, last_t_ms is not None,
+                                       int(last_t_ms or 0) & 0xFFFFFFFF))
 
 
 def volts_to_mV(u) -> int:
@@ -384,22 +401,27 @@ def _finish(f, pack_err: int, seq: int, auth: Auth | None) -> bytes:
 
 
 def encode_command(seq: int, u, status_seq: int = 0, enable: bool = True,
-                   auth: Auth | None = None) -> bytes:
-    """COMMAND frame: voltages ``u`` [V] (checked finite), for the STATUS ``status_seq``."""
+                   auth: Auth | None = None, status_t_ms: int = 0) -> bytes:
+    """COMMAND frame: voltages ``u`` [V] (checked finite), answering the STATUS of seq
+    ``status_seq`` and time stamp ``status_t_ms`` [ms] (a robot drives only with one that
+    answers one of its last STATUS frames: docs/protocol.md sec. 6, "Freshness")."""
     m = ffi.new("oml_command *")
     m.u_mV = _mV3(u)
     m.status_seq = int(status_seq) & 0xFFFF
+    m.status_t_ms = _wrap32(status_t_ms, "status_t_ms")
     m.flags = CMD_ENABLE if enable else 0
     f = ffi.new("oml_frame *")
     return _finish(f, lib.oml_pack_command(m, f), seq, auth)
 
 
-def encode_stop(seq: int, status_seq: int = 0, auth: Auth | None = None) -> bytes:
-    """COMMAND frame that switches the motors off (ENABLE clear, zero volts)."""
-    return encode_command(seq, (0.0, 0.0, 0.0), status_seq, enable=False, auth=auth)
+def encode_stop(seq: int, status_seq: int = 0, auth: Auth | None = None,
+                status_t_ms: int = 0) -> bytes:
+    """COMMAND frame that switches the motors off (ENABLE clear, zero volts; always obeyed)."""
+    return encode_command(seq, (0.0, 0.0, 0.0), status_seq, enable=False, auth=auth,
+                          status_t_ms=status_t_ms)
 
 
-def _reference(xbar, enable: bool = True):
+def _reference(xbar, enable: bool = True, status_seq: int = 0, status_t_ms: int = 0):
     """The oml_reference of rows ``xbar`` (at most REF_ROWS of 3; fewer: the last held)."""
     try:
         rows = [tuple(float(v) for v in row) for row in xbar]
@@ -414,6 +436,8 @@ def _reference(xbar, enable: bool = True):
             raise InputError(f"xbar[{i}] = {r!r}: not finite or outside +-3.2767 m/s, "
                              "+-32.767 rad/s (int16 on the wire)")
     m.flags = lib.OML_REF_ENABLE if enable else 0
+    m.status_seq = int(status_seq) & 0xFFFF
+    m.status_t_ms = _wrap32(status_t_ms, "status_t_ms")
     return m
 
 
@@ -430,10 +454,12 @@ def quantize_reference(xbar) -> tuple:
     return _rows(_reference(xbar))
 
 
-def encode_reference(seq: int, xbar, enable: bool = True, auth: Auth | None = None) -> bytes:
-    """REFERENCE frame: body-velocity references x(k+1..) [m/s, m/s, rad/s] (up to 4 rows,
-    the last held), checked finite and in range."""
-    m = _reference(xbar, enable)
+def encode_reference(seq: int, xbar, enable: bool = True, auth: Auth | None = None,
+                     status_seq: int = 0, status_t_ms: int = 0) -> bytes:
+    """REFERENCE frame: body-velocity references x(k+1..) [m/s, m/s, rad/s] (up to REF_ROWS
+    rows, the last held), checked finite and in range, computed from the STATUS of seq
+    ``status_seq`` and time stamp ``status_t_ms`` [ms] (freshness, as for COMMAND)."""
+    m = _reference(xbar, enable, status_seq, status_t_ms)
     f = ffi.new("oml_frame *")
     return _finish(f, lib.oml_pack_reference(m, f), seq, auth)
 
@@ -525,7 +551,8 @@ def _message(f):
         m = ffi.new("oml_command *")
         lib.oml_unpack_command(f, m)
         mv = tuple(m.u_mV)
-        return Command(f.seq, tuple(v / 1000.0 for v in mv), mv, m.status_seq, m.flags, _sig(f))
+        return Command(f.seq, tuple(v / 1000.0 for v in mv), mv, m.status_seq, m.flags, _sig(f),
+                       m.status_t_ms)
     if t == lib.OML_MSG_STATUS:
         m = ffi.new("oml_status *")
         lib.oml_unpack_status(f, m)
@@ -540,7 +567,7 @@ def _message(f):
         m = ffi.new("oml_reference *")
         lib.oml_unpack_reference(f, m)
         raw = tuple(v for row in m.xbar for v in row)
-        return Reference(f.seq, _rows(m), raw, m.flags, _sig(f))
+        return Reference(f.seq, _rows(m), raw, m.flags, _sig(f), m.status_seq, m.status_t_ms)
     if t == lib.OML_MSG_PING:
         m = ffi.new("oml_ping *")
         lib.oml_unpack_ping(f, m)

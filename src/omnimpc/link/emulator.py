@@ -13,6 +13,10 @@ as the robot:
   also describes the robot: period, watchdog, encoder resolution).  Bytes
   found waiting when a tick is handled late count for the period being
   closed (a UART interrupt would have taken them in time);
+* freshness: a COMMAND that drives is applied only if it answers one of the
+  last ``codec.FRESH_STATUSES`` STATUS frames sent, each at most once and in
+  order (docs/protocol.md sec. 6 "Freshness"; the others are counted as
+  ``late``), so a command held back or replayed is dead within 3 periods;
 * the watchdog: once no valid COMMAND has arrived for ``watchdog`` seconds
   (default 3 periods) the motors are zeroed and STATUS carries WATCHDOG,
   until a valid command arrives again.  At power-up the watchdog is tripped.
@@ -142,10 +146,12 @@ class RobotEmulator:
         self._cmd: _Arrival | None = None
         self._last_cmd: float | None = None
         self._status_seq = 0        # seq of the last STATUS sent
+        self._status_t_ms = 0       # and its time stamp [ms]
+        self._answered_t_ms = None  # status_t_ms of the last driving command applied
         self._period_info = {"fresh": False, "saturated": False}
         self.T0 = None
         self.stats = {"ticks": 0, "overruns": 0, "unexpected": 0, "pings": 0, "on_time": 0,
-                      "stale": 0, "watchdog_periods": 0}
+                      "stale": 0, "watchdog_periods": 0, "late": 0}
         self._log = CsvLog(log_path, columns=EMULATOR_SCHEMA, keep=False) \
             if log_path is not None else None
 
@@ -208,8 +214,16 @@ class RobotEmulator:
             if isinstance(msg, codec.Command):
                 if self.faults.drop_incoming(now, msg.seq, codec.MsgType.COMMAND):
                     continue
-                self._arrivals.append(_Arrival(t, msg.u, bool(msg.flags & CMD_ENABLE), msg.seq,
-                                               msg.status_seq))
+                enable = bool(msg.flags & CMD_ENABLE)
+                # driving needs a command answering one of the last STATUS frames, each
+                # once and in order (docs/protocol.md sec. 6 "Freshness"); a stop never
+                if enable and not codec.answers_status(msg.status_t_ms, self._status_t_ms,
+                                                       self.period_ms, self._answered_t_ms):
+                    self.stats["late"] += 1
+                    continue
+                if enable:
+                    self._answered_t_ms = msg.status_t_ms
+                self._arrivals.append(_Arrival(t, msg.u, enable, msg.seq, msg.status_seq))
             elif isinstance(msg, codec.Ping):
                 self.stats["pings"] += 1
                 self._send(codec.encode_pong(
@@ -302,8 +316,9 @@ class RobotEmulator:
                       for a in self.plant.wheel_angle]
         now = self.clock()
         self._status_seq = self._seq.next()
+        self._status_t_ms = (k * self.period_ms) & 0xFFFFFFFF
         cmd_seq = self._cmd.seq if self._cmd else 0
-        self._send(codec.encode_status(self._status_seq, (k * self.period_ms) & 0xFFFFFFFF,
+        self._send(codec.encode_status(self._status_seq, self._status_t_ms,
                                        [((c + 2**31) % 2**32) - 2**31 for c in counts],
                                        self._applied(), cmd_seq, int(flags), auth=self.auth),
                    now)

@@ -39,22 +39,27 @@ class LinkSession:
         self.transport.write(frame)
         self.tx_frames += 1
 
-    def send_command(self, u, status_seq: int, enable: bool = True) -> int:
-        """COMMAND with voltages ``u`` [V] (checked finite); returns its seq."""
+    def send_command(self, u, status_seq: int, status_t_ms: int, enable: bool = True) -> int:
+        """COMMAND with voltages ``u`` [V] (checked finite) answering the STATUS of seq
+        ``status_seq`` and time stamp ``status_t_ms``; returns its seq."""
         seq = self.seq.next()
-        self.send(codec.encode_command(seq, u, status_seq, enable, auth=self.auth))
+        self.send(codec.encode_command(seq, u, status_seq, enable, auth=self.auth,
+                                       status_t_ms=status_t_ms))
         return seq
 
-    def send_reference(self, xbar, enable: bool = True) -> int:
-        """REFERENCE with the rows ``xbar`` [m/s, m/s, rad/s] (onboard mode); returns its seq."""
+    def send_reference(self, xbar, status_seq: int, status_t_ms: int,
+                       enable: bool = True) -> int:
+        """REFERENCE with the rows ``xbar`` [m/s, m/s, rad/s] (onboard mode) computed from the
+        STATUS of seq ``status_seq`` and time stamp ``status_t_ms``; returns its seq."""
         seq = self.seq.next()
-        self.send(codec.encode_reference(seq, xbar, enable, auth=self.auth))
+        self.send(codec.encode_reference(seq, xbar, enable, auth=self.auth,
+                                         status_seq=status_seq, status_t_ms=status_t_ms))
         return seq
 
-    def send_stop(self, status_seq: int = 0) -> int:
-        """COMMAND with the motors off; returns its seq."""
+    def send_stop(self, status_seq: int = 0, status_t_ms: int = 0) -> int:
+        """COMMAND with the motors off (obeyed whatever STATUS it names); returns its seq."""
         seq = self.seq.next()
-        self.send(codec.encode_stop(seq, status_seq, auth=self.auth))
+        self.send(codec.encode_stop(seq, status_seq, auth=self.auth, status_t_ms=status_t_ms))
         return seq
 
     def send_ping(self, token: int) -> int:

@@ -21,7 +21,12 @@ same log row), with the plant replaced by the link:
    STATUS did not come (a timeout), the last measurement is held and the
    pose dead-reckoned; after ``link_loss`` such periods in a row the run
    stops.
-4. Every STATUS of a driven period must report a command this supervisor
+4. Every command answers the STATUS it was computed from (its seq and time
+   stamp: the robot drives only with one answering one of its last STATUS
+   frames, docs/protocol.md sec. 6 "Freshness"); when ``not_applied``
+   commands in a row were not applied within their freshness window (the
+   STATUS frames say STALE: held back, jammed or rejected on the way), the run
+   stops ("not-applied").  Every STATUS of a driven period must report a command this supervisor
    sent, with its voltages: else another transmitter is commanding the robot
    (signed or not) and the run stops ("foreign-commands").  The log records
    the voltages the robot reports it applied next to those sent.
@@ -120,6 +125,9 @@ class Supervisor:
         robot's POSE frames (falling back to odometry when one is missing).
     link_loss : int
         Consecutive periods without a STATUS that end the run.
+    not_applied : int
+        Consecutive commands the robot did not apply within their freshness window (its
+        STATUS frames report STALE) that end the run.
     window : float
         How long after its deadline a period waits for its STATUS, in T_s.
     log_path : path or None
@@ -140,6 +148,7 @@ class Supervisor:
     def __init__(self, session: LinkSession, controller, guidance, params: RobotParams, *,
                  duration: float, stop_when_done: bool = True, settle_time: float = 1.0,
                  pose_source: str = "odometry", link_loss: int = 5, window: float = 0.5,
+                 not_applied: int = 5,
                  log_path=None, on_period=None, should_stop=None,
                  connect_timeout: float = 3.0, start_pose=(0.0, 0.0, 0.0),
                  sleep=time.sleep, onboard: bool = False) -> None:
@@ -149,6 +158,8 @@ class Supervisor:
             raise ParameterError("pose_source", pose_source, "must be 'odometry' or 'robot'")
         if not (isinstance(link_loss, int) and link_loss >= 1):
             raise ParameterError("link_loss", link_loss, "must be an integer >= 1 (periods)")
+        if not (isinstance(not_applied, int) and not_applied >= 1):
+            raise ParameterError("not_applied", not_applied, "must be an integer >= 1 (periods)")
         if not (0.0 < window < 1.0):
             raise ParameterError("window", window, "must be in (0, 1) periods")
         for what, part in (("controller T_s", controller), ("guidance T_s", guidance)):
@@ -162,6 +173,7 @@ class Supervisor:
         self.params, self.T = params, params.T_s
         self.duration, self.stop_when_done, self.settle_time = duration, stop_when_done, settle_time
         self.pose_source, self.link_loss, self.window = pose_source, link_loss, window
+        self.not_applied = not_applied
         self.log_path, self.on_period, self.should_stop = log_path, on_period, should_stop
         self.connect_timeout, self.start_pose, self.sleep = connect_timeout, start_pose, sleep
         self.robot = None  # the PONG: the robot's description
@@ -233,6 +245,7 @@ class Supervisor:
                 self._check_applied(m)
                 if self.odo.update(m.t_ms, m.counts):
                     self._status, self._arrival = m, t
+                    self._count_unapplied(m)
                     if self.odo.periods >= 2:  # periods we commanded
                         self._robot_stale += bool(m.flags & StatusFlag.STALE)
                         self._robot_watchdog += bool(m.flags & StatusFlag.WATCHDOG)
@@ -265,11 +278,32 @@ class Supervisor:
         if self._foreign_why is None:
             self._foreign_why, self._foreign_t_ms = why, m.t_ms
 
+    def _count_unapplied(self, m) -> None:
+        """Judge the commands sent, in robot time: one is applied when a STATUS reports it
+        (or a later one of this supervisor's) in effect over a period it arrived in; it is
+        dead once a STATUS ends the last period the robot would have taken it in (its
+        freshness window, docs/protocol.md sec. 6).  ``self._unapplied`` counts the dead
+        ones in a row."""
+        if not m.flags & StatusFlag.STALE and m.cmd_seq in self._sent:
+            for seq in list(self._pending):  # that one and those sent before it
+                if ((m.cmd_seq - seq) & 0xFFFF) < 0x8000:
+                    del self._pending[seq]
+                    self._unapplied = 0
+        window = codec.FRESH_STATUSES * self.robot.period_ms
+        for seq, answered in list(self._pending.items()):
+            if ((m.t_ms - answered - window) & 0xFFFFFFFF) < 0x80000000:  # t >= answered + window
+                del self._pending[seq]
+                self._unapplied += 1
+                self._unapplied_total += 1
+
     def _remember(self, seq: int, u) -> None:
         """A frame sent: its voltages in mV, or None for a REFERENCE (the robot's own)."""
         self._sent[seq] = None if u is None else tuple(codec.volts_to_mV(v) for v in u)
         if len(self._sent) > 512:  # seq wraps at 2^16; keep the recent ones
             self._sent.pop(next(iter(self._sent)))
+        self._pending[seq] = self._status.t_ms  # awaiting the robot's verdict
+        if len(self._pending) > 64:
+            self._pending.pop(next(iter(self._pending)))
 
     def _loop(self, arrival: float, base, log: CsvLog) -> str:
         s, T, clock = self.session, self.T, self.session.clock
@@ -282,6 +316,7 @@ class Supervisor:
         self._sent, self._foreign, self._foreign_why, self.foreign_at = {}, 0, None, None
         self._acked = False
         self._foreign_t_ms = None
+        self._pending, self._unapplied, self._unapplied_total = {}, 0, 0
         self._last_applied = None  # cmd_seq of the last driven STATUS
         s.clear_counters()  # count exactly the frames after the last one received
         first_seq = (s.decoder.next_seq - 1) & 0xFFFF
@@ -350,11 +385,15 @@ class Supervisor:
             if self.onboard and not self._acked and k >= self.NOT_ONBOARD:
                 reason = "not-onboard"  # REFERENCEs ignored: no controller on the robot
                 break
+            if self._unapplied >= self.not_applied:
+                reason = "not-applied"  # held back, jammed, or rejected as stale
+                break
+            st = self._status
             try:
                 if self.onboard:
-                    self._remember(s.send_reference(ctrl.xbar), None)
+                    self._remember(s.send_reference(ctrl.xbar, st.seq, st.t_ms), None)
                 else:
-                    self._remember(s.send_command(p.u, self._status.seq), p.u)
+                    self._remember(s.send_command(p.u, st.seq, st.t_ms), p.u)
             except LinkError as exc:
                 reason, self.link_error = "link-error", exc.strerror or str(exc)
                 break
@@ -412,6 +451,7 @@ class Supervisor:
             "foreign_detected_period": self.foreign_at,
             "foreign_status_t_ms": self._foreign_t_ms,
             "robot_watchdog": self._robot_watchdog, "link": c,
+            "unapplied_periods": self._unapplied_total,
             # errors between the origin status and the last valid frame, for exact accounting
             "link_at_last_frame": self.session.decoder.counters(at_last_frame=True),
             "first_seq": first_seq, "last_seq": (nxt - 1) & 0xFFFF if nxt is not None else None,
@@ -424,10 +464,11 @@ class Supervisor:
     # -- stop ----------------------------------------------------------
     def _stop_motors(self, repeats: int = 3) -> None:
         """Motors off: the command goes out ``repeats`` times, one period apart."""
-        seq = self._status.seq if getattr(self, "_status", None) is not None else 0
+        st = getattr(self, "_status", None)
+        seq, t_ms = (st.seq, st.t_ms) if st is not None else (0, 0)
         for i in range(repeats):
             try:
-                self.session.send_stop(seq)
+                self.session.send_stop(seq, t_ms)
             except LinkError:
                 return
             if i + 1 < repeats:
