@@ -4,9 +4,11 @@
 #   make firmware                     host build: build/firmware/omnimpc-robot-host
 #   make firmware-test                C unit tests + the host firmware end to end, unsigned and
 #                                     signed (a test key build/firmware/e2e.key, made when missing),
-#                                     and onboard (an exported controller, README "Onboard mode")
+#                                     and onboard (an exported controller, README "Onboard mode");
+#                                     the watchdog under a PING flood (firmware/tools/flood.py)
 #   make firmware-qemu [KEY=FILE]     cross build + end to end on mps2-an386 and mps2-an500,
-#                                     unsigned, and signed with the key FILE compiled into the
+#                                     unsigned (built -DFW_INSECURE: without it and without a
+#                                     key an image does not build), and signed with the key FILE compiled into the
 #                                     image (build/firmware/<board>-key/; default: e2e.key)
 #   make firmware-qemu-run BOARD=B    the emulated board B, UART0 on a pty (path on stdout)
 #   make firmware-size                text/data/bss, worst stack depth, what libc is linked
@@ -74,14 +76,14 @@ $(FW_HOST): $(FW_APP) $(FW_SIM) $(FW_LINK) firmware/boards/host/hal_host.c $(FW_
 $(FW_OUT)/test_fw: firmware/tests/test_fw.c firmware/tests/fake_hal.c firmware/tests/fake_hal.h \
                    $(FW_APP) $(FW_LINK) $(FW_HDRS) core/tests/testkit.h
 	@mkdir -p $(FW_OUT)
-	$(FW_CC) $(FW_CFLAGS) -Ifirmware/tests firmware/tests/test_fw.c firmware/tests/fake_hal.c \
-	  $(FW_APP) $(FW_LINK) -o $@ -lm
+	$(FW_CC) $(FW_CFLAGS) -DFW_INSECURE -Ifirmware/tests firmware/tests/test_fw.c \
+	  firmware/tests/fake_hal.c $(FW_APP) $(FW_LINK) -o $@ -lm
 
 $(FW_OUT)/test_fw_onboard: firmware/tests/test_fw_onboard.c firmware/tests/fake_hal.c \
                            firmware/tests/fake_hal.h firmware/tests/onboard_stub/omnimpc_robot.h \
                            $(FW_APP) $(FW_LINK) $(FW_HDRS) core/tests/testkit.h
 	@mkdir -p $(FW_OUT)
-	$(FW_CC) $(FW_CFLAGS) -DFW_ONBOARD -Ifirmware/tests -Ifirmware/tests/onboard_stub \
+	$(FW_CC) $(FW_CFLAGS) -DFW_ONBOARD -DFW_INSECURE -Ifirmware/tests -Ifirmware/tests/onboard_stub \
 	  firmware/tests/test_fw_onboard.c firmware/tests/fake_hal.c $(FW_APP) $(FW_LINK) -o $@ -lm
 
 # A key for the tests only (mode 0600, omnimpc.link.keys); never replaced once made.
@@ -94,11 +96,14 @@ firmware-test: $(FW_OUT)/test_fw $(FW_OUT)/test_fw_onboard $(FW_HOST) $(FW_HOST_
 	./$(FW_OUT)/test_fw
 	./$(FW_OUT)/test_fw_onboard
 	$(PY) -m pytest -q tests/test_firmware_key.py
-	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty
+	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty \
+	  --insecure
 	$(PY) firmware/tools/e2e.py --name host-key --key $(FW_E2E_KEY) \
 	  --out $(FW_OUT)/e2e-host-key.json -- ./$(FW_HOST) --port pty --key $(FW_E2E_KEY)
 	$(PY) firmware/tools/e2e.py --onboard --name host-onboard-key --key $(FW_E2E_KEY) \
 	  --out $(FW_OUT)/e2e-host-onboard-key.json -- ./$(FW_HOST_ONB) --port pty --key $(FW_E2E_KEY)
+	$(PY) firmware/tools/flood.py --key $(FW_E2E_KEY) --out $(FW_OUT)/flood-host-key.json \
+	  -- ./$(FW_HOST) --port pty --tx-blocking --key $(FW_E2E_KEY)
 
 # The cross toolchain and QEMU from Debian's packages, installed when missing.
 firmware-toolchain:
@@ -111,7 +116,7 @@ firmware-toolchain:
 define FW_ELF_RULE
 $(call FW_ELF,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boards/mps2/mps2.ld $(FW_HDRS)
 	@mkdir -p $(FW_OUT)/$(1)
-	$(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS) $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) \
+	$(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS) -DFW_INSECURE $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) \
 	  $(ARM_LDFLAGS) -Wl,-Map=$(FW_OUT)/$(1)/omnimpc-robot-$(1).map -o $$@ -lm
 endef
 $(foreach b,$(FW_BOARDS),$(eval $(call FW_ELF_RULE,$(b))))
@@ -121,7 +126,7 @@ $(call FW_ELF_ONB,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boar
                          $(FW_HDRS) $(FW_ONB_SRC)
 	@mkdir -p $(FW_OUT)/$(1)/onboard
 	cd $(FW_OUT)/$(1)/onboard && $(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS:-I%=-I$(CURDIR)/%) \
-	  $(ONB_$(1)) -DFW_ONBOARD -I$(CURDIR)/$(FW_ONB_DIR) \
+	  $(ONB_$(1)) -DFW_ONBOARD -DFW_INSECURE -I$(CURDIR)/$(FW_ONB_DIR) \
 	  $(addprefix $(CURDIR)/,$(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) $(FW_ONB_SRC)) \
 	  $(ARM_LDFLAGS:-T%=-T$(CURDIR)/%) -Wl,-Map=omnimpc-robot-$(1)-onboard.map -o $(CURDIR)/$$@ -lm
 endef

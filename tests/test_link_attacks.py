@@ -109,7 +109,8 @@ def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):
     """robot-sim + relay + run (+ an attacker process); returns the pieces to check."""
     emu, robot_port, emu_err = start([*PY, "robot-sim", "--port", "pty", "--duration", "80",
                                       "--log", str(tmp_path / "emu.csv"), "--summary",
-                                      str(tmp_path / "emu.json"), *robot_args], tmp_path, "emu")
+                                      str(tmp_path / "emu.json"),
+                                      *(robot_args or ["--insecure"])], tmp_path, "emu")
     stop_file = tmp_path / "stop"
     relay, pc_port, relay_err = start([sys.executable, "-c", RELAY, robot_port,
                                        str(tmp_path / "capture.json"), str(replay_delay),
@@ -117,6 +118,7 @@ def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):
     att = None
     try:
         sup = subprocess.Popen([*PY, "run", "--port", pc_port, "--quiet", "--link-loss", "20",
+                                *([] if "--key" in run_args else ["--insecure"]),
                                 "--log", str(tmp_path / "run.csv"), "--summary",
                                 str(tmp_path / "run.json"), *run_args],
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

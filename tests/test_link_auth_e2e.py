@@ -144,10 +144,15 @@ def test_tools_with_a_key_over_a_pty(tmp_path):
         assert rep["answered"] == rep["pings"] == 10 and rep["lost"] == 0
         pc = rep["pc_decoder"]
         assert pc["crc_errors"] == pc["framing_errors"] == pc["unsigned_rejected"] == 0
-        # without the key the keyed robot does not answer: no PONG it would accept
+        # without the key: refused unless --insecure, and then the keyed robot does not
+        # answer, and the PC says why (docs/protocol.md section 9)
         bare = subprocess.run([*PY, "link-test", "--port", port, "--count", "3", "--timeout",
                                "0.2"], capture_output=True, text=True, timeout=60)
+        assert bare.returncode == 2 and "--insecure" in bare.stderr, bare.stderr
+        bare = subprocess.run([*PY, "link-test", "--port", port, "--count", "3", "--timeout",
+                               "0.2", "--insecure"], capture_output=True, text=True, timeout=60)
         assert bare.returncode == 3 and "unauthenticated" in bare.stderr
+        assert "signs its frames (it has a key)" in bare.stderr, bare.stderr
         # the supervisor drives it with signed commands for 2 s
         run = subprocess.run([*PY, "run", "--port", port, "--key", str(key), "--duration", "2",
                               "--quiet", "--summary", str(tmp_path / "run.json")],

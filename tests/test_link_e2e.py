@@ -137,7 +137,7 @@ class Pair:
         self.emu_log, self.run_log = self.dir / "emu.csv", self.dir / "run.csv"
         self._files = [open(self.dir / "emu.err", "w"), open(self.dir / "run.err", "w")]  # noqa: SIM115
         self.emu = subprocess.Popen(
-            [*PY, "robot-sim", "--port", "pty", "--log", str(self.emu_log),
+            [*PY, "robot-sim", "--port", "pty", "--insecure", "--log", str(self.emu_log),
              "--summary", str(self.dir / "emu.json"), "--duration", "120", *emu_args],
             stdout=subprocess.PIPE, stderr=self._files[0], text=True)
         ready, _, _ = select.select([self.emu.stdout], [], [], 30)
@@ -148,9 +148,9 @@ class Pair:
 
     def start_supervisor(self, *args):
         self.sup = subprocess.Popen(
-            [*PY, "run", "--port", self.port, "--controller", "MPC-COMP", "--trajectory",
-             "square", "--log", str(self.run_log), "--summary", str(self.dir / "run.json"),
-             "--quiet", "--link-loss", LINK_LOSS, *args],
+            [*PY, "run", "--port", self.port, "--insecure", "--controller", "MPC-COMP",
+             "--trajectory", "square", "--log", str(self.run_log), "--summary",
+             str(self.dir / "run.json"), "--quiet", "--link-loss", LINK_LOSS, *args],
             stdout=subprocess.DEVNULL, stderr=self._files[1])
         return self.sup
 
@@ -327,7 +327,7 @@ def stops(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("stops")
     killed, termed = Pair(tmp, name="killed"), Pair(tmp, name="termed")
     try:
-        lt = subprocess.run([*PY, "link-test", "--port", killed.port, "--count", "20",
+        lt = subprocess.run([*PY, "link-test", "--port", killed.port, "--insecure", "--count", "20",
                              "--json"], capture_output=True, text=True, timeout=60)
         killed.start_supervisor()
         termed.start_supervisor()
@@ -394,7 +394,7 @@ def test_run_without_a_robot_fails_cleanly(tmp_path):
 
     master, path = open_pty()  # nobody answers on the other side
     try:
-        out = subprocess.run([*PY, "run", "--port", path, "--connect-timeout", "0.5",
+        out = subprocess.run([*PY, "run", "--port", path, "--insecure", "--connect-timeout", "0.5",
                               "--quiet"], capture_output=True, text=True, timeout=60)
     finally:
         master.close()

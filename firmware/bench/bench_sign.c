@@ -23,6 +23,7 @@
 
 void SysTick_Handler(void) {}
 void UART0RX_Handler(void) {}
+void UART0TX_Handler(void) {}
 
 static void put(const char *s)
 {

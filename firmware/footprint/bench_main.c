@@ -20,8 +20,10 @@
 
 void SysTick_Handler(void);
 void UART0RX_Handler(void);
+void UART0TX_Handler(void);
 void SysTick_Handler(void) {}
 void UART0RX_Handler(void) {}
+void UART0TX_Handler(void) {}
 
 #ifdef FOOTPRINT_MINIMAL
 volatile double g_in[3 + OMNIMPC_ROBOT_XBAR_LEN];

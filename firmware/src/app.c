@@ -7,7 +7,11 @@
 static fw_robot g_robot;
 static fw_timebase g_tb;
 
-void fw_tick_isr(void) { fw_timebase_isr(&g_tb); }
+void fw_tick_isr(void)
+{
+    fw_timebase_isr(&g_tb);
+    fw_robot_watchdog_isr(&g_robot, g_tb.ticks); /* whatever the main loop is doing */
+}
 
 fw_robot *fw_app_robot(void) { return &g_robot; }
 fw_timebase *fw_app_timebase(void) { return &g_tb; }

@@ -14,6 +14,11 @@ void fw_config_default(fw_config *c)
     c->pwm_top = 12000;
     c->battery_comp = 0;
     c->emulated = 0;
+#ifdef FW_INSECURE
+    c->allow_unkeyed = 1; /* an explicit build flag: the unauthenticated link of version 1 */
+#else
+    c->allow_unkeyed = 0;
+#endif
 }
 
 fw_hbridge_out fw_hbridge_map(int16_t u_mV, const fw_config *c, uint16_t battery_mV)

@@ -29,17 +29,29 @@ static void send_frame(fw_robot *r, oml_frame *f, uint32_t tick)
     } else if (oml_frame_encode(f, bytes) != OML_OK) {
         return;
     }
+    if (hal_uart_write(bytes, n) != n) { /* never waits: a full ring drops the frame */
+        r->tx_dropped++;
+        return;
+    }
     r->tx_seq = (uint16_t)(r->tx_seq + 1u); /* +1 per frame sent (sec. 2) */
-    hal_uart_write(bytes, n);
 }
 
 static void motors_zero(fw_robot *r)
 {
     unsigned i;
+    r->wd_armed = 0;
     for (i = 0; i < 3; i++) {
         hal_pwm_set(i, 0);
         r->u_mV[i] = 0;
     }
+}
+
+/* A driving frame was applied: feed the tick interrupt's watchdog, before the motors
+ * are driven, so an interrupt in the middle sees a fresh frame. */
+static void feed_watchdog(fw_robot *r)
+{
+    r->wd_fed = r->tick;
+    r->wd_armed = 1;
 }
 
 /* Drive u [mV]; 1 if a voltage was clipped. */
@@ -88,6 +100,14 @@ void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3])
     r->have_answered = 0;
     r->answered_t_ms = 0;
     r->late = 0;
+    r->wd_armed = 0;
+    r->wd_fed = 0;
+    r->wd_isr_trips = 0;
+    r->wd_trip_tick = 0;
+    r->ping_answered = 0;
+    r->ping_tick = 0;
+    r->pings_dropped = 0;
+    r->tx_dropped = 0;
 #ifdef FW_ONBOARD
     r->onboard = 0;
     r->ctrl_ok = (uint8_t)(omnimpc_robot_setup() == 0);
@@ -113,6 +133,9 @@ void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3])
         }
         oml_wipe(key, sizeof key); /* only the HMAC states stay (sec. 8, "Rules") */
     }
+    /* no key: drive only if the build says so (sec. 9, no silent unauthenticated mode) */
+    r->locked = (uint8_t)(!r->keyed && !r->cfg.allow_unkeyed);
+    r->locked_rejected = 0;
     motors_zero(r);
 }
 
@@ -126,6 +149,10 @@ static uint32_t robot_ms(const fw_robot *r)
  * by the radio, or recorded and replayed, is dead within OML_FRESH_STATUSES periods. */
 static int answers_status(fw_robot *r, uint32_t status_t_ms)
 {
+    if (r->locked) { /* no key, and unkeyed driving not allowed */
+        r->locked_rejected++;
+        return 0;
+    }
     if (!oml_answers_status(status_t_ms, r->tick * r->cfg.period_ms, r->cfg.period_ms,
                             r->have_answered, r->answered_t_ms)) {
         r->late++;
@@ -151,6 +178,7 @@ static void on_command(fw_robot *r, const oml_frame *f)
     r->onboard = 0; /* voltages again */
 #endif
     if (m.flags & OML_CMD_ENABLE) {
+        feed_watchdog(r);
         r->cmd_saturated = (uint8_t)motors_drive(r, m.u_mV);
         r->saturated |= r->cmd_saturated;
         r->state = FW_DRIVE;
@@ -212,6 +240,7 @@ static void on_reference(fw_robot *r, const oml_frame *f)
     r->ref_tick = r->tick; /* computed from the STATUS of this tick */
     r->onboard = 1;
     r->state = FW_DRIVE;
+    feed_watchdog(r);
     onboard_step(r, r->tick); /* this period, at once */
 }
 #endif
@@ -225,6 +254,14 @@ static void on_ping(fw_robot *r, const oml_frame *f)
     if (oml_unpack_ping(f, &ping) != OML_OK)
         return;
     r->pings++;
+    /* at most one answer per period: a flood of (recorded) PINGs costs the line at most
+     * 2 frames per period and cannot crowd out STATUS (docs/protocol.md sec. 9) */
+    if (r->ping_answered && r->ping_tick == r->tick) {
+        r->pings_dropped++;
+        return;
+    }
+    r->ping_answered = 1;
+    r->ping_tick = r->tick;
     pong.token = ping.token;
     pong.t_ms = robot_ms(r);
     pong.version = OML_PROTOCOL_VERSION;
@@ -283,6 +320,12 @@ void fw_robot_tick(fw_robot *r, uint32_t k, const uint16_t raw[3])
     oml_pose pose;
     unsigned i;
     uint32_t elapsed = k - r->tick; /* periods since the last tick handled (1 normally) */
+    if (r->state == FW_DRIVE && !r->wd_armed && k - r->wd_trip_tick >= 1u) {
+        /* the tick interrupt zeroed the motors before the period that ends now (this
+         * loop was held up): this STATUS reports them off */
+        motors_zero(r);
+        r->state = FW_WATCHDOG;
+    }
     /* end of period k-1: the encoders at the tick */
     for (i = 0; i < 3; i++) {
         int32_t before = r->enc[i].count;
@@ -313,7 +356,12 @@ void fw_robot_tick(fw_robot *r, uint32_t k, const uint16_t raw[3])
         if (oml_pack_pose(&pose, &f) == OML_OK) /* refuses non-finite values */
             send_frame(r, &f, k);
     }
-    /* start of period k: the watchdog (sec. 6) */
+    /* start of period k: the watchdog (sec. 6); the tick interrupt may have zeroed the
+     * motors already (fw_robot_watchdog_isr) while this loop was held up */
+    if (r->state == FW_DRIVE && !r->wd_armed) {
+        motors_zero(r);
+        r->state = FW_WATCHDOG;
+    }
     if (k > 0u && !r->fresh) {
         uint32_t m = r->missed + elapsed;
         r->missed = (uint8_t)(m > 255u ? 255u : m);
@@ -336,4 +384,18 @@ void fw_robot_tick(fw_robot *r, uint32_t k, const uint16_t raw[3])
     if (r->onboard && r->state == FW_DRIVE)
         onboard_step(r, k);
 #endif
+}
+
+void fw_robot_watchdog_isr(fw_robot *r, uint32_t ticks)
+{
+    unsigned i;
+    /* ticks - wd_fed periods since the period of the last driving frame: fw_robot_tick
+     * zeroes at watchdog_periods + 1 of them (its "missed" count reaches watchdog_periods) */
+    if (!r->wd_armed || ticks - r->wd_fed <= (uint32_t)r->cfg.watchdog_periods)
+        return;
+    for (i = 0; i < 3; i++)
+        hal_pwm_set(i, 0);
+    r->wd_armed = 0;
+    r->wd_trip_tick = ticks;
+    r->wd_isr_trips = r->wd_isr_trips + 1u;
 }

@@ -10,6 +10,7 @@ unsigned fake_dir[3];
 uint16_t fake_enc[3];
 uint8_t fake_tx[8192];
 size_t fake_tx_n;
+int fake_tx_full;
 int fake_has_battery;
 uint16_t fake_battery_mV;
 uint32_t fake_subtick_us;
@@ -28,6 +29,7 @@ void fake_reset(void)
     memset(fake_dir, 0, sizeof fake_dir);
     memset(fake_enc, 0, sizeof fake_enc);
     fake_tx_n = 0;
+    fake_tx_full = 0;
     fake_has_battery = 0;
     fake_battery_mV = 0;
     fake_subtick_us = 0;
@@ -66,11 +68,14 @@ int hal_uart_getc(uint8_t *byte)
     (void)byte;
     return 0;
 }
-void hal_uart_write(const uint8_t *data, size_t n)
+size_t hal_uart_write(const uint8_t *data, size_t n)
 {
     size_t i;
-    for (i = 0; i < n && fake_tx_n < sizeof fake_tx; i++)
+    if (fake_tx_n + n > sizeof fake_tx || fake_tx_full)
+        return 0; /* the ring is full: nothing queued */
+    for (i = 0; i < n; i++)
         fake_tx[fake_tx_n++] = data[i];
+    return n;
 }
 int hal_battery_mV(uint16_t *mV)
 {

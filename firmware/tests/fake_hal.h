@@ -9,6 +9,7 @@ extern unsigned fake_dir[3];
 extern uint16_t fake_enc[3];
 extern uint8_t fake_tx[8192];
 extern size_t fake_tx_n;
+extern int fake_tx_full; /* 1: hal_uart_write queues nothing (a full transmit ring) */
 extern int fake_has_battery;
 extern uint16_t fake_battery_mV;
 extern uint32_t fake_subtick_us;

@@ -568,6 +568,85 @@ static void test_freshness(void)
     CHECK(fake_pwm[0] == 0 && g_r.late == 15);
 }
 
+/* The tick interrupt's watchdog: the main loop held up (no fw_robot_tick, no bytes
+ * handled) cannot keep the motors on; at most one PING answered per period; a full
+ * transmit ring drops whole frames, never waits. */
+static void test_watchdog_isr_and_flood(void)
+{
+    fw_config c;
+    uint16_t raw[3] = {0, 0, 0};
+    uint8_t p[25], f[32];
+    uint32_t k;
+    size_t n;
+    start(&c);
+    for (k = 1; k <= 5; k++)
+        fw_robot_tick(&g_r, k, raw);
+    command_for(&g_r, 1, 2000, 1, 250u); /* in period 5 */
+    CHECK(fake_pwm[0] == 2000 && g_r.wd_armed);
+    /* the main loop stops; only the interrupt runs: ticks 6, 7, 8 hold, 9 zeroes (the
+     * tick at which fw_robot_tick zeroes: docs/protocol.md sec. 6) */
+    for (k = 6; k <= 8; k++) {
+        fw_robot_watchdog_isr(&g_r, k);
+        CHECK(fake_pwm[0] == 2000 && fake_pwm[2] == 2000);
+    }
+    fw_robot_watchdog_isr(&g_r, 9);
+    CHECK(fake_pwm[0] == 0 && fake_pwm[1] == 0 && fake_pwm[2] == 0 && g_r.wd_isr_trips == 1);
+    fw_robot_watchdog_isr(&g_r, 10);
+    CHECK(g_r.wd_isr_trips == 1);
+    /* the main loop, late, merges the ticks: STATUS then says WATCHDOG, motors stay off */
+    fw_robot_tick(&g_r, 10, raw);
+    CHECK(g_r.state == FW_WATCHDOG && (last_status()[29] & 0x02) && fake_pwm[0] == 0);
+    /* a fresh command drives again and re-arms it */
+    command_for(&g_r, 2, 1000, 1, 500u);
+    CHECK(fake_pwm[0] == 1000 && g_r.wd_armed);
+    fw_robot_watchdog_isr(&g_r, 11);
+    CHECK(fake_pwm[0] == 1000);
+    /* a PING flood: 50 PINGs within period 10 get one PONG */
+    memset(p, 0, sizeof p);
+    n = fake_tx_n;
+    for (k = 0; k < 50; k++) {
+        p[0] = (uint8_t)k;
+        make_frame(f, 0x5A, 100 + k, p, EXTRA_PING);
+        feed(&g_r, f, 32);
+    }
+    CHECK(fake_tx_n == n + 32 && g_r.pings == 50 && g_r.pings_dropped == 49);
+    fw_robot_tick(&g_r, 11, raw); /* the next period: one more */
+    n = fake_tx_n;
+    feed(&g_r, f, 32);
+    feed(&g_r, f, 32);
+    CHECK(fake_tx_n == n + 32 && g_r.pings_dropped == 50);
+    /* the transmit ring full: STATUS dropped whole, seq not used, the tick goes on */
+    fake_tx_full = 1;
+    n = fake_tx_n;
+    k = g_r.tx_seq;
+    fw_robot_tick(&g_r, 12, raw);
+    CHECK(fake_tx_n == n && g_r.tx_dropped == 1 && g_r.tx_seq == k);
+    fake_tx_full = 0;
+}
+
+/* No key and no FW_INSECURE (cfg.allow_unkeyed 0): the robot never drives
+ * (docs/protocol.md sec. 9, no silent unauthenticated mode), stops are still obeyed. */
+static void test_locked_without_key(void)
+{
+    fw_config c;
+    uint16_t raw[3] = {0, 0, 0};
+    fake_reset();
+    fw_config_default(&c);
+    c.allow_unkeyed = 0;
+    fw_robot_init(&g_r, &c, raw);
+    fw_robot_tick(&g_r, 0, raw);
+    CHECK(g_r.locked && !g_r.keyed);
+    command_for(&g_r, 1, 2000, 1, 0u);
+    CHECK(fake_pwm[0] == 0 && g_r.state == FW_WATCHDOG && g_r.locked_rejected == 1);
+    command_for(&g_r, 2, 0, 0, 0u);
+    CHECK(fake_pwm[0] == 0 && g_r.state == FW_OFF);
+    /* the same with a key: not locked */
+    fake_reset();
+    fake_has_key = 1;
+    fw_robot_init(&g_r, &c, raw);
+    CHECK(!g_r.locked && g_r.keyed);
+}
+
 int main(void)
 {
     test_hbridge();
@@ -576,6 +655,8 @@ int main(void)
     test_framing();
     test_watchdog();
     test_freshness();
+    test_watchdog_isr_and_flood();
+    test_locked_without_key();
     test_battery_in_robot();
     test_signing();
     printf("test_fw: %d checks, %d failed\n", n_checks, n_failed);

@@ -107,7 +107,7 @@ ONBOARD = []  # ["--onboard"] with --onboard
 
 
 def key_args(key):
-    return ["--key", str(key)] if key else []
+    return ["--key", str(key)] if key else ["--insecure"]
 
 
 def run_square(port, tmp, key=None):
@@ -244,8 +244,8 @@ def attack_checks(port, key, recorded):
 
     res = {"ok": False}
     p = subprocess.run([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
-                        "--link-loss", "20"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                       text=True, timeout=60)
+                        "--link-loss", "20", "--insecure"], stdout=subprocess.DEVNULL,
+                       stderr=subprocess.PIPE, text=True, timeout=60)
     res["unsigned_run_exit"] = p.returncode
     res["unsigned_run_error"] = p.stderr.strip().splitlines()[-1:] if p.stderr else []
     auth = codec.Auth(load_key(key), link_id=0)
@@ -292,7 +292,8 @@ def attack_checks(port, key, recorded):
                 "nonce_unchanged": before.nonce == after.nonce,
                 "verified_frames_after": len(verified),
                 "all_verified": all(m.sig is not None and m.sig.verified for m in verified)})
-    res["ok"] = (p.returncode != 0 and sent_unsigned == 20 and sent_replayed == len(recorded) > 0
+    res["ok"] = (p.returncode != 0 and "signs its frames (it has a key)" in p.stderr
+                 and sent_unsigned == 20 and sent_replayed == len(recorded) > 0
                  and len(statuses) >= 20 and not moved and d_unsigned >= sent_unsigned
                  and d_stale >= sent_replayed and before.nonce == after.nonce
                  and len(verified) > 0 and res["all_verified"])

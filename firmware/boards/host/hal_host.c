@@ -5,7 +5,15 @@
  * the battery a constant 12 V.  Usage, as `omnimpc robot-sim`:
  *
  *     omnimpc-robot-host --port pty|DEVICE [--duration S] [--watchdog-periods N]
- *                        [--key FILE]
+ *                        (--key FILE | --insecure) [--tx-blocking]
+ *
+ * The UART transmits at the line rate (57 600 b/s, 8N1: 173.6 us a byte): the
+ * firmware's frames go into a transmit ring (hal.h: never waits) drained at that
+ * rate, as a TX interrupt would.  --tx-blocking instead makes hal_uart_write wait
+ * until its bytes have left at the line rate, as a polled UART does (the old
+ * hal_mps2.c): the tick interrupt still preempts the wait, as on silicon, so the
+ * watchdog of the tick interrupt can be seen holding while the main loop is stuck
+ * (make firmware-test, firmware/tools/flood.py).
  *
  * With --port pty the pty's path is the first line on stdout.  --key FILE: the
  * link key (docs/protocol.md sec. 9: 32 raw bytes, a file only its owner may
@@ -43,6 +51,16 @@ static unsigned long g_tx_dropped;
 static volatile sig_atomic_t g_stop;
 static uint8_t g_key[32];
 static int g_have_key;
+/* the transmitter: a ring drained at the line rate (hal.h "UART") */
+static uint8_t g_tx[1024];
+static unsigned g_tx_head, g_tx_tail;
+static uint64_t g_tx_done_us;   /* when the last byte queued will have left [us, monotonic] */
+static uint64_t g_byte_us10 = 1736; /* a byte's time [0.1 us]: 10 bits at 57 600 b/s */
+static int g_tx_blocking;
+/* motors, for the report at exit: robot time [us] they were last switched all off */
+static uint16_t g_duty[3];
+static uint64_t g_zeroed_us;
+static int g_zeroed;
 
 static uint64_t mono_ns(void)
 {
@@ -67,7 +85,47 @@ static uint64_t hw_now_us(void)
     return t < limit ? t : limit;
 }
 
-void hal_init(uint32_t baud) { (void)baud; }
+void hal_init(uint32_t baud)
+{
+    if (baud > 0u)
+        g_byte_us10 = 100000000u / baud; /* 10 bits a byte (8N1), in 0.1 us */
+}
+
+static uint64_t mono_us(void) { return mono_ns() / 1000u; }
+
+static unsigned tx_used(void) { return (g_tx_head + sizeof g_tx - g_tx_tail) % sizeof g_tx; }
+
+/* The TX interrupt: the bytes whose time on the line has passed leave the ring. */
+static void tx_service(void)
+{
+    uint64_t now = mono_us();
+    unsigned used = tx_used(), done = used;
+    uint8_t out[sizeof g_tx];
+    unsigned i;
+    ssize_t w;
+    if (used == 0u)
+        return;
+    if (now < g_tx_done_us) { /* the bytes still on their way: the last ones queued */
+        uint64_t left = ((g_tx_done_us - now) * 10u + g_byte_us10 - 1u) / g_byte_us10;
+        done = left >= used ? 0u : used - (unsigned)left;
+    }
+    for (i = 0; i < done; i++) {
+        out[i] = g_tx[g_tx_tail];
+        g_tx_tail = (g_tx_tail + 1u) % sizeof g_tx;
+    }
+    if (done == 0u)
+        return;
+    w = write(g_fd, out, done);
+    if (w < 0 || (size_t)w < done)
+        g_tx_dropped++; /* nobody drains the far side: a radio loses frames too */
+}
+
+/* Microseconds until the ring is empty (0: empty now). */
+static uint64_t tx_remaining_us(void)
+{
+    uint64_t now = mono_us();
+    return tx_used() == 0u || now >= g_tx_done_us ? 0u : g_tx_done_us - now;
+}
 
 void hal_tick_start(uint32_t period_ms)
 {
@@ -99,19 +157,33 @@ static int read_input(void)
     return 1;
 }
 
+/* The tick interrupt: the simulated hardware reaches the tick, then the firmware's. */
+static void tick_interrupt(void)
+{
+    sim_robot_advance(&g_sim, next_tick_us());
+    sim_robot_latch(&g_sim);
+    fw_tick_isr();
+}
+
 void hal_idle(void)
 {
     uint64_t now_us = (mono_ns() - g_t0_ns) / 1000u, deadline = next_tick_us();
     struct timeval tv;
     fd_set rd;
+    tx_service();
     FD_ZERO(&rd);
     FD_SET(g_fd, &rd);
     if (now_us < deadline) {
-        uint64_t wait = deadline - now_us;
+        uint64_t wait = deadline - now_us, tx = tx_remaining_us();
+        if (tx > 0u && tx < wait)
+            wait = tx; /* wake when the transmitter has sent what it holds */
         tv.tv_sec = (time_t)(wait / 1000000u);
         tv.tv_usec = (suseconds_t)(wait % 1000000u);
-        if (select(g_fd + 1, &rd, NULL, NULL, &tv) > 0 && read_input())
+        if (select(g_fd + 1, &rd, NULL, NULL, &tv) > 0 && read_input()) {
+            tx_service();
             return; /* the firmware handles the bytes; the tick is not due yet */
+        }
+        tx_service();
         if ((mono_ns() - g_t0_ns) / 1000u < deadline)
             return;
     } else {
@@ -122,13 +194,20 @@ void hal_idle(void)
         if (select(g_fd + 1, &rd, NULL, NULL, &tv) > 0 && read_input())
             return;
     }
-    /* the tick interrupt: the simulated hardware reaches the tick, then the firmware */
-    sim_robot_advance(&g_sim, deadline);
-    sim_robot_latch(&g_sim);
-    fw_tick_isr();
+    tick_interrupt();
 }
 
-void hal_pwm_set(unsigned ch, uint16_t duty) { sim_robot_pwm(&g_sim, ch, duty, hw_now_us()); }
+void hal_pwm_set(unsigned ch, uint16_t duty)
+{
+    int was_on = g_duty[0] || g_duty[1] || g_duty[2];
+    sim_robot_pwm(&g_sim, ch, duty, hw_now_us());
+    if (ch < 3u)
+        g_duty[ch] = duty;
+    if (was_on && !(g_duty[0] || g_duty[1] || g_duty[2])) {
+        g_zeroed_us = hw_now_us();
+        g_zeroed = 1;
+    }
+}
 void hal_dir_set(unsigned ch, unsigned reverse)
 {
     sim_robot_dir(&g_sim, ch, reverse, hw_now_us());
@@ -144,11 +223,35 @@ int hal_uart_getc(uint8_t *byte)
     return 1;
 }
 
-void hal_uart_write(const uint8_t *data, size_t n)
+size_t hal_uart_write(const uint8_t *data, size_t n)
 {
-    ssize_t w = write(g_fd, data, n);
-    if (w < 0 || (size_t)w < n)
-        g_tx_dropped++; /* nobody drains the far side: a radio loses frames too */
+    uint64_t now = mono_us();
+    size_t i;
+    if (n == 0u)
+        return 0;
+    if (tx_used() + n >= sizeof g_tx)
+        return 0; /* no room for the whole frame: dropped, never torn (hal.h) */
+    for (i = 0; i < n; i++) {
+        g_tx[g_tx_head] = data[i];
+        g_tx_head = (g_tx_head + 1u) % sizeof g_tx;
+    }
+    if (g_tx_done_us < now)
+        g_tx_done_us = now;
+    g_tx_done_us += (n * g_byte_us10 + 9u) / 10u;
+    if (g_tx_blocking) {
+        /* a polled UART: wait until the bytes have left; interrupts still come (the
+         * tick's, with its watchdog, and the receiver's) */
+        while (tx_used() > 0u) {
+            struct timespec ts = {0, 100000};
+            tx_service();
+            if (g_started && (mono_ns() - g_t0_ns) / 1000u >= next_tick_us())
+                tick_interrupt();
+            read_input();
+            if (tx_used() > 0u)
+                nanosleep(&ts, NULL);
+        }
+    }
+    return n;
 }
 
 int hal_battery_mV(uint16_t *mV)
@@ -265,7 +368,7 @@ static int make_raw(int fd)
 static void usage(void)
 {
     fputs("usage: omnimpc-robot-host --port pty|DEVICE [--duration SECONDS] "
-          "[--watchdog-periods N] [--key FILE]\n", stderr);
+          "[--watchdog-periods N] (--key FILE | --insecure) [--tx-blocking]\n", stderr);
 }
 
 int main(int argc, char **argv)
@@ -273,6 +376,7 @@ int main(int argc, char **argv)
     const char *port = NULL, *key_path = NULL;
     double duration = -1.0;
     long wd = 3;
+    int insecure = 0;
     int i, slave = -1;
     const char *path;
     fw_config cfg;
@@ -286,6 +390,10 @@ int main(int argc, char **argv)
             wd = strtol(argv[++i], NULL, 10);
         } else if (strcmp(argv[i], "--key") == 0 && i + 1 < argc) {
             key_path = argv[++i];
+        } else if (strcmp(argv[i], "--tx-blocking") == 0) {
+            g_tx_blocking = 1;
+        } else if (strcmp(argv[i], "--insecure") == 0) {
+            insecure = 1;
         } else {
             usage();
             return 2;
@@ -293,6 +401,16 @@ int main(int argc, char **argv)
     }
     if (port == NULL || wd < 1 || wd > 255) {
         usage();
+        return 2;
+    }
+    if (key_path != NULL && insecure) {
+        fputs("omnimpc-robot-host: error: --key and --insecure exclude each other\n", stderr);
+        return 2;
+    }
+    if (key_path == NULL && !insecure) {
+        fputs("omnimpc-robot-host: error: no --key FILE: the link would be unauthenticated, "
+              "anyone on the radio channel could drive the robot (docs/protocol.md sec. 9); "
+              "give the link key, or --insecure to run without one\n", stderr);
         return 2;
     }
     if (key_path != NULL && load_key(key_path) != 0)
@@ -332,6 +450,7 @@ int main(int argc, char **argv)
     cfg.pwm_top = PWM_TOP;
     cfg.battery_comp = 1;
     cfg.emulated = 1;
+    cfg.allow_unkeyed = (uint8_t)insecure; /* asked for at run time (--insecure) */
     if (sim_robot_init(&g_sim, SUPPLY_MV, PWM_TOP) != 0)
         return 2;
     if (strcmp(port, "pty") == 0) {
@@ -339,10 +458,11 @@ int main(int argc, char **argv)
         fflush(stdout);
     }
     fprintf(stderr, "omnimpc-robot-host: on %s, period %u ms, watchdog %u ms, commands applied "
-            "at arrival, %s\n", path, (unsigned)cfg.period_ms,
+            "at arrival, transmit %s, %s\n", path, (unsigned)cfg.period_ms,
             (unsigned)(cfg.period_ms * cfg.watchdog_periods),
+            g_tx_blocking ? "blocking (a polled UART)" : "ring drained at the line rate",
             g_have_key ? "signed link (key file)"
-                       : "no --key: the link is unauthenticated, anyone on the radio can drive "
+                       : "--insecure: the link is unauthenticated, anyone on the radio can drive "
                          "the robot");
     fw_app_init(&cfg);
     memset(g_key, 0, sizeof g_key); /* the firmware holds the HMAC states now */
@@ -358,7 +478,9 @@ int main(int argc, char **argv)
         fprintf(stderr, "omnimpc-robot-host: stopped; {\"ticks\": %lu, \"overruns\": %lu, "
                 "\"pings\": %lu, \"unexpected\": %lu, \"rx_frames\": %lu, \"rx_crc_errors\": %lu, "
                 "\"rx_framing_errors\": %lu, \"rx_lost\": %lu, \"rx_bad_signature\": %lu, "
-                "\"rx_stale\": %lu, \"rx_unsigned\": %lu, \"tx_overflow\": %lu}\n",
+                "\"rx_stale\": %lu, \"rx_unsigned\": %lu, \"tx_overflow\": %lu, \"late\": %lu, "
+                "\"pings_dropped\": %lu, \"tx_dropped\": %lu, \"wd_isr_trips\": %lu, "
+                "\"motors_zeroed_ms\": %.3f}\n",
                 (unsigned long)fw_app_timebase()->handled,
                 (unsigned long)fw_app_timebase()->overruns, (unsigned long)r->pings,
                 (unsigned long)r->unexpected, (unsigned long)r->dec.count.frames,
@@ -366,7 +488,10 @@ int main(int argc, char **argv)
                 (unsigned long)r->dec.count.framing_errors,
                 (unsigned long)r->dec.count.seq_lost, (unsigned long)r->dec.count.bad_signature,
                 (unsigned long)r->dec.count.stale,
-                (unsigned long)r->dec.count.unsigned_rejected, g_tx_dropped);
+                (unsigned long)r->dec.count.unsigned_rejected, g_tx_dropped,
+                (unsigned long)r->late, (unsigned long)r->pings_dropped,
+                (unsigned long)r->tx_dropped, (unsigned long)r->wd_isr_trips,
+                g_zeroed ? (double)g_zeroed_us / 1000.0 : -1.0);
         for (i = 0; i < 3; i++)
             hal_pwm_set((unsigned)i, 0);
     }

@@ -1,7 +1,8 @@
 /*
  * hal_mps2.c - hal.h for QEMU's mps2-an386 (Cortex-M4F) and mps2-an500
  * (Cortex-M7): SysTick on the 25 MHz core clock as the time base, CMSDK APB
- * UART0 at 0x40004000 (RX interrupt into a ring, TX polled), and the
+ * UART0 at 0x40004000 (RX interrupt into a ring; TX from a ring refilled by the TX
+ * interrupt, so hal_uart_write never waits: hal.h), and the
  * simulated robot (sim_robot.h) standing in for H-bridges, motors and
  * encoders.  A real board replaces the sim_robot calls with its PWM timers,
  * GPIOs, quadrature timers and ADC (README.md, "Bring-up").
@@ -29,7 +30,9 @@
 #define STATE_RXFULL 0x2u
 #define CTRL_TXEN 0x1u
 #define CTRL_RXEN 0x2u
+#define CTRL_TXINTEN 0x4u
 #define CTRL_RXINTEN 0x8u
+#define INT_TX 0x1u
 #define INT_RX 0x2u
 
 static sim_robot g_sim;
@@ -37,6 +40,10 @@ static uint32_t g_reload = SYSCLK_HZ / 20u - 1u, g_period_us = 50000u;
 static volatile uint8_t g_rx[256];
 static volatile uint8_t g_rx_head, g_rx_tail;
 static volatile uint32_t g_event, g_rx_overrun;
+static void tx_pump(void);
+static volatile uint8_t g_tx[512];
+static volatile uint16_t g_tx_head, g_tx_tail;
+#define TX_SIZE 512u
 
 static uint32_t irq_save(void)
 {
@@ -54,9 +61,9 @@ void hal_init(uint32_t baud)
 {
     (void)sim_robot_init(&g_sim, SUPPLY_MV, PWM_TOP);
     UART_BAUDDIV = SYSCLK_HZ / baud;
-    UART_CTRL = CTRL_TXEN | CTRL_RXEN | CTRL_RXINTEN;
-    NVIC_IPR0 = (NVIC_IPR0 & ~0xFFu) | 0x40u; /* UART below the tick */
-    NVIC_ISER0 = 1u << 0;                     /* UART0 RX: IRQ 0 */
+    UART_CTRL = CTRL_TXEN | CTRL_RXEN | CTRL_TXINTEN | CTRL_RXINTEN;
+    NVIC_IPR0 = (NVIC_IPR0 & ~0xFFFFu) | 0x4040u; /* UART RX and TX below the tick */
+    NVIC_ISER0 = (1u << 0) | (1u << 1);           /* UART0 RX: IRQ 0, TX: IRQ 1 */
     __asm volatile("cpsie i" ::: "memory");
 }
 
@@ -137,6 +144,7 @@ int hal_uart_getc(uint8_t *byte)
     if (g_rx_tail == g_rx_head) {
         uint32_t s = irq_save();
         rx_drain(); /* belt and braces: a byte whose interrupt was missed */
+        tx_pump();  /* and a transmitter whose interrupt was */
         irq_restore(s);
         if (g_rx_tail == g_rx_head)
             return 0;
@@ -146,14 +154,37 @@ int hal_uart_getc(uint8_t *byte)
     return 1;
 }
 
-void hal_uart_write(const uint8_t *data, size_t n)
+/* Hand the transmitter what it takes now (interrupts masked or in the ISR); the TX
+ * interrupt, raised when a byte has left, calls it again. */
+static void tx_pump(void)
 {
-    size_t i;
-    for (i = 0; i < n; i++) {
-        while (UART_STATE & STATE_TXFULL) {
-        }
-        UART_DATA = data[i];
+    while (g_tx_tail != g_tx_head && !(UART_STATE & STATE_TXFULL)) {
+        UART_DATA = g_tx[g_tx_tail];
+        g_tx_tail = (uint16_t)((g_tx_tail + 1u) % TX_SIZE);
     }
+}
+
+void UART0TX_Handler(void)
+{
+    UART_INTCLEAR = INT_TX;
+    tx_pump();
+}
+
+size_t hal_uart_write(const uint8_t *data, size_t n)
+{
+    uint32_t s = irq_save();
+    size_t i, used = (g_tx_head + TX_SIZE - g_tx_tail) % TX_SIZE;
+    if (used + n >= TX_SIZE) { /* no room for the whole frame: dropped, never torn */
+        irq_restore(s);
+        return 0;
+    }
+    for (i = 0; i < n; i++) {
+        g_tx[g_tx_head] = data[i];
+        g_tx_head = (uint16_t)((g_tx_head + 1u) % TX_SIZE);
+    }
+    tx_pump(); /* an idle transmitter starts at once */
+    irq_restore(s);
+    return n;
 }
 
 /* The simulated drive is shared with the tick interrupt: masked while it integrates. */
@@ -190,6 +221,9 @@ int hal_pose(float pose[3], float twist[3])
 }
 
 /* ---- link key and entropy (docs/protocol.md sec. 8, 9) ----------------------- */
+#if !defined(FW_HAVE_LINK_KEY) && !defined(FW_INSECURE)
+#error "no link key: build with KEY=FILE (FW_HAVE_LINK_KEY), or -DFW_INSECURE for an unauthenticated image (docs/protocol.md sec. 9)"
+#endif
 #ifdef FW_HAVE_LINK_KEY
 #include "fw_link_key.h" /* FW_LINK_KEY_BYTES: 32 initialisers, generated at build time */
 static const uint8_t g_link_key[32] = {FW_LINK_KEY_BYTES};

@@ -12,6 +12,7 @@ void Reset_Handler(void);
 void Default_Handler(void);
 void SysTick_Handler(void);
 void UART0RX_Handler(void);
+void UART0TX_Handler(void);
 
 #define SCB_CPACR (*(volatile uint32_t *)0xE000ED88u)
 
@@ -54,7 +55,8 @@ __attribute__((section(".isr_vector"), used)) const vector g_vectors[16 + 32] = 
     Default_Handler,  /* PendSV */
     SysTick_Handler,
     UART0RX_Handler,  /* IRQ 0 */
-    Default_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler,
+    UART0TX_Handler,  /* IRQ 1 */
+    Default_Handler, Default_Handler, Default_Handler, Default_Handler,
     Default_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler,
     Default_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler,
     Default_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler,

@@ -27,7 +27,9 @@ extern "C" {
  * encoder counters; interrupts enabled on return. */
 void hal_init(uint32_t baud);
 /* Start the periodic interrupt: every period_ms it must call fw_tick_isr()
- * (robot.h).  Typically SysTick or a hardware timer at the highest priority. */
+ * (robot.h).  Typically SysTick or a hardware timer at the highest priority: the
+ * tick interrupt also runs the watchdog (fw_robot_watchdog_isr), so it must preempt
+ * anything the main loop may be busy with. */
 void hal_tick_start(uint32_t period_ms);
 /* Microseconds since the last tick (0 if the board cannot tell). */
 uint32_t hal_subtick_us(void);
@@ -52,8 +54,12 @@ uint16_t hal_encoder_count(unsigned ch);
 /* Take one received byte: 1 and *byte set, or 0 when none is waiting.  Boards
  * buffer received bytes in their RX interrupt (a ring of >= 64 bytes). */
 int hal_uart_getc(uint8_t *byte);
-/* Send n bytes (may block until the transmitter has taken them). */
-void hal_uart_write(const uint8_t *data, size_t n);
+/* Queue n bytes (one frame) for sending; never blocks (docs/protocol.md sec. 9,
+ * "Availability": a byte stream must not hold up the control path).  The board keeps
+ * a transmit ring (>= 256 bytes) drained by its TX interrupt or DMA at the line rate.
+ * Returns n when all n bytes were queued, 0 when the ring had not room for all of them
+ * (nothing queued: a frame is dropped whole, never torn). */
+size_t hal_uart_write(const uint8_t *data, size_t n);
 
 /* ---- link security (docs/protocol.md sections 8 and 9) ------------------------ */
 /* The robot's 32-byte link key: 1 and key[0..32) set if the board has one,

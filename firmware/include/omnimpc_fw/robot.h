@@ -9,8 +9,9 @@
  *   fw_enc_*      16-bit quadrature counters -> cumulative 32-bit counts ->
  *                 mean wheel speed over the sample
  *   fw_timebase   the tick interrupt: counts ticks, latches the encoders
- *   fw_robot      the protocol (frames through core/src/link.c), the watchdog,
- *                 STATUS / POSE at every tick, PONG to every PING
+ *   fw_robot      the protocol (frames through core/src/link.c), the watchdog
+ *                 (main loop, and a backstop in the tick interrupt), STATUS / POSE
+ *                 at every tick, PONG to at most one PING per period
  *   fw_app_*      the main loop a board runs: init, then poll + hal_idle()
  * C99, no heap, no stdio.
  */
@@ -36,6 +37,10 @@ typedef struct {
     uint16_t pwm_top;          /* PWM counter top: duty pwm_top = supply on the motor */
     uint8_t battery_comp;      /* scale the duty by the measured supply (hal_battery_mV) */
     uint8_t emulated;          /* STATUS flag EMULATED: the motors are the simulation */
+    uint8_t allow_unkeyed;     /* without a link key (hal_link_key 0): 1 drive anyway,
+                                  unauthenticated; 0 never drive (docs/protocol.md sec. 9:
+                                  no silent unauthenticated mode).  Default: 1 only in a
+                                  firmware built with -DFW_INSECURE */
 } fw_config;
 
 /* The defaults: 50 ms, watchdog 3 periods, 38 912 counts/rev (512-line
@@ -105,9 +110,21 @@ typedef struct {
     uint8_t missed;           /* periods in a row without a COMMAND (saturates at 255) */
     uint8_t dir[3];           /* direction pins as set */
     uint32_t pings, unexpected;
+    /* the watchdog of the tick interrupt (fw_robot_watchdog_isr): a backstop that no
+     * byte stream can starve, since the main loop may be kept busy */
+    volatile uint8_t wd_armed;    /* motors driven: the tick interrupt watches */
+    volatile uint32_t wd_fed;     /* r->tick when the last driving frame was applied */
+    volatile uint32_t wd_isr_trips; /* times the tick interrupt zeroed the motors itself */
+    volatile uint32_t wd_trip_tick; /* the tick at which it last did */
+    uint8_t ping_answered;    /* a PING was answered in period ping_tick */
+    uint32_t ping_tick;
+    uint32_t pings_dropped;   /* PINGs not answered: at most one per period */
+    uint32_t tx_dropped;      /* frames not queued: the transmit ring was full */
     uint8_t have_answered;    /* a driving frame was applied since start-up */
     uint32_t answered_t_ms;   /* the status_t_ms it answered (docs/protocol.md "Freshness") */
     uint32_t late;            /* driving frames ignored: not answering a recent STATUS */
+    uint8_t locked;           /* no key and unkeyed driving not allowed: never drives */
+    uint32_t locked_rejected; /* driving frames ignored for that */
     float wheel_speed[3];     /* mean wheel speeds over the last period [rad/s] */
 #ifdef FW_ONBOARD
     /* onboard mode (docs/protocol.md REFERENCE): the exported controller runs here */
@@ -146,6 +163,10 @@ void fw_robot_rx_byte(fw_robot *r, uint8_t byte);
 /* Tick k (k = 0 at start-up): end period k-1, send STATUS (t_ms = k period)
  * and POSE, then apply the watchdog to period k. */
 void fw_robot_tick(fw_robot *r, uint32_t k, const uint16_t raw[3]);
+/* From the tick interrupt, ticks = the time base's tick count: zero the motors when
+ * the last driving frame came watchdog_periods + 1 ticks ago or more (the tick at
+ * which fw_robot_tick would zero them), however far behind the main loop is. */
+void fw_robot_watchdog_isr(fw_robot *r, uint32_t ticks);
 
 /* ---- the application ---------------------------------------------------------------- */
 /* The one robot of the firmware: hal_init, fw_robot_init, tick 0, hal_tick_start. */

@@ -13,6 +13,7 @@ from ._common import (
     EXIT_FAILED,
     EXIT_LINK,
     EXIT_OK,
+    EXIT_USAGE,
     StopFlag,
     add_params,
     add_plant,
@@ -37,15 +38,41 @@ __all__ = ["add_parsers"]
 TRAJECTORIES = ("square", "circle", "figure8", "waypoints")
 
 
+class _NoKey(Exception):
+    """Neither --key nor --insecure: no silent unauthenticated link (usage error)."""
+
+
 def _key(args, command: str) -> bytes | None:
-    """The key of ``--key FILE``, or None after saying once that the link is unauthenticated."""
+    """The key of ``--key FILE``; with ``--insecure`` None, after saying once that the link
+    is unauthenticated; with neither, :class:`_NoKey` (docs/protocol.md section 9)."""
+    if args.key is not None and args.insecure:
+        raise _NoKey(f"{command}: --key and --insecure exclude each other")
     if args.key is None:
-        print(f"omnimpc {command}: no --key: the link is unauthenticated, anyone on the radio "
+        if not args.insecure:
+            raise _NoKey(f"{command}: no --key FILE: the link would be unauthenticated, anyone "
+                         "on the radio channel could command the robot (docs/protocol.md "
+                         "section 9); give the link key (omnimpc keygen), or --insecure to "
+                         "run without one")
+        print(f"omnimpc {command}: --insecure: the link is unauthenticated, anyone on the radio "
               "channel can command the robot (docs/protocol.md section 9)", file=sys.stderr)
         return None
     from ..link.keys import load_key
 
     return load_key(args.key)
+
+
+def _no_silent_insecure(func):
+    """Run a link verb; a missing --key/--insecure is a usage error (exit 2)."""
+
+    def run(args) -> int:
+        try:
+            return func(args)
+        except _NoKey as exc:
+            error(str(exc))
+            return EXIT_USAGE
+
+    run.__name__, run.__doc__ = func.__name__, func.__doc__
+    return run
 
 
 # ---- robot-sim ---------------------------------------------------------
@@ -265,6 +292,9 @@ def _add_port(p, help_: str = "serial device of the robot's radio") -> None:
     p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD,
                    help=f"line rate [b/s] (default {DEFAULT_BAUD})")
     p.add_argument("--key", metavar="FILE", help=_KEY_HELP)
+    p.add_argument("--insecure", action="store_true",
+                   help="no key: run unauthenticated, as protocol version 1 (anyone on the "
+                        "radio channel can command the robot); needed when --key is not given")
 
 
 def add_parsers(sub) -> None:
@@ -304,7 +334,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--summary", metavar="FILE.json", help="counters at exit")
     p.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
                    help="stop after this much robot time (default: run until SIGINT/SIGTERM)")
-    p.set_defaults(func=_cmd_robot_sim)
+    p.set_defaults(func=_no_silent_insecure(_cmd_robot_sim))
 
     p = sub.add_parser("run", help="supervisor: the cascade driving a robot over the serial "
                                    "link at T_s")
@@ -345,13 +375,15 @@ def add_parsers(sub) -> None:
                    help="wait this fraction of a period past the deadline for the status")
     p.add_argument("--connect-timeout", type=positive_float, default=3.0, metavar="SECONDS")
     p.add_argument("--quiet", action="store_true", help="no live statistics line")
-    p.set_defaults(func=_cmd_run)
+    p.set_defaults(func=_no_silent_insecure(_cmd_run))
 
     p = sub.add_parser("link-test", help="bring-up: round-trip latency and error counts")
     _add_port(p)
     p.add_argument("--count", type=positive_int, default=50, help="pings (default 50)")
-    p.add_argument("--interval", type=nonneg_float, default=0.02, metavar="SECONDS")
+    p.add_argument("--interval", type=nonneg_float, default=0.1, metavar="SECONDS",
+                   help="between PINGs (default 0.1; a robot answers at most one PING per "
+                        "period)")
     p.add_argument("--timeout", type=positive_float, default=0.5, metavar="SECONDS",
                    help="wait per reply (default 0.5)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    p.set_defaults(func=_cmd_link_test)
+    p.set_defaults(func=_no_silent_insecure(_cmd_link_test))

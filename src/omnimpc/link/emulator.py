@@ -10,7 +10,9 @@ as the robot:
   EMULATED);
 * between ticks it decodes what arrives: COMMAND frames are stamped with
   their arrival time, PING frames are answered at once with PONG (which
-  also describes the robot: period, watchdog, encoder resolution).  Bytes
+  also describes the robot: period, watchdog, encoder resolution), at most
+  one per period (the others counted as ``pings_dropped``: a flood of PINGs
+  cannot crowd out STATUS).  Bytes
   found waiting when a tick is handled late count for the period being
   closed (a UART interrupt would have taken them in time);
 * freshness: a COMMAND that drives is applied only if it answers one of the
@@ -147,11 +149,13 @@ class RobotEmulator:
         self._last_cmd: float | None = None
         self._status_seq = 0        # seq of the last STATUS sent
         self._status_t_ms = 0       # and its time stamp [ms]
+        self._tick = 0              # the last tick (STATUS sent)
+        self._ping_tick = None      # the tick of the last PING answered
         self._answered_t_ms = None  # status_t_ms of the last driving command applied
         self._period_info = {"fresh": False, "saturated": False}
         self.T0 = None
         self.stats = {"ticks": 0, "overruns": 0, "unexpected": 0, "pings": 0, "on_time": 0,
-                      "stale": 0, "watchdog_periods": 0, "late": 0}
+                      "stale": 0, "watchdog_periods": 0, "late": 0, "pings_dropped": 0}
         self._log = CsvLog(log_path, columns=EMULATOR_SCHEMA, keep=False) \
             if log_path is not None else None
 
@@ -226,6 +230,10 @@ class RobotEmulator:
                 self._arrivals.append(_Arrival(t, msg.u, enable, msg.seq, msg.status_seq))
             elif isinstance(msg, codec.Ping):
                 self.stats["pings"] += 1
+                if self._ping_tick == self._tick:  # one answer per period, as the firmware
+                    self.stats["pings_dropped"] += 1
+                    continue
+                self._ping_tick = self._tick
                 self._send(codec.encode_pong(
                     self._seq.next(), msg.token, round(t * 1000.0) & 0xFFFFFFFF, self.period_ms,
                     min(round(self.watchdog * 1000.0), 0xFFFF), self.cpr,
@@ -317,6 +325,7 @@ class RobotEmulator:
         now = self.clock()
         self._status_seq = self._seq.next()
         self._status_t_ms = (k * self.period_ms) & 0xFFFFFFFF
+        self._tick = k
         cmd_seq = self._cmd.seq if self._cmd else 0
         self._send(codec.encode_status(self._status_seq, self._status_t_ms,
                                        [((c + 2**31) % 2**32) - 2**31 for c in counts],

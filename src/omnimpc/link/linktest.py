@@ -12,9 +12,13 @@ from .session import LinkSession
 __all__ = ["link_test"]
 
 
-def link_test(session: LinkSession, count: int = 50, interval: float = 0.02,
+def link_test(session: LinkSession, count: int = 50, interval: float = 0.1,
               timeout: float = 0.5, connect_timeout: float = 3.0, sleep=time.sleep) -> dict:
     """Send ``count`` PINGs ``interval`` [s] apart; each waits up to ``timeout`` [s] for its PONG.
+
+    A robot answers at most one PING per period (docs/protocol.md sec. 6), so an
+    ``interval`` shorter than its period loses replies; the first PING goes one period
+    after the handshake's.
 
     Returns a dict: the robot's description (first PONG), round-trip times
     [s] (min, median, p95, max), replies lost, the PC decoder's counters over
@@ -24,6 +28,7 @@ def link_test(session: LinkSession, count: int = 50, interval: float = 0.02,
     clock = session.clock
     session.transport.discard_input()
     first, _ = session.handshake(connect_timeout)
+    sleep(first.period_ms / 1000.0)  # the handshake's PING was this period's
     session.clear_counters()
     rtts, lost, last = [], 0, first
     base = (int(clock() * 1e6) & 0xFFFF) << 16

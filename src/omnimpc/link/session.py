@@ -135,7 +135,22 @@ class LinkSession:
             if pong is not None and (self.auth is None or session is not None):
                 self.decoder.expect_session(None)
                 return pong, other
-        hint = (" with a key: does the robot have the same key?" if self.auth is not None
-                else " is the robot on and the port right?")
-        raise HandshakeError(f"no PONG from {getattr(self.transport, 'port', '?')} within "
-                             f"{timeout:g} s ({hint.strip()})")
+        raise HandshakeError(self._why_no_pong(timeout, other))
+
+    def _why_no_pong(self, timeout: float, other) -> str:
+        """What a failed handshake says: exactly which side has a key, if the frames tell."""
+        port = getattr(self.transport, "port", "?")
+        c = self.decoder.counters()
+        if self.auth is not None and c["unsigned_rejected"] and not c["bad_signature"]:
+            return (f"the robot on {port} sends unsigned frames: it has no key (a firmware "
+                    "built without one, robot-sim without --key), this PC has one; give the "
+                    "robot the same key, or run both with --insecure")
+        if self.auth is not None and c["bad_signature"]:
+            return (f"the robot on {port} signs its frames with another key: give both ends "
+                    "the same key (docs/protocol.md section 9, \"Provisioning keys\")")
+        if self.auth is None and any(getattr(m, "sig", None) is not None for _, m in other):
+            return (f"the robot on {port} signs its frames (it has a key) and ignores this "
+                    "PC's unsigned ones: run with --key FILE")
+        hint = ("with a key: does the robot have the same key?" if self.auth is not None
+                else "is the robot on and the port right?")
+        return f"no PONG from {port} within {timeout:g} s ({hint})"

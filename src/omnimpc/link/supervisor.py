@@ -92,6 +92,16 @@ class OnboardReference:
         return ControlResult(u=tuple(self.applied), u_c=tuple(self.applied))
 
 
+def _applied_matches(applied: int, sent: int, saturated: bool) -> bool:
+    """Can the robot have applied ``applied`` [mV] for a command of ``sent`` [mV]?  Equal
+    (to the mV), or, when it reports SATURATED, clipped towards zero: the same sign and
+    smaller.  Never "anything goes while saturated": an attacker's over-range voltages
+    with this supervisor's seq are clipped by the robot, not excused (issue 23)."""
+    if abs(applied - sent) <= 1:
+        return True
+    return saturated and applied * sent > 0 and abs(applied) < abs(sent)
+
+
 def _spread(values) -> dict:
     """Median, 99th percentile and maximum of a list of times [s]."""
     a = np.asarray(values, dtype=float)
@@ -254,8 +264,10 @@ class Supervisor:
 
     def _check_applied(self, m) -> None:
         """A driven period's STATUS must report a command this supervisor sent, with the
-        voltages it sent (to the mV; unless the robot saturated them): anything else means
-        another transmitter is commanding the robot."""
+        voltages it sent (to the mV, or clipped towards zero where the robot says
+        SATURATED: :func:`_applied_matches`): anything else means another transmitter is
+        commanding the robot.  A REFERENCE (onboard mode) is checked by its seq only: the
+        voltages are the robot's own controller's."""
         if m.cmd_seq in self._sent:
             self._acked = True  # the robot acts on this supervisor's frames
         if not self._sent or not m.flags & StatusFlag.ENABLED:
@@ -268,8 +280,9 @@ class Supervisor:
         elif mine == ():
             why = f"STATUS {m.seq} reports command seq {m.cmd_seq}, which this supervisor " \
                   f"did not send (applied {tuple(round(v, 3) for v in m.u)} V)"
-        elif mine is not None and not m.flags & StatusFlag.SATURATED and any(
-                abs(a - b) > 1 for a, b in zip(mine, m.u_mV, strict=True)):
+        elif mine is not None and not all(
+                _applied_matches(a, c, bool(m.flags & StatusFlag.SATURATED))
+                for a, c in zip(m.u_mV, mine, strict=True)):
             why = f"STATUS {m.seq} reports {tuple(round(v, 3) for v in m.u)} V applied for " \
                   f"command seq {m.cmd_seq}, which carried {tuple(v / 1e3 for v in mine)} V"
         else:
