@@ -133,14 +133,15 @@ endef
 $(foreach b,$(FW_BOARDS),$(eval $(call FW_ELF_ONB_RULE,$(b))))
 
 # The keyed images: the key as a generated header (firmware/tools/key_header.py,
-# rewritten only when the key changes), the image and map file mode 0600.
+# rewritten only when the key changes), the image and map file created mode 0600 (umask 077:
+# never readable by others, not even until a chmod).
 define FW_KELF_RULE
 $(FW_OUT)/$(1)-key/fw_link_key.h: FW_FORCE | $(FW_QKEY)
 	@python3 firmware/tools/key_header.py $(FW_QKEY) $$@
 $(call FW_KELF,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boards/mps2/mps2.ld \
                       $(FW_HDRS) $(FW_OUT)/$(1)-key/fw_link_key.h
-	$(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS) -DFW_HAVE_LINK_KEY -I$(FW_OUT)/$(1)-key $(FW_APP) \
-	  $(FW_SIM) $(FW_LINK) $(FW_MPS2) $(ARM_LDFLAGS) \
+	umask 077 && $(ARM_CC) $(CPU_$(1)) $(ARM_CFLAGS) -DFW_HAVE_LINK_KEY -I$(FW_OUT)/$(1)-key \
+	  $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) $(ARM_LDFLAGS) \
 	  -Wl,-Map=$(FW_OUT)/$(1)-key/omnimpc-robot-$(1).map -o $$@ -lm
 	chmod 600 $$@ $(FW_OUT)/$(1)-key/omnimpc-robot-$(1).map
 endef

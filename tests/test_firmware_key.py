@@ -94,6 +94,21 @@ def test_key_file_refused(firmware, tmp_path):
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "exactly 32" in p.stderr
 
 
+@pytest.mark.parametrize("kind", ["fifo", "symlink", "open_dir"])
+def test_key_file_kinds_refused_as_load_key_does(firmware, tmp_path, kind):
+    """A FIFO (must not hang), a symbolic link, a directory others may write: refused by
+    the firmware with one line, as by omnimpc.link.keys.load_key (tests/test_link_auth.py)."""
+    from test_link_auth import BAD_KEY_FILES
+
+    make, why = {"fifo": BAD_KEY_FILES[0], "symlink": BAD_KEY_FILES[1],
+                 "open_dir": BAD_KEY_FILES[2]}[kind]
+    path = make(tmp_path)
+    p = subprocess.run([str(firmware), "--port", "pty", "--key", str(path)],
+                       capture_output=True, text=True, timeout=30)
+    assert p.returncode == 2 and p.stdout == "" and p.stderr.count("\n") == 1, p.stderr
+    assert why in p.stderr, p.stderr
+
+
 def test_session_per_start(firmware, tmp_path):
     path = tmp_path / "k.key"
     keys.generate_key_file(path)
@@ -103,7 +118,7 @@ def test_session_per_start(firmware, tmp_path):
         robot = Robot(firmware, path)
         try:
             pong, ses, got, dec = handshake(robot, key, 0x5E550000 + start, unsigned_pings=3)
-            assert pong.version == 2 and pong.sig.verified and ses.sig.verified
+            assert pong.version == 3 and pong.sig.verified and ses.sig.verified
             assert pong.sig.link_id == 1 and ses.seq == pong.seq + 1
             assert ses.rx_unsigned == 3 and ses.rx_bad_signature == 0 and ses.rx_stale == 0
             # the unsigned PINGs got no PONG: every PONG carries the signed PING's token

@@ -263,3 +263,47 @@ def test_missing_key_file_is_a_one_line_error(tmp_path):
     with pytest.raises(keys.KeyFileError, match="cannot open") as exc:
         keys.load_key(tmp_path / "nope")
     assert "\n" not in str(exc.value)
+
+
+def _fifo(tmp_path):
+    path = tmp_path / "k.fifo"
+    os.mkfifo(path, 0o600)
+    return path
+
+
+def _symlink(tmp_path):
+    target = keys.generate_key_file(tmp_path / "real.key")
+    link = tmp_path / "link.key"
+    link.symlink_to(target)
+    return link
+
+
+def _open_dir(tmp_path):
+    d = tmp_path / "shared"
+    d.mkdir()
+    path = keys.generate_key_file(d / "k.key")
+    d.chmod(0o777)
+    return path
+
+
+# what load_key and the host firmware refuse, beyond mode and size (issue 23, item 8)
+BAD_KEY_FILES = [(_fifo, "not a regular file"), (_symlink, "symbolic link"),
+                 (_open_dir, "writable by group or others")]
+
+
+@pytest.mark.parametrize(("make", "why"), BAD_KEY_FILES)
+def test_fifo_symlink_and_open_directory_are_refused_at_once(tmp_path, make, why):
+    path = make(tmp_path)
+    with pytest.raises(keys.KeyFileError, match=why) as exc:  # a FIFO must not hang it
+        keys.load_key(path)
+    assert "\n" not in str(exc.value)
+
+
+def test_keygen_never_replaces_a_file_or_follows_a_link(tmp_path):
+    other = tmp_path / "victim"
+    other.write_bytes(b"not a key")
+    link = tmp_path / "new.key"
+    link.symlink_to(other)
+    with pytest.raises(keys.KeyFileError, match="exists"):
+        keys.generate_key_file(link)  # O_EXCL | O_NOFOLLOW: the link's target untouched
+    assert other.read_bytes() == b"not a key"

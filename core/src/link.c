@@ -520,6 +520,11 @@ void oml_auth_set_nonce(oml_auth *a, const uint8_t nonce[OML_NONCE_SIZE])
     memset(a->rx, 0, sizeof a->rx);
 }
 
+void oml_auth_forget(oml_auth *a)
+{
+    if (a) memset(a->rx, 0, sizeof a->rx);
+}
+
 void oml_auth_clear(oml_auth *a)
 {
     if (a) oml_wipe(a, sizeof *a);

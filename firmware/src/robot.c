@@ -275,6 +275,11 @@ static void on_ping(fw_robot *r, const oml_frame *f)
     if (oml_pack_pong(&pong, &out) == OML_OK)
         send_frame(r, &out, r->tick); /* at once (sec. 6) */
     if (r->keyed) {
+        /* a (verified) PING starts a PC session: its timestamps start afresh, so a PC
+         * whose clock is behind an earlier one's is not rejected as stale until a
+         * reboot (sec. 8); a replayed command this would let through is dead by
+         * freshness (sec. 6) */
+        oml_auth_forget(&r->auth);
         /* right after the PONG: the same token, the nonce, the reject counters
          * (sec. 4 "SESSION", sec. 8 "Handshake with a key") */
         oml_session ses;

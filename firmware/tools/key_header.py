@@ -20,7 +20,7 @@ def main():
         return 2
     path, out = sys.argv[1], sys.argv[2]
     try:
-        fd = os.open(path, os.O_RDONLY)
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW)
     except OSError as exc:
         sys.stderr.write(f"key_header: {path}: cannot open key file: {exc.strerror}\n")
         return 2

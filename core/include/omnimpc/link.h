@@ -266,6 +266,10 @@ int oml_auth_init(oml_auth *a, const uint8_t *key, size_t key_len, uint8_t link_
  * firmware's entropy source), the PC with the nonce of a SESSION reply.
  * Forgets the timestamps accepted so far (the robot's clock restarts with it). */
 void oml_auth_set_nonce(oml_auth *a, const uint8_t nonce[OML_NONCE_SIZE]);
+/* Forget the timestamps accepted from the peers (keep key and nonce): the robot at
+ * each verified PING, a new PC session whose clock may be behind the last one's
+ * (docs/protocol.md sec. 8); a replay this opens is dead by freshness (sec. 6). */
+void oml_auth_forget(oml_auth *a);
 /* Wipe the key. */
 void oml_auth_clear(oml_auth *a);
 /* The 48 wire bytes of f, signed with timestamp max(now, last sent + 1)

@@ -20,7 +20,7 @@
  * read or write, as omnimpc.link.keys.load_key checks); the session nonce comes
  * from /dev/urandom.
  */
-#define _XOPEN_SOURCE 600
+#define _XOPEN_SOURCE 700
 
 #include <errno.h>
 #include <fcntl.h>
@@ -301,17 +301,22 @@ void hal_random(uint8_t *buf, size_t n)
 
 /* ---- the process --------------------------------------------------------- */
 
-/* Read the key file as omnimpc.link.keys.load_key does: a regular file, no
- * access for group or others, exactly 32 bytes; else one line on stderr. */
+/* Read the key file as omnimpc.link.keys.load_key does: a regular file (opened without
+ * following a symbolic link and without waiting on a FIFO), of this user, no access for
+ * group or others, in a directory group and others may not write, exactly 32 bytes;
+ * else one line on stderr. */
 static int load_key(const char *path)
 {
-    struct stat st;
+    struct stat st, dir;
     uint8_t extra;
     size_t got = 0;
-    int fd = open(path, O_RDONLY | O_NOCTTY);
+    char parent[4096];
+    const char *slash;
+    int fd = open(path, O_RDONLY | O_NOCTTY | O_NONBLOCK | O_NOFOLLOW);
     if (fd < 0) {
-        fprintf(stderr, "omnimpc-robot-host: error: %s: cannot open key file: %s\n", path,
-                strerror(errno));
+        fprintf(stderr, "omnimpc-robot-host: error: %s: %s\n", path,
+                errno == ELOOP ? "a symbolic link; give the key file itself"
+                               : strerror(errno));
         return -1;
     }
     if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
@@ -319,9 +324,33 @@ static int load_key(const char *path)
         close(fd);
         return -1;
     }
+    if (st.st_uid != geteuid()) {
+        fprintf(stderr, "omnimpc-robot-host: error: %s: owned by uid %lu, not by this user\n",
+                path, (unsigned long)st.st_uid);
+        close(fd);
+        return -1;
+    }
     if (st.st_mode & 0077) {
         fprintf(stderr, "omnimpc-robot-host: error: %s: mode %04o, group/others may access "
                 "the key; chmod 600 %s\n", path, (unsigned)(st.st_mode & 07777), path);
+        close(fd);
+        return -1;
+    }
+    slash = strrchr(path, '/');
+    if (slash == NULL) {
+        strcpy(parent, ".");
+    } else {
+        size_t len = (size_t)(slash - path);
+        if (len >= sizeof parent)
+            len = sizeof parent - 1;
+        memcpy(parent, path, len);
+        parent[len == 0 ? 1 : len] = '\0';
+        if (len == 0)
+            parent[0] = '/';
+    }
+    if (stat(parent, &dir) != 0 || (dir.st_mode & 0022)) {
+        fprintf(stderr, "omnimpc-robot-host: error: %s: its directory %s is writable by group "
+                "or others, who could replace the key\n", path, parent);
         close(fd);
         return -1;
     }

@@ -210,6 +210,10 @@ def _cmd_run(args) -> int:
                    controller="identify-plan" if args.plan else args.controller,
                    trajectory=args.plan or args.trajectory)
     print(f"omnimpc run: {result.reason}; {dumps(summary)}", file=sys.stderr)
+    jump = result.summary.get("pc_clock_jump_s") or 0.0
+    if abs(jump) > 1.0:  # the signing clock ran on the monotonic clock: nothing rejected
+        print(f"omnimpc run: warning: this PC's wall clock jumped {jump:+.1f} s during the run "
+              "(signing timestamps kept the monotonic clock)", file=sys.stderr)
     write_json(args.summary, summary)
     if result.reason == "interrupted":
         return stop.exit_code

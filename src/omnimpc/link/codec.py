@@ -357,6 +357,10 @@ class Auth:
             raise ValueError(f"nonce: {len(nonce)} bytes, expected {NONCE_SIZE}")
         lib.oml_auth_set_nonce(self._a, nonce)
 
+    def forget_peers(self) -> None:
+        """Forget the peers' timestamps (``oml_auth_forget``): the robot at each PING."""
+        lib.oml_auth_forget(self._a)
+
     def new_session(self) -> bytes:
         """The robot's side: draw a fresh random nonce (os.urandom), start it, return it."""
         nonce = os.urandom(NONCE_SIZE)

@@ -239,6 +239,7 @@ class RobotEmulator:
                     min(round(self.watchdog * 1000.0), 0xFFFF), self.cpr,
                     self.decoder.counters(), auth=self.auth), now)
                 if self.auth is not None:
+                    self.auth.forget_peers()  # a PC session starts (as the firmware)
                     self._send(codec.encode_session(self._seq.next(), msg.token,
                                                     self.auth.nonce, self.decoder.counters(),
                                                     auth=self.auth), now)

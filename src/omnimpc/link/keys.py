@@ -1,13 +1,18 @@
 """Link keys (docs/protocol.md, "Threat model"): 32 random bytes in a file only its owner reads.
 
-:func:`generate_key_file` writes a new key atomically with mode 0600;
-:func:`load_key` reads one back and refuses, with a one-line
-:class:`KeyFileError`, a file that group or others may read or write and a
-file of the wrong size.
+:func:`generate_key_file` creates a new key with mode 0600 from the start
+(``O_EXCL``: an existing file, or one created meanwhile, is never replaced
+unless asked); :func:`load_key` reads one back and refuses, with a one-line
+:class:`KeyFileError`, anything but a regular file (a FIFO, a device, a
+symbolic link: opened without following it and without waiting), a file of
+another owner, one that group or others may read or write, one in a directory
+that group or others may write (they could swap it), and a file of the wrong
+size.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import stat
 from pathlib import Path
@@ -22,53 +27,75 @@ class KeyFileError(InputError):
     """A key file that cannot be used (missing, too open, wrong size)."""
 
 
-def generate_key_file(path, overwrite: bool = False) -> Path:
-    """Write a new key (``os.urandom``) to ``path`` with mode 0600, atomically.
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
 
-    The key is written to a temporary file created 0600 in the same directory,
-    flushed to disk, then renamed over ``path``; an existing ``path`` is kept
-    (:class:`KeyFileError`) unless ``overwrite``.
+
+def generate_key_file(path, overwrite: bool = False) -> Path:
+    """Write a new key (``os.urandom``) to ``path`` with mode 0600 from the start.
+
+    Without ``overwrite`` the file is created with ``O_EXCL | O_NOFOLLOW``: an
+    existing ``path`` (or one created between a check and the write, or a symbolic
+    link) is kept and :class:`KeyFileError` raised.  With ``overwrite`` the key goes to
+    a temporary file (``O_EXCL``, 0600) in the same directory, flushed, then renamed
+    over ``path``.
     """
     path = Path(path)
-    if path.exists() and not overwrite:
-        raise KeyFileError(f"{path}: exists; not replacing a key (overwrite=True to do so)")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    data = os.urandom(KEY_SIZE)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+    target = path if not overwrite else path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        fd = os.open(target, flags, 0o600)
+    except FileExistsError:
+        raise KeyFileError(f"{path}: exists; not replacing a key (overwrite=True to do "
+                           "so)") from None
+    except OSError as exc:
+        raise KeyFileError(f"{path}: cannot create key file: {exc.strerror}") from None
     try:
         os.fchmod(fd, 0o600)  # whatever the umask
-        data = os.urandom(KEY_SIZE)
-        view = memoryview(data)
-        while view:
-            view = view[os.write(fd, view):]
+        _write_all(fd, data)
         os.fsync(fd)
     except BaseException:
         os.close(fd)
-        tmp.unlink(missing_ok=True)
+        target.unlink(missing_ok=True)
         raise
     os.close(fd)
-    try:
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    if overwrite:
+        try:
+            os.replace(target, path)
+        except BaseException:
+            target.unlink(missing_ok=True)
+            raise
     return path
 
 
 def load_key(path) -> bytes:
-    """The 32-byte key in ``path``; :class:`KeyFileError` if missing, readable or writable
-    by group or others, or not exactly 32 bytes."""
+    """The 32-byte key in ``path``; :class:`KeyFileError` (module docstring) otherwise."""
     path = Path(path)
+    flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NOCTTY", 0)
     try:
-        fd = os.open(path, os.O_RDONLY)
+        fd = os.open(path, flags)  # a FIFO opens at once (no writer needed), never hangs
     except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise KeyFileError(f"{path}: a symbolic link; give the key file itself") from None
         raise KeyFileError(f"{path}: cannot open key file: {exc.strerror}") from None
     try:
         st = os.fstat(fd)  # the file opened, not a name that may change under us
         if not stat.S_ISREG(st.st_mode):
-            raise KeyFileError(f"{path}: not a regular file")
+            raise KeyFileError(f"{path}: not a regular file (a key file is 32 bytes on disk)")
+        if st.st_uid != os.geteuid():
+            raise KeyFileError(f"{path}: owned by uid {st.st_uid}, not by this user "
+                               f"({os.geteuid()})")
         if st.st_mode & 0o077:
             raise KeyFileError(f"{path}: mode {stat.S_IMODE(st.st_mode):04o}, group/others "
                                f"may access the key; chmod 600 {path}")
+        parent = os.stat(path.parent if str(path.parent) else ".")
+        if parent.st_mode & 0o022:
+            raise KeyFileError(f"{path}: its directory {path.parent} is writable by group or "
+                               f"others (mode {stat.S_IMODE(parent.st_mode):04o}), who could "
+                               "replace the key; keep it in a directory only you may write")
         data = os.read(fd, KEY_SIZE + 1)
     finally:
         os.close(fd)

@@ -6,6 +6,7 @@ with the ``clock()`` time [s] of the read that completed it.
 
 from __future__ import annotations
 
+import os
 import time
 
 from . import codec
@@ -29,10 +30,23 @@ class LinkSession:
     def __init__(self, transport, clock=time.monotonic, key: bytes | None = None) -> None:
         self.transport = transport
         self.clock = clock
-        self.auth = codec.Auth(key, link_id=0) if key is not None else None
+        # signing time: the wall clock at start, then the monotonic clock, so a jump of
+        # the wall clock during a run changes nothing on the wire (clock_jump() says it)
+        self._wall0, self._mono0 = time.time(), time.monotonic()
+        self.auth = codec.Auth(key, link_id=0, clock=self.sign_clock) \
+            if key is not None else None
         self.decoder = codec.Decoder(self.auth)
         self.seq = codec.SeqCounter()
         self.tx_frames = 0
+
+    def sign_clock(self) -> float:
+        """Seconds since 1970 for the signing timestamps: monotonic from the start."""
+        return self._wall0 + (time.monotonic() - self._mono0)
+
+    def clock_jump(self) -> float:
+        """How far the wall clock has moved from :meth:`sign_clock` [s] (0 if it has not
+        been set since the start; a jump is reported, never used)."""
+        return time.time() - self.sign_clock()
 
     # -- sending -------------------------------------------------------
     def send(self, frame: bytes) -> None:
@@ -105,7 +119,6 @@ class LinkSession:
         """
         end = self.clock() + timeout
         other: list[tuple[float, object]] = []
-        token = 0x0C0FFEE0
         pong = session = None
 
         def answered(m) -> bool:
@@ -115,7 +128,7 @@ class LinkSession:
         # One token for the whole handshake, PINGed again every interval: a robot that
         # answers late (a board still booting, QEMU's pty connecting) answers a PING of
         # this handshake, whichever, and its PONG (and SESSION) still match.
-        token = (token + (int(self.clock() * 1e3) & 0xFFFF) + 1) & 0xFFFFFFFF
+        token = int.from_bytes(os.urandom(4), "little")  # the OS's CSPRNG, not the clock
         if self.auth is not None:  # its SESSION reply sets the nonce (codec.Decoder)
             self.decoder.expect_session(token)
         while self.clock() < end:

@@ -202,14 +202,23 @@ class Supervisor:
             raise HandshakeError("the robot reports no encoder resolution (counts_per_rev 0)")
         self.robot = pong
         deadline = s.clock() + max(1.0, 10 * self.T)
-        msgs = early + s.receive_until(deadline, lambda m: isinstance(m, codec.Status))
-        statuses = [(t, m) for t, m in msgs if isinstance(m, codec.Status)]
+
+        def fresh(m) -> bool:
+            # the origin is a STATUS of the robot's present: not older than its PONG's clock
+            # (a restarted PC must not anchor odometry on an old STATUS replayed to it)
+            return isinstance(m, codec.Status) and \
+                wrap32(m.t_ms - pong.t_ms) > -pong.period_ms
+
+        msgs = s.receive_until(deadline, fresh)
+        statuses = [(t, m) for t, m in msgs if fresh(m)]
         if not statuses:
-            raise HandshakeError("the robot answers PING but sends no STATUS")
+            raise HandshakeError("the robot answers PING but sends no STATUS newer than its "
+                                 "PONG")
         base = statuses[-1][1]
         tick = (base.t_ms // pong.period_ms) & 0xFF
         # the robot's pose at the origin status: POSE frames are reported in the run's frame
-        self._origin = next((np.array(m.pose) for _, m in msgs
+        after = msgs[next(i for i, (_, m) in enumerate(msgs) if m is base):]
+        self._origin = next((np.array(m.pose) for _, m in after[1:2]
                              if isinstance(m, codec.Pose) and m.tick == tick), None)
         return statuses[-1]
 
@@ -245,6 +254,16 @@ class Supervisor:
                                 arrivals=list(getattr(g, "arrivals", [])),
                                 summary=self.summary)
 
+    def _awaited(self, m, want: int) -> bool:
+        """Is ``m`` what period ``want`` waits for: the STATUS ending robot period ``want - 1``,
+        and with ``pose_source="robot"`` the POSE that follows it (or a later STATUS)?"""
+        if isinstance(m, codec.Status):
+            n = self._periods_of(m)
+            return n >= want + 1 if self.pose_source == "robot" else n >= want
+        if isinstance(m, codec.Pose) and self.pose_source == "robot":
+            return m.tick == ((self._base_ms // self.robot.period_ms) + want) & 0xFF
+        return False
+
     def _periods_of(self, status) -> int:
         return round(wrap32(status.t_ms - self._base_ms) / self.robot.period_ms)
 
@@ -252,6 +271,7 @@ class Supervisor:
         """Fold received messages into odometry, poses and robot-side counters."""
         for t, m in msgs:
             if isinstance(m, codec.Status):
+                self._rx_status = m  # the STATUS a POSE right after it belongs to
                 self._check_applied(m)
                 if self.odo.update(m.t_ms, m.counts):
                     self._status, self._arrival = m, t
@@ -260,7 +280,13 @@ class Supervisor:
                         self._robot_stale += bool(m.flags & StatusFlag.STALE)
                         self._robot_watchdog += bool(m.flags & StatusFlag.WATCHDOG)
             elif isinstance(m, codec.Pose):
-                self._poses[m.tick] = m
+                # the POSE of the STATUS just received (its tick says so), never one 256
+                # periods old found by tick mod 256 (issue 23, item 4)
+                st = self._rx_status
+                if st is not None and m.tick == (st.t_ms // self.robot.period_ms) & 0xFF:
+                    self._poses[st.t_ms] = m
+                    while len(self._poses) > 8:
+                        self._poses.pop(next(iter(self._poses)))
 
     def _check_applied(self, m) -> None:
         """A driven period's STATUS must report a command this supervisor sent, with the
@@ -323,13 +349,15 @@ class Supervisor:
         ctrl, guidance = self.controller, self.guidance
         self.odo = EncoderOdometry(self.params, self.robot.counts_per_rev, self.start_pose)
         self.odo.start(base.t_ms, base.counts)
-        self._base_ms, base_tick = base.t_ms, base.t_ms // self.robot.period_ms
+        self._base_ms = base.t_ms
         self._status, self._arrival, self._poses = base, arrival, {}
+        self._rx_status = base
         self._robot_stale = self._robot_watchdog = 0
         self._sent, self._foreign, self._foreign_why, self.foreign_at = {}, 0, None, None
         self._acked = False
         self._foreign_t_ms = None
         self._pending, self._unapplied, self._unapplied_total = {}, 0, 0
+        self._clock_jump = 0.0
         self._last_applied = None  # cmd_seq of the last driven STATUS
         s.clear_counters()  # count exactly the frames after the last one received
         first_seq = (s.decoder.next_seq - 1) & 0xFFFF
@@ -350,15 +378,16 @@ class Supervisor:
             if deadline > now:
                 self.sleep(deadline - now)
             wake = clock()
+            jump = getattr(s, "clock_jump", lambda: 0.0)()
+            if abs(jump) > abs(self._clock_jump):  # reported; the signing clock ignores it
+                self._clock_jump = jump
             want = k + 1  # the status that ends robot period k
             # Woken late, the robot may have been held up by the same hiccup: give its status
             # a moment, but leave the command time to reach the robot before its next tick.
             listen = max(deadline + self.window * T, min(wake + self.MIN_WAIT * T,
                                                          deadline + self.LAST_CALL * T))
             try:
-                self._absorb(s.receive_until(
-                    listen,
-                    lambda m, w=want: isinstance(m, codec.Status) and self._periods_of(m) >= w))
+                self._absorb(s.receive_until(listen, lambda m, w=want: self._awaited(m, w)))
             except LinkError as exc:
                 reason, self.link_error = "link-error", exc.strerror or str(exc)
                 break
@@ -380,8 +409,7 @@ class Supervisor:
                     reason = "link-lost"
                     break
                 pose = self.odo.predict(want - self.odo.periods)
-            tick = (base_tick + want) & 0xFF
-            robot_pose = self._poses.get(tick) if fresh else None
+            robot_pose = self._poses.get(self._status.t_ms) if fresh else None
             reported = self._in_run_frame(robot_pose.pose) if robot_pose is not None else None
             if self.pose_source == "robot" and reported is not None:
                 pose = reported
@@ -464,7 +492,8 @@ class Supervisor:
             "foreign_detected_period": self.foreign_at,
             "foreign_status_t_ms": self._foreign_t_ms,
             "robot_watchdog": self._robot_watchdog, "link": c,
-            "unapplied_periods": self._unapplied_total,
+            "unapplied_commands": self._unapplied_total,
+            "pc_clock_jump_s": self._clock_jump,
             # errors between the origin status and the last valid frame, for exact accounting
             "link_at_last_frame": self.session.decoder.counters(at_last_frame=True),
             "first_seq": first_seq, "last_seq": (nxt - 1) & 0xFFFF if nxt is not None else None,
