@@ -2,23 +2,29 @@
 
 ``robot-sim`` is the robot, ``run`` the supervisor.  Between them a relay
 stands for the radio channel: it forwards both directions and records what
-the PC sends, as anyone listening on the channel could.  The attacker is a
-second writer on the robot's port.  Without a key the supervisor must notice
-a takeover within 3 periods (the robot's STATUS frames report a command it
-did not send); with a key the robot must apply no foreign, replayed or
-flooded command and the square must complete.
+the PC sends, as anyone listening on the channel could; in the attacks of
+issue 23 it also holds back, releases and injects frames (ATTACK_RELAY).  The
+other attacker is a second writer on the robot's port.  Everything is judged
+in robot time: the emulator's per-period log (what it applied, its true pose)
+and the supervisor's summary (the robot time of the STATUS that gave the attack
+away).  Each test prints its row of the attack table (docs/protocol.md sec. 9).
+
+The PING flood against the firmware's watchdog is firmware/tools/flood.py
+(make firmware-test): it needs the host firmware's blocking transmitter.
 """
 
 import csv
 import json
+import math
 import select
 import subprocess
 import sys
+import time
 
 import pytest
 
 from linkkit import stop_process
-from omnimpc.link import keys
+from omnimpc.link import codec, keys
 
 PY = [sys.executable, "-m", "omnimpc.cli"]
 
@@ -139,38 +145,24 @@ def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):
         finish(relay, relay_err)
 
 
-def test_without_a_key_a_takeover_is_detected_within_3_periods(tmp_path):
-    r = run_square(tmp_path, [], [], attacker=["10", "2.0", "0"])
+def test_without_a_key_blind_commands_and_late_replays_are_never_applied(tmp_path):
+    """A second writer sending commands that answer no STATUS, and the radio's capture of
+    the run replayed 1 s late: the robot applies none of them (freshness, docs/protocol.md
+    sec. 6), counts them as late, and the square goes on."""
+    r = run_square(tmp_path, [], ["--duration", "6"], attacker=["4", "1.0", "0"],
+                   replay_delay=1.0)
     finish(r["emu"], r["emu_err"])
-    assert r["rc"] == 3, r["err"][-1500:]
-    assert "another transmitter is commanding the robot" in r["err"]
     assert "unauthenticated" in r["err"]
     emu = rows(tmp_path / "emu.csv")
-    first = next(int(e["tick"]) for e in emu if e["fresh"] == 1 and e["cmd_seq"] >= 30000)
-    summary = json.loads((tmp_path / "run.json").read_text())
-    assert summary["reason"] == "foreign-commands"
-    # robot periods from the first one driven by the attacker to the STATUS that gave it away
-    detected_after = round(summary["foreign_status_t_ms"] / 50) - first
-    assert 1 <= detected_after <= 3, (first, summary)
-    print(f"\nunkeyed takeover: attacker sent {r['attack_sent']} frames; the robot applied "
-          f"the first in period {first}; the supervisor stopped after {detected_after} "
-          "period(s)")
-
-
-def test_without_a_key_a_replay_during_the_run_is_detected(tmp_path):
-    r = run_square(tmp_path, [], [], replay_delay=1.0)  # the radio's capture, 1 s late
-    finish(r["emu"], r["emu_err"])
-    assert r["rc"] == 3, r["err"][-1500:]
-    assert "another transmitter is commanding the robot" in r["err"] and "replayed" in r["err"]
-    summary = json.loads((tmp_path / "run.json").read_text())
-    emu = rows(tmp_path / "emu.csv")
-    applied = [(int(e["tick"]), int(e["cmd_seq"])) for e in emu if e["fresh"] == 1]
-    back = next(t for (t, s), (_, s0) in zip(applied[1:], applied, strict=False)
-                if ((s - s0) & 0xFFFF) > 0x8000)
-    detected_after = round(summary["foreign_status_t_ms"] / 50) - back
-    assert 1 <= detected_after <= 3, (back, summary)
-    print(f"\nunkeyed replay 1 s late: first replayed command applied in period {back}; "
-          f"the supervisor stopped after {detected_after} period(s)")
+    applied = [int(e["cmd_seq"]) for e in emu if e["fresh"] == 1]
+    assert applied and max(applied) < 30000  # none of the attacker's
+    back = [(a, b) for a, b in zip(applied, applied[1:], strict=False)
+            if ((b - a) & 0xFFFF) > 0x8000 or a == b]
+    assert back == []  # no replayed command of the run applied
+    robot = json.loads((tmp_path / "emu.json").read_text())
+    assert robot["late"] >= r["attack_sent"] > 50
+    print(f"\nattack | no key | blind commands {r['attack_sent']} + replay 1 s late | applied 0 "
+          f"| robot counted {robot['late']} late | moved 0 m by the attack")
 
 
 @pytest.fixture(scope="module")
@@ -217,3 +209,151 @@ def test_keyed_capture_replayed_after_the_run_drives_nothing(keyed):
     robot = json.loads((tmp / "emu.json").read_text())
     print(f"\nkeyed: {out.stdout.strip()} captured writes replayed after the run: 0 applied "
           f"(robot: stale {robot['rx_stale']}, bad signature {robot['rx_bad_signature']})")
+
+
+# ---- issue 23: a relay that holds back, releases and injects ----------------------------
+ATTACK_RELAY = r"""
+import json, os, select, sys, time, tty
+from omnimpc.link import codec
+robot_port, mode, stop_file, out = sys.argv[1:5]
+robot = os.open(robot_port, os.O_RDWR | os.O_NOCTTY)
+master, slave = os.openpty()
+tty.setraw(master); tty.setraw(slave)
+print(os.ttyname(slave), flush=True)
+
+def frames(buf):
+    # whole frames at the front of buf (the senders write whole frames, no garbage)
+    out = []
+    while len(buf) >= 2:
+        n = 48 if buf[1] == 0xB0 else 32
+        if len(buf) < n:
+            break
+        out.append(bytes(buf[:n])); del buf[:n]
+    return out
+
+up, down, held = bytearray(), bytearray(), []
+spy = codec.Decoder()           # no key: what anyone on the channel reads
+pc_seq, injected, released = None, 0, 0
+while not os.path.exists(stop_file):
+    r, _, _ = select.select([master, robot], [], [], 0.005)
+    if master in r:                                   # PC -> robot
+        up += os.read(master, 4096)
+        for f in frames(up):
+            pc_seq = f[3] | f[4] << 8
+            if mode == "hold" and f[2] in (codec.MsgType.COMMAND, codec.MsgType.REFERENCE):
+                held.append(f)                        # never reaches the robot (for now)
+            else:
+                os.write(robot, f)
+    if robot in r:                                    # robot -> PC
+        data = os.read(robot, 4096)
+        down += data
+        if mode == "preempt" and pc_seq is not None:
+            for f in frames(down):
+                for m in spy.feed(f):
+                    if isinstance(m, codec.Status):   # answer it first, as the PC's next
+                        os.write(robot, codec.encode_command(
+                            (pc_seq + 1) & 0xFFFF, (30.0, 30.0, 30.0), m.seq,
+                            status_t_ms=m.t_ms))
+                        injected += 1
+        else:
+            down.clear()
+        try:
+            os.write(master, data)
+        except OSError:
+            pass
+if mode == "hold":                                    # the supervisor is gone: release
+    time.sleep(0.5)
+    for f in held:
+        os.write(robot, f)
+        released += 1
+        time.sleep(len(f) * 10 / 57600)               # at the line rate
+json.dump({"held": len(held), "released": released, "injected": injected}, open(out, "w"))
+"""
+
+
+def run_relayed(tmp_path, mode, robot_args, run_args, after=0.0):
+    """robot-sim <- ATTACK_RELAY (mode) <- run; the robot keeps running ``after`` [s] once the
+    relay has finished, so what it did with the released frames is in its log."""
+    emu, robot_port, emu_err = start([*PY, "robot-sim", "--port", "pty", "--duration", "120",
+                                      "--log", str(tmp_path / "emu.csv"), "--summary",
+                                      str(tmp_path / "emu.json"), *robot_args], tmp_path, "emu")
+    stop_file = tmp_path / "stop"
+    relay, pc_port, relay_err = start([sys.executable, "-c", ATTACK_RELAY, robot_port, mode,
+                                       str(stop_file), str(tmp_path / "relay.json")],
+                                      tmp_path, "relay")
+    try:
+        sup = subprocess.run([*PY, "run", "--port", pc_port, "--quiet", "--link-loss", "20",
+                              "--log", str(tmp_path / "run.csv"), "--summary",
+                              str(tmp_path / "run.json"), *run_args],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                             timeout=150)
+        n_before = len(rows(tmp_path / "emu.csv"))
+        stop_file.write_text("")
+        relay.wait(60)
+        if after:
+            time.sleep(after)
+    finally:
+        stop_file.write_text("")
+        finish(relay, relay_err)
+        finish(emu, emu_err)
+    return {"rc": sup.returncode, "err": sup.stderr, "n_before": n_before,
+            "relay": json.loads((tmp_path / "relay.json").read_text()),
+            "emu": rows(tmp_path / "emu.csv"), "robot": json.loads((tmp_path / "emu.json")
+                                                                   .read_text()),
+            "summary": json.loads((tmp_path / "run.json").read_text())}
+
+
+def moved(rows_):
+    """Path length of the robot's true position over these log rows [m]."""
+    return sum(math.hypot(b["x_m"] - a["x_m"], b["y_m"] - a["y_m"])
+               for a, b in zip(rows_, rows_[1:], strict=False))
+
+
+def test_keyed_commands_held_back_and_released_later_drive_nothing(tmp_path):
+    """Issue 23, item 1: the relay holds every COMMAND of a keyed run and releases them
+    after ``run`` has stopped.  The supervisor stops with exit 3 (its commands are not
+    applied) within a few periods; the robot applies none of the released commands: each
+    answers a STATUS long gone (freshness), though its tag and timestamp are good."""
+    key = keys.generate_key_file(tmp_path / "robot.key")
+    r = run_relayed(tmp_path, "hold", ["--key", str(key)], ["--key", str(key)], after=1.0)
+    assert r["rc"] == 3 and "applied none of the last 5 commands" in r["err"], r["err"][-800:]
+    s = r["summary"]
+    assert s["reason"] == "not-applied"
+    # robot time: the robot's first period the run had a command for, to the STATUS that
+    # made the supervisor stop - the 5 commands' freshness windows, 3 periods each
+    detected = s["periods"]
+    assert detected <= 5 + codec.FRESH_STATUSES + 3, s
+    after = r["emu"][r["n_before"]:]
+    assert r["relay"]["released"] == r["relay"]["held"] >= 5
+    # nothing drove, ever (the supervisor's motors-off commands are always obeyed)
+    assert after and not any(e["fresh"] == 1 and e["enabled"] == 1 for e in r["emu"])
+    assert r["robot"]["late"] >= r["relay"]["released"] - 3  # the stops are always obeyed
+    m = moved(r["emu"])
+    assert m == 0.0
+    print(f"\nattack | key | hold every COMMAND, release after the run | released "
+          f"{r['relay']['released']} | applied 0 | detected after {detected} periods "
+          f"(not-applied, exit 3) | moved {m:.2f} m")
+
+
+def test_without_a_key_a_preempting_saturated_takeover_is_detected(tmp_path):
+    """Issue 23, item 3: the relay reads each STATUS and at once sends a COMMAND answering
+    it with the PC's next seq and 30 V (the robot clips to 6 V, SATURATED): it arrives
+    before the PC's, which the robot then ignores (one command per STATUS).  The STATUS
+    reports the PC's seq with 6 V the PC never sent: detected by the first STATUS the
+    supervisor checks (the attack may start during its handshake, before it checks)."""
+    r = run_relayed(tmp_path, "preempt", ["--insecure"], ["--insecure"])
+    assert r["rc"] == 3 and "another transmitter is commanding the robot" in r["err"], \
+        r["err"][-800:]
+    s = r["summary"]
+    emu = r["emu"]
+    hit = [e for e in emu if e["fresh"] == 1 and e["u1"] == e["u2"] == e["u3"] == 6.0]
+    assert hit, "the attack never drove the robot"
+    first = int(hit[0]["tick"])
+    detected = round(s["foreign_status_t_ms"] / 50) - first
+    # the attack can start during the handshake: robot time from its first applied command
+    # is reported; the supervisor stops at the first STATUS it checks, its period 0 or 1
+    assert detected >= 1 and s["foreign_detected_period"] <= 1, (first, s)
+    m = moved([e for e in emu if first <= e["tick"] <= first + detected])
+    print(f"\nattack | no key | pre-empt each STATUS, PC's seq, 30 V | injected "
+          f"{r['relay']['injected']} | applied {len(hit)} | detected after {detected} "
+          f"period(s) | moved {m:.3f} m")

@@ -296,8 +296,10 @@ class Supervisor:
         voltages are the robot's own controller's."""
         if m.cmd_seq in self._sent:
             self._acked = True  # the robot acts on this supervisor's frames
-        if not self._sent or not m.flags & StatusFlag.ENABLED:
-            return  # nothing sent yet, or motors off / zeroed by the watchdog
+        if not m.flags & StatusFlag.ENABLED:
+            return  # motors off / zeroed by the watchdog
+        if not self._sent and m.flags & StatusFlag.STALE:
+            return  # nothing sent yet: an earlier run's last command, held (watchdog ahead)
         mine = self._sent.get(m.cmd_seq, ())  # None: a REFERENCE (onboard mode)
         last, self._last_applied = self._last_applied, m.cmd_seq
         if last is not None and ((m.cmd_seq - last) & 0xFFFF) > 0x8000:
