@@ -102,6 +102,7 @@ const char *oml_error_string(int error)
     case OML_ERR_STALE: return "stale timestamp (replay)";
     case OML_ERR_UNSIGNED: return "unsigned frame (a key is configured)";
     case OML_ERR_SESSION: return "session message before the session nonce is known";
+    case OML_ERR_DIRECTION: return "signed with this end's own link id (a reflected frame)";
     default: return "unknown error";
     }
 }
@@ -584,6 +585,10 @@ int oml_auth_verify(oml_auth *a, oml_frame *f)
     int i, session, ok;
     if (!a || !f) return OML_ERR_NULL;
     if (f->auth == OML_AUTH_NONE) return OML_ERR_UNSIGNED;
+    /* direction: the link id is in the tag; a frame of this end's own link id can only be
+     * one of its own frames sent back (harmless while every type is one-way, refused
+     * so that it stays harmless) */
+    if (f->link_id == a->link_id) return OML_ERR_DIRECTION;
     session = oml_type_in_session(f->type);
     if (session && !a->have_nonce) return OML_ERR_SESSION;
     signed_head(f, f->link_id, f->timestamp, head);

@@ -119,7 +119,7 @@ static void test_types(void)
     CHECK(!oml_type_known(0x00) && !oml_type_known(0xFF) && !oml_type_known(OML_STX0));
     CHECK(oml_schema(0x11) == NULL && oml_crc_extra(0x11) == 0);
     CHECK(strcmp(oml_type_string(0x11), "UNKNOWN") == 0);
-    for (i = 0; i <= OML_ERR_SESSION + 1; ++i) CHECK(oml_error_string(i) != NULL);
+    for (i = 0; i <= OML_ERR_DIRECTION + 1; ++i) CHECK(oml_error_string(i) != NULL);
 }
 
 /* Byte layout of a STATUS written out by hand from docs/protocol.md. */
@@ -582,6 +582,21 @@ static void test_signed_round_trip_and_rejections(void)
     CHECK(feed_n(&d, plain, sizeof plain, &f) == 1 && f.auth == OML_AUTH_NONE);
 }
 
+/* Direction: a frame signed with the receiver's own link id (its own frame reflected
+ * back) is refused before its tag is even computed. */
+static void test_reflected_frame(void)
+{
+    oml_auth robot, pc;
+    oml_frame f;
+    uint8_t b[OML_SIGNED_FRAME_SIZE];
+    keyed_pair(&robot, &pc, KEY, 1);
+    signed_sample(&robot, OML_MSG_STATUS, 3, 1000u, b);
+    CHECK(oml_frame_decode_n(b, sizeof b, &f) == OML_OK);
+    CHECK(oml_auth_verify(&robot, &f) == OML_ERR_DIRECTION);
+    CHECK(oml_frame_decode_n(b, sizeof b, &f) == OML_OK);
+    CHECK(oml_auth_verify(&pc, &f) == OML_OK);
+}
+
 static void test_signing_rules(void)
 {
     oml_auth a, r;
@@ -759,6 +774,7 @@ int main(void)
     test_types();
     test_layout_by_hand();
     reference_layout();
+    test_reflected_frame();
     command_layout();
     freshness_rule();
     test_round_trip();

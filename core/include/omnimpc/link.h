@@ -120,7 +120,8 @@ typedef enum {
     OML_ERR_SIGNATURE = 8, /* signed, but the tag is wrong (another key, another session) */
     OML_ERR_STALE = 9,     /* signed, but the timestamp is not newer than the link's last */
     OML_ERR_UNSIGNED = 10, /* unsigned frame where a key is configured */
-    OML_ERR_SESSION = 11   /* session message without a session nonce (no handshake yet) */
+    OML_ERR_SESSION = 11,  /* session message without a session nonce (no handshake yet) */
+    OML_ERR_DIRECTION = 12 /* signed with the receiver's own link id: a reflected frame */
 } oml_error;
 
 /* oml_frame.auth */
@@ -277,7 +278,8 @@ void oml_auth_clear(oml_auth *a);
  * OML_ERR_SESSION (a session message before the nonce is known),
  * OML_ERR_RANGE (the 48-bit timestamp would overflow). */
 int oml_frame_sign(oml_auth *a, const oml_frame *f, uint64_t now, uint8_t out[OML_SIGNED_FRAME_SIZE]);
-/* Check a decoded frame: OML_ERR_UNSIGNED (auth NONE), OML_ERR_SESSION,
+/* Check a decoded frame: OML_ERR_UNSIGNED (auth NONE), OML_ERR_DIRECTION (its link id is
+ * this end's own: one of its own frames reflected back), OML_ERR_SESSION,
  * OML_ERR_SIGNATURE (tag compared in constant time), OML_ERR_STALE (session
  * message not newer than its link's last); on OML_OK the link's timestamp is
  * updated and f->auth becomes OML_AUTH_VERIFIED. */
