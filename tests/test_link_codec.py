@@ -435,3 +435,31 @@ def test_bad_pty_path_is_a_clear_error():
 
     with pytest.raises(LinkError, match="cannot open"):
         SerialTransport(os.path.join("/nonexistent", "tty"))
+
+
+# ---- the shared vectors of version 3 (tests/link_vectors.py, core/tests/link_vectors.h) --
+def test_shared_vectors_are_the_documents_and_the_codec_makes_them():
+    import link_vectors as lv
+
+    # the header C checks link.c against is exactly the independent derivation
+    assert lv.HEADER.read_text(encoding="ascii") == lv.header_text()
+    want = dict(lv.vectors())
+    c, r = lv.COMMAND_FIELDS, lv.REFERENCE_FIELDS
+    assert codec.encode_command(7, [v / 1000 for v in c["u_mV"]], c["status_seq"],
+                                status_t_ms=c["status_t_ms"]) == want["command"]
+    rows = [[row[0] * 1e-4, row[1] * 1e-4, row[2] * 1e-3] for row in r["xbar"]]
+    assert codec.encode_reference(4, rows, status_seq=r["status_seq"],
+                                  status_t_ms=r["status_t_ms"]) == want["reference"]
+    ts = lv.TIMESTAMP
+    # a clock 0.4 of a 10 us unit past ts: the timestamp is truncated to ts whatever the
+    # round-off (a double near 1.4e9 s resolves 2.4e-7 s, 0.024 of a unit)
+    pc = codec.Auth(lv.KEY, link_id=lv.LINK_PC, nonce=lv.NONCE,
+                    clock=lambda: codec._EPOCH_2015 + (ts + 0.4) / 100_000.0)
+    signed_cmd = codec.encode_command(7, [v / 1000 for v in c["u_mV"]], c["status_seq"],
+                                      auth=pc, status_t_ms=c["status_t_ms"])
+    assert signed_cmd == want["command_signed"]
+    assert codec.encode_reference(4, rows, auth=pc, status_seq=r["status_seq"],
+                                  status_t_ms=r["status_t_ms"]) == want["reference_signed"]
+    robot = codec.Auth(lv.KEY, link_id=1, nonce=lv.NONCE)
+    m = codec.decode_frame(want["command_signed"], auth=robot)
+    assert m.status_t_ms == 150 and m.sig.verified and m.sig.timestamp == ts

@@ -15,6 +15,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "link_vectors.h"
 #include "testkit.h"
 
 /* ---------------------------------------------------------------- helpers */
@@ -597,6 +598,53 @@ static void test_reflected_frame(void)
     CHECK(oml_auth_verify(&pc, &f) == OML_OK);
 }
 
+/* The shared vectors of version 3 (tests/link_vectors.py: struct, a bitwise CRC and
+ * Python's hmac, from the document): link.c makes exactly those bytes. */
+static const oml_vector *vector(const char *name)
+{
+    size_t i;
+    for (i = 0; i < sizeof OML_VECTORS / sizeof OML_VECTORS[0]; ++i)
+        if (strcmp(OML_VECTORS[i].name, name) == 0) return &OML_VECTORS[i];
+    return NULL;
+}
+
+static void test_shared_vectors(void)
+{
+    oml_command c = {{1234, -6000, 0}, 6, OML_CMD_ENABLE, 150u};
+    oml_reference r = {{{3000, -1235, 1235}, {-32767, 32767, -32767}, {1, 0, -1}},
+                       0xA1B2, 0x0C0D0E0Fu, OML_REF_ENABLE};
+    uint8_t key[OML_KEY_SIZE], nonce[OML_NONCE_SIZE], b[OML_SIGNED_FRAME_SIZE];
+    oml_frame fc, fr, back;
+    oml_auth pc, robot;
+    const oml_vector *v;
+    int i;
+    for (i = 0; i < OML_KEY_SIZE; ++i) key[i] = (uint8_t)i;
+    for (i = 0; i < OML_NONCE_SIZE; ++i) nonce[i] = (uint8_t)(8 + i);
+    CHECK(oml_pack_command(&c, &fc) == OML_OK);
+    fc.seq = 7;
+    CHECK(oml_pack_reference(&r, &fr) == OML_OK);
+    fr.seq = 4;
+    v = vector("command");
+    CHECK(v && v->len == 32 && oml_frame_encode(&fc, b) == OML_OK && memcmp(b, v->bytes, 32) == 0);
+    v = vector("reference");
+    CHECK(v && v->len == 32 && oml_frame_encode(&fr, b) == OML_OK && memcmp(b, v->bytes, 32) == 0);
+    CHECK(oml_auth_init(&pc, key, sizeof key, 0) == OML_OK);
+    oml_auth_set_nonce(&pc, nonce);
+    v = vector("command_signed");
+    CHECK(v && v->len == 48 && oml_frame_sign(&pc, &fc, OML_VECTOR_TIMESTAMP, b) == OML_OK &&
+          memcmp(b, v->bytes, 48) == 0);
+    v = vector("reference_signed");
+    CHECK(v && v->len == 48 && oml_frame_sign(&pc, &fr, OML_VECTOR_TIMESTAMP, b) == OML_OK &&
+          memcmp(b, v->bytes, 48) == 0); /* the clock stalled: last + 1 */
+    /* and the robot's end takes them */
+    CHECK(oml_auth_init(&robot, key, sizeof key, 1) == OML_OK);
+    oml_auth_set_nonce(&robot, nonce);
+    v = vector("command_signed");
+    CHECK(v && oml_frame_decode_n(v->bytes, 48, &back) == OML_OK &&
+          oml_auth_verify(&robot, &back) == OML_OK && oml_unpack_command(&back, &c) == OML_OK &&
+          c.status_t_ms == 150u);
+}
+
 static void test_signing_rules(void)
 {
     oml_auth a, r;
@@ -775,6 +823,7 @@ int main(void)
     test_layout_by_hand();
     reference_layout();
     test_reflected_frame();
+    test_shared_vectors();
     command_layout();
     freshness_rule();
     test_round_trip();
