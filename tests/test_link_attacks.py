@@ -357,3 +357,80 @@ def test_without_a_key_a_preempting_saturated_takeover_is_detected(tmp_path):
     print(f"\nattack | no key | pre-empt each STATUS, PC's seq, 30 V | injected "
           f"{r['relay']['injected']} | applied {len(hit)} | detected after {detected} "
           f"period(s) | moved {m:.3f} m")
+
+
+# ---- issue 23, items 4 and 5: what the supervisor takes as the robot's pose and origin --
+class _Scripted:
+    """A LinkSession stand-in: a PONG, then the given messages, all at once."""
+
+    class transport:  # noqa: N801 - the attribute LinkSession has
+        @staticmethod
+        def discard_input():
+            pass
+
+    def __init__(self, pong, msgs):
+        self.pong, self.msgs = pong, list(msgs)
+
+    def clock(self):
+        return 0.0
+
+    def handshake(self, timeout):
+        return self.pong, []
+
+    def receive_until(self, deadline, done):
+        out = []
+        while self.msgs:
+            out.append((0.0, self.msgs.pop(0)))
+            if done(out[-1][1]):
+                break
+        return out
+
+
+def _status(seq, t_ms):
+    return codec.Status(seq, t_ms, (0, 0, 0), (0.0, 0.0, 0.0), (0, 0, 0), 0, 0)
+
+
+def _pose(seq, x, tick):
+    return codec.Pose(seq, (x, 0.0, 0.0), (0.0, 0.0, 0.0), tick)
+
+
+def _supervisor(session):
+    from omnimpc import TABLE_I
+    from omnimpc.guidance import TABLE_II, GoalGuidance
+    from omnimpc.link.supervisor import OnboardReference, Supervisor
+
+    return Supervisor(session, OnboardReference("x"), GoalGuidance(TABLE_II), TABLE_I,
+                      duration=1.0, pose_source="robot", onboard=True)
+
+
+def test_a_restarted_pc_anchors_on_a_fresh_status_not_a_replayed_one():
+    """Item 5: after a PC restart inside one robot boot, an old STATUS (replayed, or simply
+    still in flight) must not become the odometry origin: the origin is a STATUS not older
+    than this handshake's PONG (robot time)."""
+    pong = codec.Pong(1, 7, 120_020, 3, 50, 150, 38912, 0, 0, 0, 0)
+    old, fresh = _status(10, 110_000), _status(2401, 120_050)  # 10 s old, and the present
+    sup = _supervisor(_Scripted(pong, [old, _pose(11, 9.0, 2200 % 256), fresh,
+                                       _pose(2402, 1.0, 2401 % 256)]))
+    _arrival, base = sup._connect()
+    assert base is fresh
+    print("\nattack | either | old STATUS before the handshake's PONG | origin taken from it: "
+          "0 (was: phantom 0.84 m / 4.1 rad) ")
+
+
+def test_a_pose_is_used_only_with_the_status_it_follows():
+    """Item 4: POSE frames go with the STATUS right before them (by its full t_ms), never
+    with one 256 periods older whose tick mod 256 is the same."""
+    pong = codec.Pong(1, 7, 0, 3, 50, 150, 38912, 0, 0, 0, 0)
+    sup = _supervisor(_Scripted(pong, []))
+    sup.robot, sup._base_ms, sup._poses = pong, 0, {}
+    sup._rx_status, sup._sent, sup._foreign = None, {}, 0
+    sup.odo = type("O", (), {"update": staticmethod(lambda t, c: True), "periods": 0})()
+    sup._robot_stale = sup._robot_watchdog = 0
+    sup._pending, sup._unapplied, sup._unapplied_total = {}, 0, 0
+    sup._acked, sup._last_applied = False, None
+    t_old, t_now = 10 * 50, (10 + 256) * 50
+    sup._absorb([(0.0, _status(1, t_old)), (0.0, _pose(2, 5.0, 10))])
+    sup._absorb([(0.0, _status(3, t_now)), (0.0, _pose(9, 7.0, 99))])  # not its tick
+    assert sup._poses.get(t_now) is None and sup._poses[t_old].pose[0] == 5.0
+    sup._absorb([(0.0, _pose(4, 6.0, (10 + 256) % 256))])  # its tick: goes with STATUS 3
+    assert sup._poses[t_now].pose[0] == 6.0
