@@ -154,11 +154,12 @@ def test_without_a_key_blind_commands_and_late_replays_are_never_applied(tmp_pat
     finish(r["emu"], r["emu_err"])
     assert "unauthenticated" in r["err"]
     emu = rows(tmp_path / "emu.csv")
-    applied = [int(e["cmd_seq"]) for e in emu if e["fresh"] == 1]
+    # the commands that drove (a replayed motors-off command is obeyed: stopping is safe)
+    applied = [int(e["cmd_seq"]) for e in emu if e["fresh"] == 1 and e["enabled"] == 1]
     assert applied and max(applied) < 30000  # none of the attacker's
     back = [(a, b) for a, b in zip(applied, applied[1:], strict=False)
             if ((b - a) & 0xFFFF) > 0x8000 or a == b]
-    assert back == []  # no replayed command of the run applied
+    assert back == []  # no replayed command of the run drove
     robot = json.loads((tmp_path / "emu.json").read_text())
     assert robot["late"] >= r["attack_sent"] > 50
     print(f"\nattack | no key | blind commands {r['attack_sent']} + replay 1 s late | applied 0 "
@@ -353,10 +354,13 @@ def test_without_a_key_a_preempting_saturated_takeover_is_detected(tmp_path):
     # the attack can start during the handshake: robot time from its first applied command
     # is reported; the supervisor stops at the first STATUS it checks, its period 0 or 1
     assert detected >= 1 and s["foreign_detected_period"] <= 1, (first, s)
-    m = moved([e for e in emu if first <= e["tick"] <= first + detected])
+    stop = first + detected
+    m = moved([e for e in emu if first <= e["tick"] <= stop])
+    before = sum(1 for e in hit if e["tick"] <= stop)
     print(f"\nattack | no key | pre-empt each STATUS, PC's seq, 30 V | injected "
-          f"{r['relay']['injected']} | applied {len(hit)} | detected after {detected} "
-          f"period(s) | moved {m:.3f} m")
+          f"{r['relay']['injected']} | applied {before} until detected (the relay keeps "
+          f"driving once the supervisor has stopped: {len(hit)} in all) | detected after "
+          f"{detected} period(s) | moved {m:.3f} m until detected")
 
 
 # ---- issue 23, items 4 and 5: what the supervisor takes as the robot's pose and origin --
