@@ -195,7 +195,9 @@ def test_keyed_square_completes_with_nothing_foreign_or_replayed_applied(keyed):
     assert len(applied) == len(set(applied))          # no command of the run applied twice
     robot = json.loads((tmp / "emu.json").read_text())
     assert robot["rx_unsigned_rejected"] >= keyed["attack_sent"] > 50
-    assert robot["rx_stale"] > 100                    # the replayed capture, one by one
+    # the replayed capture, one by one: stale by timestamp, or (after a replayed PING has
+    # started a PC session) late by the robot's clock
+    assert robot["rx_stale"] + robot["late"] > 100
     print(f"\nkeyed: flood of {keyed['attack_sent']} unsigned commands + garbage, capture "
           f"replayed 1 s late: applied 0; robot rejected unsigned "
           f"{robot['rx_unsigned_rejected']}, stale {robot['rx_stale']}, bad signature "

@@ -49,9 +49,9 @@ static const type_info TYPES[] = {
      "uint16 rx_framing_errors uint16 rx_lost"},
     {OML_MSG_POSE, 0x8F, "POSE",
      "omnimpc-link/3 POSE float32 pose[3] float32 twist[3] uint8 tick"},
-    {OML_MSG_SESSION, 0xDB, "SESSION",
+    {OML_MSG_SESSION, 0xEC, "SESSION",
      "omnimpc-link/3 SESSION uint32 token uint8 nonce[8] uint16 rx_bad_signature "
-     "uint16 rx_stale uint16 rx_unsigned zero[7]"},
+     "uint16 rx_stale uint16 rx_unsigned uint16 rx_late zero[5]"},
     {OML_MSG_REFERENCE, 0xA8, "REFERENCE",
      "omnimpc-link/3 REFERENCE int16 xbar[3][3] uint16 status_seq uint32 status_t_ms "
      "uint8 flags"},
@@ -274,7 +274,7 @@ int oml_frame_validate(const oml_frame *f)
         }
         return OML_OK;
     case OML_MSG_SESSION:
-        return zero_from(p, 18) ? OML_OK : OML_ERR_RESERVED;
+        return zero_from(p, 20) ? OML_OK : OML_ERR_RESERVED;
     case OML_MSG_REFERENCE:
         return (p[24] & OML_REF_RESERVED) ? OML_ERR_RESERVED : OML_OK;
     default:
@@ -478,6 +478,7 @@ int oml_pack_session(const oml_session *m, oml_frame *f)
     put_u16(p + 12, m->rx_bad_signature);
     put_u16(p + 14, m->rx_stale);
     put_u16(p + 16, m->rx_unsigned);
+    put_u16(p + 18, m->rx_late);
     return OML_OK;
 }
 
@@ -492,6 +493,7 @@ int oml_unpack_session(const oml_frame *f, oml_session *m)
     m->rx_bad_signature = get_u16(p + 12);
     m->rx_stale = get_u16(p + 14);
     m->rx_unsigned = get_u16(p + 16);
+    m->rx_late = get_u16(p + 18);
     return OML_OK;
 }
 

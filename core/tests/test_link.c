@@ -58,7 +58,7 @@ static void sample_frame(int type, uint16_t seq, uint8_t out[OML_FRAME_SIZE])
         oml_pose m = {{1.0f, -0.5f, 6.2831855f}, {0.2f, 0.0f, -1.5f}, (uint8_t)seq};
         err = oml_pack_pose(&m, &f);
     } else if (type == OML_MSG_SESSION) {
-        oml_session m = {0xC0FFEEu ^ seq, {1, 2, 3, 4, 5, 6, 7, (uint8_t)seq}, 1, 2, seq};
+        oml_session m = {0xC0FFEEu ^ seq, {1, 2, 3, 4, 5, 6, 7, (uint8_t)seq}, 1, 2, seq, 3};
         err = oml_pack_session(&m, &f);
     } else if (type == OML_MSG_REFERENCE) {
         oml_reference m = {{{3000, -2000, 1500}, {-32767, 32767, 0}, {(int16_t)seq, 0, -1}},
@@ -723,15 +723,17 @@ static void test_signed_bit_flips_and_version(void)
 
 static void test_session_message(void)
 {
-    oml_session m = {0x01020304u, {9, 8, 7, 6, 5, 4, 3, 2}, 0x1111, 0x2222, 0x3333}, back;
+    oml_session m = {0x01020304u, {9, 8, 7, 6, 5, 4, 3, 2}, 0x1111, 0x2222, 0x3333, 0x4455}, back;
     oml_frame f;
     static const uint8_t payload[25] = {0x04, 0x03, 0x02, 0x01, 9, 8, 7, 6, 5, 4, 3, 2,
-                                        0x11, 0x11, 0x22, 0x22, 0x33, 0x33, 0, 0, 0, 0, 0, 0, 0};
+                                        0x11, 0x11, 0x22, 0x22, 0x33, 0x33, 0x55, 0x44,
+                                        0, 0, 0, 0, 0};
     CHECK(oml_pack_session(&m, &f) == OML_OK);
     CHECK(memcmp(f.payload, payload, 25) == 0);
     CHECK(oml_unpack_session(&f, &back) == OML_OK);
     CHECK(back.token == m.token && memcmp(back.nonce, m.nonce, 8) == 0);
-    CHECK(back.rx_bad_signature == 0x1111 && back.rx_stale == 0x2222 && back.rx_unsigned == 0x3333);
+    CHECK(back.rx_bad_signature == 0x1111 && back.rx_stale == 0x2222 && back.rx_unsigned == 0x3333
+          && back.rx_late == 0x4455);
     f.payload[24] = 1;
     CHECK(oml_frame_validate(&f) == OML_ERR_RESERVED);
 }

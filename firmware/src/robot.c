@@ -290,6 +290,7 @@ static void on_ping(fw_robot *r, const oml_frame *f)
         ses.rx_bad_signature = (uint16_t)r->dec.count.bad_signature;
         ses.rx_stale = (uint16_t)r->dec.count.stale;
         ses.rx_unsigned = (uint16_t)r->dec.count.unsigned_rejected;
+        ses.rx_late = (uint16_t)r->late;
         if (oml_pack_session(&ses, &out) == OML_OK)
             send_frame(r, &out, r->tick);
     }

@@ -20,7 +20,7 @@
 #define EXTRA_STATUS 0xEBu
 #define EXTRA_PONG 0x7Cu
 #define EXTRA_POSE 0x8Fu
-#define EXTRA_SESSION 0xDBu
+#define EXTRA_SESSION 0xECu
 
 static unsigned rd16(const uint8_t *p) { return (unsigned)p[0] | (unsigned)p[1] << 8; }
 static unsigned long rd32(const uint8_t *p)
@@ -458,8 +458,8 @@ static void test_signing(void)
     CHECK(memcmp(ses + 9, nonce, 8) == 0);                        /* the nonce */
     CHECK(rd16(ses + 17) == 0 && rd16(ses + 19) == 0 && rd16(ses + 21) == 0);
     {
-        static const uint8_t zero7[7] = {0};
-        CHECK(memcmp(ses + 23, zero7, 7) == 0);
+        static const uint8_t zero5[5] = {0};
+        CHECK(rd16(ses + 23) == 0 && memcmp(ses + 25, zero5, 5) == 0); /* rx_late, zero */
     }
     /* timestamps strictly increase over the frames sent (sec. 8) */
     CHECK(rd48(fake_tx + 32) < rd48(pong + 32) && rd48(pong + 32) < rd48(ses + 32));

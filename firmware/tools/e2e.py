@@ -28,7 +28,8 @@ sec. 8) the supervisor and this script sign, and, after those checks:
    commands of check 3, move nothing: every STATUS meanwhile has WATCHDOG,
    u = 0, ENABLED clear, and the robot's SESSION counters (read by a signed
    handshake before and after) grew by at least the frames sent: rx_unsigned
-   by the unsigned ones, rx_stale by the replayed ones;
+   by the unsigned ones, rx_stale + rx_late by the replayed ones (a verified PING
+   starts a PC session, so a replay after one is rejected by its age: rx_late);
 6. every frame the robot sent was signed and verified under this key (the
    Python decoder, omnimpc.link.codec, with the key).
 
@@ -284,10 +285,12 @@ def attack_checks(port, key, recorded):
     moved = [m for m in statuses if not m.flags & StatusFlag.WATCHDOG
              or m.flags & StatusFlag.ENABLED or m.u != (0.0, 0.0, 0.0)]
     d_unsigned = (after.rx_unsigned - before.rx_unsigned) & 0xFFFF
+    d_late = (after.rx_late - before.rx_late) & 0xFFFF
     d_stale = (after.rx_stale - before.rx_stale) & 0xFFFF
     res.update({"unsigned_sent": sent_unsigned, "replayed_sent": sent_replayed,
                 "statuses_during": len(statuses), "statuses_moving": len(moved),
                 "rx_unsigned_delta": d_unsigned, "rx_stale_delta": d_stale,
+                "rx_late_delta": d_late,
                 "rx_bad_signature": after.rx_bad_signature,
                 "nonce_unchanged": before.nonce == after.nonce,
                 "verified_frames_after": len(verified),
@@ -295,7 +298,7 @@ def attack_checks(port, key, recorded):
     res["ok"] = (p.returncode != 0 and "signs its frames (it has a key)" in p.stderr
                  and sent_unsigned == 20 and sent_replayed == len(recorded) > 0
                  and len(statuses) >= 20 and not moved and d_unsigned >= sent_unsigned
-                 and d_stale >= sent_replayed and before.nonce == after.nonce
+                 and d_stale + d_late >= sent_replayed and before.nonce == after.nonce
                  and len(verified) > 0 and res["all_verified"])
     return res
 

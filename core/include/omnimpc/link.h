@@ -199,8 +199,9 @@ typedef struct {
     uint16_t rx_bad_signature; /* the robot decoder's reject counters, mod 2^16 */
     uint16_t rx_stale;
     uint16_t rx_unsigned;
+    uint16_t rx_late;       /* driving frames ignored: answering no recent STATUS (sec. 6) */
 } oml_session;              /* payload: 0 token, 4 nonce[8], 12 rx_bad_signature, 14 rx_stale,
-                               16 rx_unsigned, 18..24 zero */
+                               16 rx_unsigned, 18 rx_late, 20..24 zero */
 
 /* ---- CRC ------------------------------------------------------------ */
 

@@ -160,6 +160,7 @@ class Session(NamedTuple):
     rx_stale: int
     rx_unsigned: int
     sig: Signature | None = None
+    rx_late: int = 0  # driving frames ignored: answering no recent STATUS
 
 
 class Reference(NamedTuple):
@@ -526,7 +527,8 @@ def encode_pose(seq: int, pose, twist, tick: int, auth: Auth | None = None) -> b
 def encode_session(seq: int, token: int, nonce: bytes, rx: dict | None = None,
                    auth: Auth | None = None) -> bytes:
     """SESSION frame (robot -> PC after a PONG): the PING's token, the session nonce, and
-    the robot decoder's reject counters ``rx`` (bad_signature, stale, unsigned_rejected)."""
+    the robot decoder's reject counters ``rx`` (bad_signature, stale, unsigned_rejected, and
+    ``late``: driving frames answering no recent STATUS)."""
     rx = rx or {}
     nonce = bytes(nonce)
     if len(nonce) != NONCE_SIZE:
@@ -537,6 +539,7 @@ def encode_session(seq: int, token: int, nonce: bytes, rx: dict | None = None,
     m.rx_bad_signature = _uint(rx.get("bad_signature", 0), "rx_bad_signature", 32) & 0xFFFF
     m.rx_stale = _uint(rx.get("stale", 0), "rx_stale", 32) & 0xFFFF
     m.rx_unsigned = _uint(rx.get("unsigned_rejected", 0), "rx_unsigned", 32) & 0xFFFF
+    m.rx_late = _uint(rx.get("late", 0), "rx_late", 32) & 0xFFFF
     f = ffi.new("oml_frame *")
     return _finish(f, lib.oml_pack_session(m, f), seq, auth)
 
@@ -585,7 +588,7 @@ def _message(f):
     m = ffi.new("oml_session *")
     lib.oml_unpack_session(f, m)
     return Session(f.seq, m.token, bytes(ffi.buffer(m.nonce, NONCE_SIZE)), m.rx_bad_signature,
-                   m.rx_stale, m.rx_unsigned, _sig(f))
+                   m.rx_stale, m.rx_unsigned, _sig(f), m.rx_late)
 
 
 def decode_frame(data, auth: Auth | None = None):

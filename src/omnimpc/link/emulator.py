@@ -240,9 +240,9 @@ class RobotEmulator:
                     self.decoder.counters(), auth=self.auth), now)
                 if self.auth is not None:
                     self.auth.forget_peers()  # a PC session starts (as the firmware)
+                    rx = dict(self.decoder.counters(), late=self.stats["late"])
                     self._send(codec.encode_session(self._seq.next(), msg.token,
-                                                    self.auth.nonce, self.decoder.counters(),
-                                                    auth=self.auth), now)
+                                                    self.auth.nonce, rx, auth=self.auth), now)
             else:  # robot -> PC frames coming back: an echoing or crossed link
                 self.stats["unexpected"] += 1
 
