@@ -10,8 +10,8 @@ line rate (57 600 b/s: a 48-byte signed PING every 8.3 ms) for 3 s.  With
 until it has left), so each answered PING holds its main loop 16.7 ms.  Checks, in robot
 time (the STATUS frames' t_ms and the robot's own report at exit):
 
-1. the motors were zeroed at the tick the watchdog is due: the command answered STATUS j
-   and drove period j, so the cut is at tick j + watchdog_periods + 1 (docs/protocol.md
+1. the motors were zeroed at the tick the watchdog is due: watchdog_ms after the end of
+   the last period a command arrived in (the last STATUS without STALE; docs/protocol.md
    sec. 6), within that period;
 2. the robot kept sending STATUS through the flood, one per period (PING answers are
    rate-limited to one per period), and one of them reports WATCHDOG by the tick after;
@@ -101,8 +101,11 @@ def main():
         rb = json.loads(report.group(1))
         pong, last, st = got["pong"], got["last"], got["statuses"]
         period, wd = pong.period_ms, pong.watchdog_ms // pong.period_ms
-        due_ms = last.t_ms + (wd + 1) * period  # the tick at which the watchdog is due
         flood_st = [m for m in st if m.t_ms > last.t_ms]
+        # the end of the last period a command arrived in (its STATUS is not STALE): the
+        # watchdog is due watchdog_ms later (docs/protocol.md sec. 6, as e2e.py's kill check)
+        fed = [m.t_ms for m in flood_st if not m.flags & StatusFlag.STALE]
+        due_ms = (max(fed) if fed else last.t_ms + period) + wd * period
         ticks = sorted({m.t_ms // period for m in flood_st})
         first_wd = next((m.t_ms for m in flood_st if m.flags & StatusFlag.WATCHDOG), None)
         res.update({
