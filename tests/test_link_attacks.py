@@ -190,9 +190,10 @@ def test_keyed_square_completes_with_nothing_foreign_or_replayed_applied(keyed):
     summary = json.loads((tmp / "run.json").read_text())
     assert summary["completed"] and summary["foreign_statuses"] == 0
     emu = rows(tmp / "emu.csv")
-    applied = [int(e["cmd_seq"]) for e in emu if e["fresh"] == 1]
+    # the commands that drove (a replayed motors-off command is obeyed: stopping is safe)
+    applied = [int(e["cmd_seq"]) for e in emu if e["fresh"] == 1 and e["enabled"] == 1]
     assert applied and max(applied) < 30000          # none of the attacker's
-    assert len(applied) == len(set(applied))          # no command of the run applied twice
+    assert len(applied) == len(set(applied))          # no command of the run drove twice
     robot = json.loads((tmp / "emu.json").read_text())
     assert robot["rx_unsigned_rejected"] >= keyed["attack_sent"] > 50
     # the replayed capture, one by one: stale by timestamp, or (after a replayed PING has

@@ -615,15 +615,33 @@ int oml_auth_verify(oml_auth *a, oml_frame *f)
     return OML_OK;
 }
 
-int oml_answers_status(uint32_t status_t_ms, uint32_t now_t_ms, uint16_t period_ms,
-                       int have_last, uint32_t last_t_ms)
+void oml_fresh_init(oml_freshness *s)
 {
-    /* ages in ms, mod 2^32: 0 the newest STATUS, period_ms the one before, ... */
-    uint32_t age = now_t_ms - status_t_ms;
-    if (period_ms == 0u || age % period_ms != 0u) return 0; /* not a STATUS time stamp */
-    if (age / period_ms >= (uint32_t)OML_FRESH_STATUSES) return 0; /* too old (or ahead) */
-    /* in order: newer than the one last applied (whose age is below 2^31 ms) */
-    if (have_last && (uint32_t)(status_t_ms - last_t_ms) - 1u >= 0x7FFFFFFFu) return 0;
+    if (s) memset(s, 0, sizeof *s);
+}
+
+void oml_fresh_sent(oml_freshness *s, uint32_t t_ms)
+{
+    if (!s) return;
+    s->sent[s->next] = t_ms;
+    s->next = (uint8_t)((s->next + 1u) % OML_FRESH_STATUSES);
+    if (s->n < OML_FRESH_STATUSES) ++s->n;
+}
+
+int oml_fresh_accept(oml_freshness *s, uint32_t status_t_ms)
+{
+    uint8_t i;
+    int found = 0;
+    if (!s) return 0;
+    /* the frames sent, not the ticks: a robot that merged late ticks sent fewer STATUS
+     * frames, and its last ones stay answerable */
+    for (i = 0; i < s->n; ++i) found |= s->sent[i] == status_t_ms;
+    if (!found) return 0;
+    /* in order, each once: newer than the last answered (by less than 2^31 ms) */
+    if (s->have_answered && (uint32_t)(status_t_ms - s->answered) - 1u >= 0x7FFFFFFFu)
+        return 0;
+    s->have_answered = 1;
+    s->answered = status_t_ms;
     return 1;
 }
 

@@ -797,25 +797,28 @@ static void command_layout(void)
     CHECK(oml_frame_validate(&f) == OML_ERR_RESERVED);
 }
 
-/* Freshness (docs/protocol.md sec. 6): with the newest STATUS at t = 1000 ms and 50 ms
- * periods, the STATUS frames of 1000, 950 and 900 ms are answerable, 850 ms and a time
- * stamp not on a tick, or ahead of the robot, are not; each one once, in order. */
+/* Freshness (docs/protocol.md sec. 6): STATUS frames sent at 800, 850 (a tick merged
+ * away), 950, 1000 ms: 850, 950 and 1000 are answerable, 800 (four back), 900 (never
+ * sent) and 1050 (ahead) are not; each once, in order; times wrap mod 2^32. */
 static void freshness_rule(void)
 {
-    CHECK(oml_answers_status(1000u, 1000u, 50u, 0, 0u));
-    CHECK(oml_answers_status(950u, 1000u, 50u, 0, 0u));
-    CHECK(oml_answers_status(900u, 1000u, 50u, 0, 0u));
-    CHECK(!oml_answers_status(850u, 1000u, 50u, 0, 0u));
-    CHECK(!oml_answers_status(975u, 1000u, 50u, 0, 0u));
-    CHECK(!oml_answers_status(1050u, 1000u, 50u, 0, 0u));
-    CHECK(!oml_answers_status(0u, 4000000000u, 50u, 0, 0u));
-    CHECK(!oml_answers_status(950u, 1000u, 50u, 1, 950u));  /* answered already */
-    CHECK(!oml_answers_status(900u, 1000u, 50u, 1, 950u));  /* out of order */
-    CHECK(oml_answers_status(1000u, 1000u, 50u, 1, 950u));
-    CHECK(!oml_answers_status(1000u, 1000u, 0u, 0, 0u));
-    /* across the 2^32 ms wrap of t_ms */
-    CHECK(oml_answers_status(0xFFFFFFCEu, 0x00000000u + 0u, 50u, 0, 0u)); /* age 50 ms */
-    CHECK(oml_answers_status(0u, 50u, 50u, 1, 0xFFFFFFCEu)); /* newer across the wrap */
+    oml_freshness s;
+    oml_fresh_init(&s);
+    CHECK(!oml_fresh_accept(&s, 0u)); /* nothing sent yet */
+    oml_fresh_sent(&s, 800u);
+    oml_fresh_sent(&s, 850u);
+    oml_fresh_sent(&s, 950u);
+    oml_fresh_sent(&s, 1000u);
+    CHECK(!oml_fresh_accept(&s, 800u) && !oml_fresh_accept(&s, 900u));
+    CHECK(!oml_fresh_accept(&s, 1050u) && !oml_fresh_accept(&s, 975u));
+    CHECK(oml_fresh_accept(&s, 850u));
+    CHECK(!oml_fresh_accept(&s, 850u));  /* answered already */
+    CHECK(oml_fresh_accept(&s, 1000u));
+    CHECK(!oml_fresh_accept(&s, 950u));  /* out of order */
+    oml_fresh_init(&s);
+    oml_fresh_sent(&s, 0xFFFFFFCEu);
+    oml_fresh_sent(&s, 0u);
+    CHECK(oml_fresh_accept(&s, 0xFFFFFFCEu) && oml_fresh_accept(&s, 0u)); /* across the wrap */
 }
 
 int main(void)

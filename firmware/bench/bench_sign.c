@@ -8,7 +8,7 @@
  * fixed number of instructions; that number is measured here too, on a loop
  * of a known instruction count (2 per iteration), not assumed.  Results go
  * out on UART0 as lines "name counts iterations"; no printf (digits by hand).
- * Also the freshness check of a driving frame (oml_answers_status, sec. 6).
+ * Also the freshness check of a driving frame (oml_fresh_sent + oml_fresh_accept per period, sec. 6).
  * The key and frames are arbitrary: the tag values are not checked here
  * (core/tests/test_sha256.c and firmware/tests/test_fw.c do that), only that
  * every verification succeeded.
@@ -154,13 +154,16 @@ int main(void)
     report("decoder_unsigned", since(t0), N);
     report("delivered_unsigned", ok, N);
     /* the freshness check of every driving frame (docs/protocol.md sec. 6, issue 23) */
-    ok = 0;
-    t0 = now();
-    for (i = 0; i < N; i++) {
-        volatile uint32_t status_ms = 50u * (1000u + i % 3u), now_ms = 50u * 1002u;
-        ok += (uint32_t)oml_answers_status(status_ms, now_ms, 50u, 1, 50u * 999u);
+    {
+        static oml_freshness fr;
+        oml_fresh_init(&fr);
+        t0 = now();
+        for (i = 0; i < N; i++) { /* a STATUS sent, a command answering it accepted */
+            oml_fresh_sent(&fr, 50u * (1000u + i));
+            ok += (uint32_t)oml_fresh_accept(&fr, 50u * (1000u + i));
+        }
+        report("freshness_per_period", since(t0), N);
     }
-    report("answers_status", since(t0), N);
     put("bench_sign done\n");
     for (;;)
         __asm volatile("wfi");

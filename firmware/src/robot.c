@@ -97,8 +97,7 @@ void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3])
     r->missed = 0;
     r->pings = 0;
     r->unexpected = 0;
-    r->have_answered = 0;
-    r->answered_t_ms = 0;
+    oml_fresh_init(&r->freshness);
     r->late = 0;
     r->wd_armed = 0;
     r->wd_fed = 0;
@@ -153,13 +152,10 @@ static int answers_status(fw_robot *r, uint32_t status_t_ms)
         r->locked_rejected++;
         return 0;
     }
-    if (!oml_answers_status(status_t_ms, r->tick * r->cfg.period_ms, r->cfg.period_ms,
-                            r->have_answered, r->answered_t_ms)) {
+    if (!oml_fresh_accept(&r->freshness, status_t_ms)) {
         r->late++;
         return 0;
     }
-    r->have_answered = 1;
-    r->answered_t_ms = status_t_ms;
     return 1;
 }
 
@@ -357,6 +353,7 @@ void fw_robot_tick(fw_robot *r, uint32_t k, const uint16_t raw[3])
         st.flags |= OML_ST_SATURATED;
     if (oml_pack_status(&st, &f) == OML_OK)
         send_frame(r, &f, k);
+    oml_fresh_sent(&r->freshness, st.t_ms); /* commands may answer it from now on */
     if (hal_pose(pose.pose, pose.twist)) {
         pose.tick = (uint8_t)(k & 0xFFu); /* (t_ms / period_ms) mod 256 */
         if (oml_pack_pose(&pose, &f) == OML_OK) /* refuses non-finite values */

@@ -308,12 +308,24 @@ int oml_reference_row_set(oml_reference *m, int row, const double x[3]);
 /* Wire units -> [v, v_n, w] of one row. */
 void oml_reference_row_get(const oml_reference *m, int row, double x[3]);
 
-/* Does a frame carrying status_t_ms answer one of the last OML_FRESH_STATUSES STATUS
- * frames, the newest being now_t_ms (a multiple of period_ms), and a newer one than
- * last_t_ms, the status_t_ms of the last frame applied (have_last 0: none yet)?  1 if
- * so (docs/protocol.md sec. 6, "Freshness"); times wrap mod 2^32. */
-int oml_answers_status(uint32_t status_t_ms, uint32_t now_t_ms, uint16_t period_ms,
-                       int have_last, uint32_t last_t_ms);
+/* Freshness (docs/protocol.md sec. 6): the t_ms of the last OML_FRESH_STATUSES STATUS
+ * frames the robot sent, and the status_t_ms of the last driving frame it applied. */
+typedef struct {
+    uint32_t sent[OML_FRESH_STATUSES]; /* ring of STATUS time stamps [ms] */
+    uint8_t n;              /* how many are held (up to OML_FRESH_STATUSES) */
+    uint8_t next;           /* where the next goes */
+    uint8_t have_answered;
+    uint32_t answered;      /* status_t_ms of the last frame applied */
+} oml_freshness;
+
+/* Forget everything (a start-up). */
+void oml_fresh_init(oml_freshness *s);
+/* A STATUS stamped t_ms was sent. */
+void oml_fresh_sent(oml_freshness *s, uint32_t t_ms);
+/* Does a driving frame carrying status_t_ms answer one of the last STATUS frames sent,
+ * newer than the one the last applied frame answered (times mod 2^32)?  If so 1, and it
+ * is now the last answered; else 0 (ignore the frame). */
+int oml_fresh_accept(oml_freshness *s, uint32_t status_t_ms);
 
 /* volts -> mV, rounded half away from zero; OML_ERR_RANGE (and *mV = 0) for
  * NaN, inf or |volts| > 32.767 V.  mV -> volts is mV / 1000.0. */

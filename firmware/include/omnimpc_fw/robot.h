@@ -120,8 +120,7 @@ typedef struct {
     uint32_t ping_tick;
     uint32_t pings_dropped;   /* PINGs not answered: at most one per period */
     uint32_t tx_dropped;      /* frames not queued: the transmit ring was full */
-    uint8_t have_answered;    /* a driving frame was applied since start-up */
-    uint32_t answered_t_ms;   /* the status_t_ms it answered (docs/protocol.md "Freshness") */
+    oml_freshness freshness;  /* the last STATUS sent, the last answered ("Freshness") */
     uint32_t late;            /* driving frames ignored: not answering a recent STATUS */
     uint8_t locked;           /* no key and unkeyed driving not allowed: never drives */
     uint32_t locked_rejected; /* driving frames ignored for that */

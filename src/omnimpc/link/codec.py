@@ -36,7 +36,7 @@ __all__ = [
     "SeqCounter", "check_voltages", "quantize_voltages",
     "encode_command", "encode_stop", "encode_ping", "encode_status", "encode_pong",
     "encode_pose", "encode_session", "timestamp_now", "Reference", "encode_reference",
-    "REF_ROWS", "quantize_reference", "FRESH_STATUSES", "answers_status",
+    "REF_ROWS", "quantize_reference", "FRESH_STATUSES", "Freshness",
 ]
 
 PROTOCOL_VERSION = lib.OML_PROTOCOL_VERSION
@@ -227,15 +227,21 @@ def _floats32(values, name: str) -> tuple:
 FRESH_STATUSES = lib.OML_FRESH_STATUSES
 
 
-def answers_status(status_t_ms: int, now_t_ms: int, period_ms: int,
-                   last_t_ms: int | None = None) -> bool:
-    """Does a frame carrying ``status_t_ms`` answer one of the last :data:`FRESH_STATUSES`
-    STATUS frames (the newest stamped ``now_t_ms``), newer than ``last_t_ms`` (the one the
-    last applied frame answered; None: none yet)?  ``oml_answers_status``: the robot's rule
-    (docs/protocol.md sec. 6, "Freshness")."""
-    return bool(lib.oml_answers_status(int(status_t_ms) & 0xFFFFFFFF, int(now_t_ms) & 0xFFFFFFFF,
-                                       int(period_ms) & 0xFFFF, last_t_ms is not None,
-                                       int(last_t_ms or 0) & 0xFFFFFFFF))
+class Freshness:
+    """The robot's freshness state (``oml_freshness``, docs/protocol.md sec. 6): the last
+    :data:`FRESH_STATUSES` STATUS frames sent and the last one answered."""
+
+    def __init__(self) -> None:
+        self._s = ffi.new("oml_freshness *")
+        lib.oml_fresh_init(self._s)
+
+    def sent(self, t_ms: int) -> None:
+        """A STATUS stamped ``t_ms`` [ms] was sent."""
+        lib.oml_fresh_sent(self._s, int(t_ms) & 0xFFFFFFFF)
+
+    def accept(self, status_t_ms: int) -> bool:
+        """Does a driving frame answering ``status_t_ms`` drive (and it is now answered)?"""
+        return bool(lib.oml_fresh_accept(self._s, int(status_t_ms) & 0xFFFFFFFF))
 
 
 def volts_to_mV(u) -> int:

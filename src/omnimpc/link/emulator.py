@@ -151,7 +151,7 @@ class RobotEmulator:
         self._status_t_ms = 0       # and its time stamp [ms]
         self._tick = 0              # the last tick (STATUS sent)
         self._ping_tick = None      # the tick of the last PING answered
-        self._answered_t_ms = None  # status_t_ms of the last driving command applied
+        self._freshness = codec.Freshness()  # STATUS frames sent, the last answered
         self._period_info = {"fresh": False, "saturated": False}
         self.T0 = None
         self.stats = {"ticks": 0, "overruns": 0, "unexpected": 0, "pings": 0, "on_time": 0,
@@ -221,12 +221,9 @@ class RobotEmulator:
                 enable = bool(msg.flags & CMD_ENABLE)
                 # driving needs a command answering one of the last STATUS frames, each
                 # once and in order (docs/protocol.md sec. 6 "Freshness"); a stop never
-                if enable and not codec.answers_status(msg.status_t_ms, self._status_t_ms,
-                                                       self.period_ms, self._answered_t_ms):
+                if enable and not self._freshness.accept(msg.status_t_ms):
                     self.stats["late"] += 1
                     continue
-                if enable:
-                    self._answered_t_ms = msg.status_t_ms
                 self._arrivals.append(_Arrival(t, msg.u, enable, msg.seq, msg.status_seq))
             elif isinstance(msg, codec.Ping):
                 self.stats["pings"] += 1
@@ -328,6 +325,7 @@ class RobotEmulator:
         self._status_t_ms = (k * self.period_ms) & 0xFFFFFFFF
         self._tick = k
         cmd_seq = self._cmd.seq if self._cmd else 0
+        self._freshness.sent(self._status_t_ms)
         self._send(codec.encode_status(self._status_seq, self._status_t_ms,
                                        [((c + 2**31) % 2**32) - 2**31 for c in counts],
                                        self._applied(), cmd_seq, int(flags), auth=self.auth),
