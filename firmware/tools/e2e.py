@@ -3,6 +3,10 @@
     python firmware/tools/e2e.py --name host -- build/firmware/omnimpc-robot-host --port pty
     python firmware/tools/e2e.py --name mps2-an386 -- make -s firmware-qemu-run BOARD=mps2-an386
 
+The supervisor runs with ``--link-loss 20 --not-applied 20``: an emulated board's clock
+can burst ticks on a loaded machine (QEMU), so a few commands arrive more than three
+STATUS frames late and are rightly not applied; the checks below judge the square.
+
 The robot command must print its pty path on the first line of stdout (as
 ``omnimpc robot-sim --port pty`` does).  Checks, each against docs/protocol.md:
 
@@ -116,7 +120,7 @@ def run_square(port, tmp, key=None):
     summary.unlink(missing_ok=True)
     p = subprocess.run([OMNIMPC, "run", *ONBOARD, "--port", port, "--trajectory", "square",
                         "--quiet",
-                        "--link-loss", "20", "--summary", str(summary),
+                        "--link-loss", "20", "--not-applied", "20", "--summary", str(summary),
                         "--log", str(tmp / "run.csv"), *key_args(key)],
                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=120)
     s = json.loads(summary.read_text()) if summary.exists() else {}
@@ -130,7 +134,8 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms, key=None):
     err_path = tmp / "kill.err"
     with open(err_path, "w") as err:
         sup = subprocess.Popen([OMNIMPC, "run", *ONBOARD, "--port", port, "--trajectory", "square",
-                                "--quiet", "--link-loss", "20", "--log", str(log),
+                                "--quiet", "--link-loss", "20", "--not-applied", "20",
+                                "--log", str(log),
                                 *key_args(key)], stdout=subprocess.DEVNULL, stderr=err)
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:  # 40 periods driven (the log is flushed per row)

@@ -41,9 +41,12 @@ static volatile uint8_t g_rx[256];
 static volatile uint8_t g_rx_head, g_rx_tail;
 static volatile uint32_t g_event, g_rx_overrun;
 static void tx_pump(void);
-static volatile uint8_t g_tx[512];
+/* Two periods of signed traffic (STATUS + POSE, 96 bytes) and a PONG + SESSION: a
+ * transmitter that falls behind drops frames rather than queue STATUS frames until
+ * they are too old to answer (docs/protocol.md sec. 6 "Freshness"). */
+#define TX_SIZE 288u
+static volatile uint8_t g_tx[TX_SIZE];
 static volatile uint16_t g_tx_head, g_tx_tail;
-#define TX_SIZE 512u
 
 static uint32_t irq_save(void)
 {
