@@ -37,14 +37,14 @@ def _one(d: Path, mode: str, duration: float) -> dict:
     d.mkdir()
     emu_err = open(d / "emu.err", "w")  # noqa: SIM115
     run_err = open(d / "run.err", "w")  # noqa: SIM115
-    emu = subprocess.Popen([*PY, "robot-sim", "--port", "pty", "--duration", "600"],
+    emu = subprocess.Popen([*PY, "robot-sim", "--port", "pty", "--insecure", "--duration", "600"],
                            stdout=subprocess.PIPE, stderr=emu_err, text=True)
     received = {}
     try:
         select.select([emu.stdout], [], [], 60)
         port = emu.stdout.readline().strip()
         live = ["--live", "127.0.0.1:0"] if mode != "no --live" else []
-        run = subprocess.Popen([*PY, "run", "--port", port, "--controller", "MPC-COMP",
+        run = subprocess.Popen([*PY, "run", "--port", port, "--insecure", "--controller", "MPC-COMP",
                                 "--duration", str(duration), "--log", str(d / "run.csv"),
                                 "--mcap", str(d / "run.mcap"), "--summary",
                                 str(d / "run.json"), "--quiet", "--link-loss", "20", *live],

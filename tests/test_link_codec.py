@@ -36,7 +36,7 @@ DOC = Path(__file__).resolve().parent.parent / "docs" / "protocol.md"
 # ---- independent references ------------------------------------------------
 def doc_types() -> dict:
     """name -> (code, extra, schema) from the table in docs/protocol.md."""
-    rows = re.findall(r"^(\w+)\s+0x([0-9A-F]{2})\s+0x([0-9A-F]{2})\s+(omnimpc-link/1 .+)$",
+    rows = re.findall(r"^(\w+)\s+0x([0-9A-F]{2})\s+0x([0-9A-F]{2})\s+(omnimpc-link/3 .+)$",
                       DOC.read_text(encoding="utf-8"), flags=re.M)
     return {name: (int(code, 16), int(extra, 16), schema.strip())
             for name, code, extra, schema in rows}
@@ -65,10 +65,10 @@ def ref_valid(window: bytes) -> bool:
 def samples():
     c = MsgType
     out = [
-        (codec.encode_command(7, [1.2344, -5.9996, 0.0], status_seq=6),
-         ref_frame(c.COMMAND, 7, struct.pack("<3hHB16x", 1234, -6000, 0, 6, 1)),
+        (codec.encode_command(7, [1.2344, -5.9996, 0.0], status_seq=6, status_t_ms=2**32 + 150),
+         ref_frame(c.COMMAND, 7, struct.pack("<3hHBI12x", 1234, -6000, 0, 6, 1, 150)),
          {"seq": 7, "u": (1.234, -6.0, 0.0), "u_mV": (1234, -6000, 0), "status_seq": 6,
-          "flags": 1}),
+          "flags": 1, "status_t_ms": 150}),
         (codec.encode_ping(65535, 0xDEADBEEF),
          ref_frame(c.PING, 65535, struct.pack("<I21x", 0xDEADBEEF)),
          {"seq": 65535, "token": 0xDEADBEEF}),
@@ -81,9 +81,9 @@ def samples():
         (codec.encode_pong(1, 42, 999, 50, 150, 38912,
                            {"frames": 70000, "crc_errors": 3, "framing_errors": 2,
                             "seq_lost": 1}),
-         ref_frame(c.PONG, 1, struct.pack("<IIBHHIHHHH", 42, 999, 2, 50, 150, 38912,
+         ref_frame(c.PONG, 1, struct.pack("<IIBHHIHHHH", 42, 999, 3, 50, 150, 38912,
                                            70000 % 65536, 3, 2, 1)),
-         {"seq": 1, "token": 42, "t_ms": 999, "version": 2, "period_ms": 50,
+         {"seq": 1, "token": 42, "t_ms": 999, "version": 3, "period_ms": 50,
           "watchdog_ms": 150, "counts_per_rev": 38912, "rx_frames": 70000 % 65536,
           "rx_crc_errors": 3, "rx_framing_errors": 2, "rx_lost": 1}),
         (codec.encode_pose(2, [1.0, -0.25, 2 * math.pi], [0.5, 0.0, -1.5], 300),
@@ -92,17 +92,20 @@ def samples():
          {"seq": 2, "pose": (1.0, -0.25, float(np.float32(2 * math.pi))),
           "twist": (0.5, 0.0, -1.5), "tick": 300 % 256}),
         (codec.encode_session(3, 0xCAFEBABE, bytes(range(1, 9)),
-                              {"bad_signature": 70001, "stale": 2, "unsigned_rejected": 3}),
-         ref_frame(c.SESSION, 3, struct.pack("<I8sHHH7x", 0xCAFEBABE, bytes(range(1, 9)),
-                                             70001 % 65536, 2, 3)),
+                              {"bad_signature": 70001, "stale": 2, "unsigned_rejected": 3,
+                               "late": 65537}),
+         ref_frame(c.SESSION, 3, struct.pack("<I8sHHHH5x", 0xCAFEBABE, bytes(range(1, 9)),
+                                             70001 % 65536, 2, 3, 65537 % 65536)),
          {"seq": 3, "token": 0xCAFEBABE, "nonce": bytes(range(1, 9)),
-          "rx_bad_signature": 70001 % 65536, "rx_stale": 2, "rx_unsigned": 3}),
+          "rx_bad_signature": 70001 % 65536, "rx_stale": 2, "rx_unsigned": 3, "rx_late": 1}),
         # onboard mode: 0.1 mm/s and 1 mrad/s, half away from zero, the last row held
-        (codec.encode_reference(4, [[0.30004, -0.12345, 1.2345], [-3.2767, 3.2767, -32.767]]),
-         ref_frame(c.REFERENCE, 4, struct.pack("<12hB", 3000, -1235, 1235, -32767, 32767,
-                                               -32767, -32767, 32767, -32767, -32767, 32767,
-                                               -32767, 1)),
-         {"seq": 4, "raw": (3000, -1235, 1235, *(-32767, 32767, -32767) * 3), "flags": 1}),
+        (codec.encode_reference(4, [[0.30004, -0.12345, 1.2345], [-3.2767, 3.2767, -32.767]],
+                                status_seq=0xA1B2, status_t_ms=0x0C0D0E0F),
+         ref_frame(c.REFERENCE, 4, struct.pack("<9hHIB", 3000, -1235, 1235, -32767, 32767,
+                                               -32767, -32767, 32767, -32767, 0xA1B2,
+                                               0x0C0D0E0F, 1)),
+         {"seq": 4, "raw": (3000, -1235, 1235, *(-32767, 32767, -32767) * 2), "flags": 1,
+          "status_seq": 0xA1B2, "status_t_ms": 0x0C0D0E0F}),
     ]
     return out
 
@@ -433,3 +436,31 @@ def test_bad_pty_path_is_a_clear_error():
 
     with pytest.raises(LinkError, match="cannot open"):
         SerialTransport(os.path.join("/nonexistent", "tty"))
+
+
+# ---- the shared vectors of version 3 (tests/link_vectors.py, core/tests/link_vectors.h) --
+def test_shared_vectors_are_the_documents_and_the_codec_makes_them():
+    import link_vectors as lv
+
+    # the header C checks link.c against is exactly the independent derivation
+    assert lv.HEADER.read_text(encoding="ascii") == lv.header_text()
+    want = dict(lv.vectors())
+    c, r = lv.COMMAND_FIELDS, lv.REFERENCE_FIELDS
+    assert codec.encode_command(7, [v / 1000 for v in c["u_mV"]], c["status_seq"],
+                                status_t_ms=c["status_t_ms"]) == want["command"]
+    rows = [[row[0] * 1e-4, row[1] * 1e-4, row[2] * 1e-3] for row in r["xbar"]]
+    assert codec.encode_reference(4, rows, status_seq=r["status_seq"],
+                                  status_t_ms=r["status_t_ms"]) == want["reference"]
+    ts = lv.TIMESTAMP
+    # a clock 0.4 of a 10 us unit past ts: the timestamp is truncated to ts whatever the
+    # round-off (a double near 1.4e9 s resolves 2.4e-7 s, 0.024 of a unit)
+    pc = codec.Auth(lv.KEY, link_id=lv.LINK_PC, nonce=lv.NONCE,
+                    clock=lambda: codec._EPOCH_2015 + (ts + 0.4) / 100_000.0)
+    signed_cmd = codec.encode_command(7, [v / 1000 for v in c["u_mV"]], c["status_seq"],
+                                      auth=pc, status_t_ms=c["status_t_ms"])
+    assert signed_cmd == want["command_signed"]
+    assert codec.encode_reference(4, rows, auth=pc, status_seq=r["status_seq"],
+                                  status_t_ms=r["status_t_ms"]) == want["reference_signed"]
+    robot = codec.Auth(lv.KEY, link_id=1, nonce=lv.NONCE)
+    m = codec.decode_frame(want["command_signed"], auth=robot)
+    assert m.status_t_ms == 150 and m.sig.verified and m.sig.timestamp == ts

@@ -49,7 +49,8 @@ def read_rows(path):
 
 def commands(us, delay=0.005, first_seq=0):
     """COMMAND k arriving ``delay`` after tick k, answering STATUS k (seq 2k: STATUS + POSE)."""
-    return [(k * T + delay, codec.encode_command(first_seq + k, u, status_seq=2 * k))
+    return [(k * T + delay, codec.encode_command(first_seq + k, u, status_seq=2 * k,
+                                               status_t_ms=round(k * T * 1000)))
             for k, u in enumerate(us)]
 
 
@@ -95,7 +96,7 @@ def test_arrival_mode_cuts_exactly_at_the_watchdog_time(tmp_path):
 
 def test_ping_motor_off_and_crossed_frames(tmp_path):
     inbox = [(0.010, codec.encode_ping(0, 77)),
-             (0.060, codec.encode_command(1, [3.0, 3.0, 3.0], 2)),
+             (0.060, codec.encode_command(1, [3.0, 3.0, 3.0], 2, status_t_ms=50)),
              (0.110, codec.encode_stop(2, 4)),
              (0.160, codec.encode_status(0, 0, [0, 0, 0], [0, 0, 0], 0, 0))]  # an echo
     link = ScriptedLink(inbox)
@@ -139,7 +140,7 @@ class Pair:
         self.emu_log, self.run_log = self.dir / "emu.csv", self.dir / "run.csv"
         self._files = [open(self.dir / "emu.err", "w"), open(self.dir / "run.err", "w")]  # noqa: SIM115
         self.emu = subprocess.Popen(
-            [*PY, "robot-sim", "--port", "pty", "--log", str(self.emu_log),
+            [*PY, "robot-sim", "--port", "pty", "--insecure", "--log", str(self.emu_log),
              "--summary", str(self.dir / "emu.json"), "--duration", "120", *emu_args],
             stdout=subprocess.PIPE, stderr=self._files[0], text=True)
         ready, _, _ = select.select([self.emu.stdout], [], [], 30)
@@ -150,9 +151,10 @@ class Pair:
 
     def start_supervisor(self, *args):
         self.sup = subprocess.Popen(
-            [*PY, "run", "--port", self.port, "--controller", "MPC-COMP", "--trajectory",
-             "square", "--log", str(self.run_log), "--summary", str(self.dir / "run.json"),
-             "--quiet", "--link-loss", LINK_LOSS, "--connect-timeout", HANG, *args],
+            [*PY, "run", "--port", self.port, "--insecure", "--controller", "MPC-COMP",
+             "--trajectory", "square", "--log", str(self.run_log), "--summary",
+             str(self.dir / "run.json"), "--quiet", "--link-loss", LINK_LOSS,
+             "--connect-timeout", HANG, *args],
             stdout=subprocess.DEVNULL, stderr=self._files[1])
         return self.sup
 
@@ -344,8 +346,8 @@ def stops(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("stops")
     killed, termed = Pair(tmp, name="killed"), Pair(tmp, name="termed")
     try:
-        lt = subprocess.run([*PY, "link-test", "--port", killed.port, "--count", "20",
-                             "--timeout", HANG, "--json"], capture_output=True, text=True,
+        lt = subprocess.run([*PY, "link-test", "--port", killed.port, "--insecure", "--count",
+                             "20", "--timeout", HANG, "--json"], capture_output=True, text=True,
                             timeout=120)
         killed.start_supervisor()
         termed.start_supervisor()
@@ -416,7 +418,7 @@ def test_run_without_a_robot_fails_cleanly(tmp_path):
 
     master, path = open_pty()  # nobody answers on the other side
     try:
-        out = subprocess.run([*PY, "run", "--port", path, "--connect-timeout", "0.5",
+        out = subprocess.run([*PY, "run", "--port", path, "--insecure", "--connect-timeout", "0.5",
                               "--quiet"], capture_output=True, text=True, timeout=60)
     finally:
         master.close()

@@ -101,7 +101,8 @@ def test_figures_run_what_they_can_and_say_what_they_skipped(plain, tmp_path):
       "--out", "m"], "mujoco"),
     (["reproduce", "fig6", "--plant", "mujoco", "--out", "r"], "mujoco"),
     (["identify", "simulate", "plan.csv", "--plant", "mujoco", "--out", "mlog.csv"], "mujoco"),
-    (["robot-sim", "--port", "pty", "--plant", "mujoco", "--duration", "1"], "mujoco"),
+    (["robot-sim", "--port", "pty", "--insecure", "--plant", "mujoco", "--duration", "1"],
+     "mujoco"),
     (["sweep", "sweep.toml", "--out", "s"], "sweep"),
 ])
 def test_a_missing_extra_is_one_line(plain, tmp_path, args, extra):

@@ -182,7 +182,9 @@ def run_shell_block(b: Block, cwd: Path) -> dict[str, subprocess.CompletedProces
                 continue
             if any(DEVICE.fullmatch(a) for a in argv):
                 if not robots:
-                    robots.append(Robot([OMNIMPC, "robot-sim", "--port", "pty"], cwd))
+                    robots.append(Robot([OMNIMPC, "robot-sim", "--port", "pty",
+                                         *(["--key", "robot.key"] if "--key" in argv
+                                           else ["--insecure"])], cwd))
                 argv = [robots[-1].port if DEVICE.fullmatch(a) else a for a in argv]
             if argv[1:2] == ["run"] and "--duration" not in argv:
                 argv += ["--quiet"]

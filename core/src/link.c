@@ -36,23 +36,25 @@ typedef struct {
  * payload layout changes its string, hence its CRC_EXTRA, so old and new
  * firmware reject each other's frames instead of misreading them. */
 static const type_info TYPES[] = {
-    {OML_MSG_COMMAND, 0xE8, "COMMAND",
-     "omnimpc-link/1 COMMAND int16 u_mV[3] uint16 status_seq uint8 flags zero[16]"},
-    {OML_MSG_PING, 0x91, "PING", "omnimpc-link/1 PING uint32 token zero[21]"},
-    {OML_MSG_STATUS, 0x6B, "STATUS",
-     "omnimpc-link/1 STATUS uint32 t_ms int32 counts[3] int16 u_mV[3] uint16 cmd_seq "
+    {OML_MSG_COMMAND, 0xB5, "COMMAND",
+     "omnimpc-link/3 COMMAND int16 u_mV[3] uint16 status_seq uint8 flags uint32 status_t_ms "
+     "zero[12]"},
+    {OML_MSG_PING, 0x28, "PING", "omnimpc-link/3 PING uint32 token zero[21]"},
+    {OML_MSG_STATUS, 0xEB, "STATUS",
+     "omnimpc-link/3 STATUS uint32 t_ms int32 counts[3] int16 u_mV[3] uint16 cmd_seq "
      "uint8 flags"},
-    {OML_MSG_PONG, 0xE4, "PONG",
-     "omnimpc-link/1 PONG uint32 token uint32 t_ms uint8 version uint16 period_ms "
+    {OML_MSG_PONG, 0x7C, "PONG",
+     "omnimpc-link/3 PONG uint32 token uint32 t_ms uint8 version uint16 period_ms "
      "uint16 watchdog_ms uint32 counts_per_rev uint16 rx_frames uint16 rx_crc_errors "
      "uint16 rx_framing_errors uint16 rx_lost"},
-    {OML_MSG_POSE, 0x14, "POSE",
-     "omnimpc-link/1 POSE float32 pose[3] float32 twist[3] uint8 tick"},
-    {OML_MSG_SESSION, 0xD0, "SESSION",
-     "omnimpc-link/1 SESSION uint32 token uint8 nonce[8] uint16 rx_bad_signature "
-     "uint16 rx_stale uint16 rx_unsigned zero[7]"},
-    {OML_MSG_REFERENCE, 0x30, "REFERENCE",
-     "omnimpc-link/1 REFERENCE int16 xbar[4][3] uint8 flags"},
+    {OML_MSG_POSE, 0x8F, "POSE",
+     "omnimpc-link/3 POSE float32 pose[3] float32 twist[3] uint8 tick"},
+    {OML_MSG_SESSION, 0xEC, "SESSION",
+     "omnimpc-link/3 SESSION uint32 token uint8 nonce[8] uint16 rx_bad_signature "
+     "uint16 rx_stale uint16 rx_unsigned uint16 rx_late zero[5]"},
+    {OML_MSG_REFERENCE, 0xA8, "REFERENCE",
+     "omnimpc-link/3 REFERENCE int16 xbar[3][3] uint16 status_seq uint32 status_t_ms "
+     "uint8 flags"},
 };
 
 #define N_TYPES (sizeof(TYPES) / sizeof(TYPES[0]))
@@ -100,6 +102,7 @@ const char *oml_error_string(int error)
     case OML_ERR_STALE: return "stale timestamp (replay)";
     case OML_ERR_UNSIGNED: return "unsigned frame (a key is configured)";
     case OML_ERR_SESSION: return "session message before the session nonce is known";
+    case OML_ERR_DIRECTION: return "signed with this end's own link id (a reflected frame)";
     default: return "unknown error";
     }
 }
@@ -256,7 +259,7 @@ int oml_frame_validate(const oml_frame *f)
     p = f->payload;
     switch (f->type) {
     case OML_MSG_COMMAND:
-        if ((p[8] & OML_CMD_RESERVED) || !zero_from(p, 9)) return OML_ERR_RESERVED;
+        if ((p[8] & OML_CMD_RESERVED) || !zero_from(p, 13)) return OML_ERR_RESERVED;
         return OML_OK;
     case OML_MSG_PING:
         return zero_from(p, 4) ? OML_OK : OML_ERR_RESERVED;
@@ -271,7 +274,7 @@ int oml_frame_validate(const oml_frame *f)
         }
         return OML_OK;
     case OML_MSG_SESSION:
-        return zero_from(p, 18) ? OML_OK : OML_ERR_RESERVED;
+        return zero_from(p, 20) ? OML_OK : OML_ERR_RESERVED;
     case OML_MSG_REFERENCE:
         return (p[24] & OML_REF_RESERVED) ? OML_ERR_RESERVED : OML_OK;
     default:
@@ -303,6 +306,7 @@ int oml_pack_command(const oml_command *m, oml_frame *f)
     for (i = 0; i < 3; ++i) put_u16(f->payload + 2 * i, (uint16_t)m->u_mV[i]);
     put_u16(f->payload + 6, m->status_seq);
     f->payload[8] = m->flags;
+    put_u32(f->payload + 9, m->status_t_ms);
     return oml_frame_validate(f);
 }
 
@@ -313,6 +317,7 @@ int oml_unpack_command(const oml_frame *f, oml_command *m)
     for (i = 0; i < 3; ++i) m->u_mV[i] = get_i16(f->payload + 2 * i);
     m->status_seq = get_u16(f->payload + 6);
     m->flags = f->payload[8];
+    m->status_t_ms = get_u32(f->payload + 9);
     return OML_OK;
 }
 
@@ -322,6 +327,8 @@ int oml_pack_reference(const oml_reference *m, oml_frame *f)
     if (!m || begin(f, OML_MSG_REFERENCE)) return OML_ERR_NULL;
     for (i = 0; i < OML_REF_ROWS; ++i)
         for (j = 0; j < 3; ++j) put_u16(f->payload + 6 * i + 2 * j, (uint16_t)m->xbar[i][j]);
+    put_u16(f->payload + 18, m->status_seq);
+    put_u32(f->payload + 20, m->status_t_ms);
     f->payload[24] = m->flags;
     return oml_frame_validate(f);
 }
@@ -332,6 +339,8 @@ int oml_unpack_reference(const oml_frame *f, oml_reference *m)
     if (err) return err;
     for (i = 0; i < OML_REF_ROWS; ++i)
         for (j = 0; j < 3; ++j) m->xbar[i][j] = get_i16(f->payload + 6 * i + 2 * j);
+    m->status_seq = get_u16(f->payload + 18);
+    m->status_t_ms = get_u32(f->payload + 20);
     m->flags = f->payload[24];
     return OML_OK;
 }
@@ -469,6 +478,7 @@ int oml_pack_session(const oml_session *m, oml_frame *f)
     put_u16(p + 12, m->rx_bad_signature);
     put_u16(p + 14, m->rx_stale);
     put_u16(p + 16, m->rx_unsigned);
+    put_u16(p + 18, m->rx_late);
     return OML_OK;
 }
 
@@ -483,6 +493,7 @@ int oml_unpack_session(const oml_frame *f, oml_session *m)
     m->rx_bad_signature = get_u16(p + 12);
     m->rx_stale = get_u16(p + 14);
     m->rx_unsigned = get_u16(p + 16);
+    m->rx_late = get_u16(p + 18);
     return OML_OK;
 }
 
@@ -510,6 +521,11 @@ void oml_auth_set_nonce(oml_auth *a, const uint8_t nonce[OML_NONCE_SIZE])
     memcpy(a->nonce, nonce, OML_NONCE_SIZE);
     a->have_nonce = 1;
     memset(a->rx, 0, sizeof a->rx);
+}
+
+void oml_auth_forget(oml_auth *a)
+{
+    if (a) memset(a->rx, 0, sizeof a->rx);
 }
 
 void oml_auth_clear(oml_auth *a)
@@ -571,6 +587,10 @@ int oml_auth_verify(oml_auth *a, oml_frame *f)
     int i, session, ok;
     if (!a || !f) return OML_ERR_NULL;
     if (f->auth == OML_AUTH_NONE) return OML_ERR_UNSIGNED;
+    /* direction: the link id is in the tag; a frame of this end's own link id can only be
+     * one of its own frames sent back (harmless while every type is one-way, refused
+     * so that it stays harmless) */
+    if (f->link_id == a->link_id) return OML_ERR_DIRECTION;
     session = oml_type_in_session(f->type);
     if (session && !a->have_nonce) return OML_ERR_SESSION;
     signed_head(f, f->link_id, f->timestamp, head);
@@ -593,6 +613,36 @@ int oml_auth_verify(oml_auth *a, oml_frame *f)
     }
     f->auth = OML_AUTH_VERIFIED;
     return OML_OK;
+}
+
+void oml_fresh_init(oml_freshness *s)
+{
+    if (s) memset(s, 0, sizeof *s);
+}
+
+void oml_fresh_sent(oml_freshness *s, uint32_t t_ms)
+{
+    if (!s) return;
+    s->sent[s->next] = t_ms;
+    s->next = (uint8_t)((s->next + 1u) % OML_FRESH_STATUSES);
+    if (s->n < OML_FRESH_STATUSES) ++s->n;
+}
+
+int oml_fresh_accept(oml_freshness *s, uint32_t status_t_ms)
+{
+    uint8_t i;
+    int found = 0;
+    if (!s) return 0;
+    /* the frames sent, not the ticks: a robot that merged late ticks sent fewer STATUS
+     * frames, and its last ones stay answerable */
+    for (i = 0; i < s->n; ++i) found |= s->sent[i] == status_t_ms;
+    if (!found) return 0;
+    /* in order, each once: newer than the last answered (by less than 2^31 ms) */
+    if (s->have_answered && (uint32_t)(status_t_ms - s->answered) - 1u >= 0x7FFFFFFFu)
+        return 0;
+    s->have_answered = 1;
+    s->answered = status_t_ms;
+    return 1;
 }
 
 int oml_volts_to_mV(double volts, int16_t *mV)

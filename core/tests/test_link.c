@@ -15,6 +15,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "link_vectors.h"
 #include "testkit.h"
 
 /* ---------------------------------------------------------------- helpers */
@@ -41,7 +42,8 @@ static void sample_frame(int type, uint16_t seq, uint8_t out[OML_FRAME_SIZE])
     int err = OML_ERR_TYPE;
     f.seq = seq;
     if (type == OML_MSG_COMMAND) {
-        oml_command m = {{1234, -5999, (int16_t)(seq % 6000)}, (uint16_t)(seq - 1), OML_CMD_ENABLE};
+        oml_command m = {{1234, -5999, (int16_t)(seq % 6000)}, (uint16_t)(seq - 1), OML_CMD_ENABLE,
+                         50u * seq};
         err = oml_pack_command(&m, &f);
     } else if (type == OML_MSG_PING) {
         oml_ping m = {0xDEADBEEFu ^ seq};
@@ -56,11 +58,11 @@ static void sample_frame(int type, uint16_t seq, uint8_t out[OML_FRAME_SIZE])
         oml_pose m = {{1.0f, -0.5f, 6.2831855f}, {0.2f, 0.0f, -1.5f}, (uint8_t)seq};
         err = oml_pack_pose(&m, &f);
     } else if (type == OML_MSG_SESSION) {
-        oml_session m = {0xC0FFEEu ^ seq, {1, 2, 3, 4, 5, 6, 7, (uint8_t)seq}, 1, 2, seq};
+        oml_session m = {0xC0FFEEu ^ seq, {1, 2, 3, 4, 5, 6, 7, (uint8_t)seq}, 1, 2, seq, 3};
         err = oml_pack_session(&m, &f);
     } else if (type == OML_MSG_REFERENCE) {
-        oml_reference m = {{{3000, -2000, 1500}, {3001, -2001, 1501}, {-32767, 32767, 0},
-                            {(int16_t)seq, 0, -1}}, OML_REF_ENABLE};
+        oml_reference m = {{{3000, -2000, 1500}, {-32767, 32767, 0}, {(int16_t)seq, 0, -1}},
+                           (uint16_t)(seq - 1), 50u * seq, OML_REF_ENABLE};
         err = oml_pack_reference(&m, &f);
     }
     CHECK(err == OML_OK);
@@ -118,7 +120,7 @@ static void test_types(void)
     CHECK(!oml_type_known(0x00) && !oml_type_known(0xFF) && !oml_type_known(OML_STX0));
     CHECK(oml_schema(0x11) == NULL && oml_crc_extra(0x11) == 0);
     CHECK(strcmp(oml_type_string(0x11), "UNKNOWN") == 0);
-    for (i = 0; i <= OML_ERR_SESSION + 1; ++i) CHECK(oml_error_string(i) != NULL);
+    for (i = 0; i <= OML_ERR_DIRECTION + 1; ++i) CHECK(oml_error_string(i) != NULL);
 }
 
 /* Byte layout of a STATUS written out by hand from docs/protocol.md. */
@@ -153,7 +155,7 @@ static void test_round_trip(void)
 {
     oml_frame f, g;
     uint8_t b[OML_FRAME_SIZE];
-    oml_command c = {{-32767, 32767, 0}, 65535, OML_CMD_ENABLE}, c2;
+    oml_command c = {{-32767, 32767, 0}, 65535, OML_CMD_ENABLE, 0xFFFFFFFFu}, c2;
     oml_ping p = {0xFFFFFFFFu}, p2;
     oml_status s = {4294967295u, {-2147483647 - 1, 2147483647, -1}, {-1, 0, 1}, 7, 0x1F}, s2;
     oml_pong q = {1u, 2u, 1, 50, 150, 38912u, 65535, 0, 1, 2}, q2;
@@ -164,7 +166,7 @@ static void test_round_trip(void)
     CHECK(oml_frame_encode(&f, b) == OML_OK && oml_frame_decode(b, &g) == OML_OK);
     CHECK(oml_unpack_command(&g, &c2) == OML_OK && g.seq == 1);
     CHECK(memcmp(c.u_mV, c2.u_mV, sizeof c.u_mV) == 0 && c2.status_seq == 65535 &&
-          c2.flags == OML_CMD_ENABLE);
+          c2.flags == OML_CMD_ENABLE && c2.status_t_ms == 0xFFFFFFFFu);
     CHECK(oml_unpack_ping(&g, &p2) == OML_ERR_TYPE);
 
     CHECK(oml_pack_ping(&p, &f) == OML_OK);
@@ -195,7 +197,7 @@ static void test_round_trip(void)
 static void test_validation(void)
 {
     oml_frame f;
-    oml_command c = {{0, 0, 0}, 0, 0x02};
+    oml_command c = {{0, 0, 0}, 0, 0x02, 0};
     oml_status s = {0, {0, 0, 0}, {0, 0, 0}, 0, 0x80};
     oml_pose o = {{0.0f, 0.0f, 0.0f}, {0.0f, 0.0f, 0.0f}, 0};
     CHECK(oml_pack_command(&c, &f) == OML_ERR_RESERVED);
@@ -476,7 +478,7 @@ static void test_signed_layout_by_hand(void)
     CHECK(oml_frame_sign(&a, &f, ts, b) == OML_OK);
     memcpy(want, plain, 30);
     want[1] = 0xB0;
-    want[30] = 2;    /* version */
+    want[30] = 3;    /* version */
     want[31] = 7;    /* link id */
     for (i = 0; i < 6; ++i) want[32 + i] = (uint8_t)(ts >> (8 * i));
     memcpy(msg, NONCE, 8);
@@ -494,7 +496,7 @@ static void test_signed_layout_by_hand(void)
     CHECK(oml_frame_sign(&a, &f, 0, b) == OML_OK);
     memcpy(want, plain, 30);
     want[1] = 0xB0;
-    want[30] = 2;
+    want[30] = 3;
     want[31] = 7;
     for (i = 0; i < 6; ++i) want[32 + i] = (uint8_t)((ts + 1u) >> (8 * i)); /* last + 1 */
     memset(msg, 0, 8);
@@ -581,6 +583,68 @@ static void test_signed_round_trip_and_rejections(void)
     CHECK(feed_n(&d, plain, sizeof plain, &f) == 1 && f.auth == OML_AUTH_NONE);
 }
 
+/* Direction: a frame signed with the receiver's own link id (its own frame reflected
+ * back) is refused before its tag is even computed. */
+static void test_reflected_frame(void)
+{
+    oml_auth robot, pc;
+    oml_frame f;
+    uint8_t b[OML_SIGNED_FRAME_SIZE];
+    keyed_pair(&robot, &pc, KEY, 1);
+    signed_sample(&robot, OML_MSG_STATUS, 3, 1000u, b);
+    CHECK(oml_frame_decode_n(b, sizeof b, &f) == OML_OK);
+    CHECK(oml_auth_verify(&robot, &f) == OML_ERR_DIRECTION);
+    CHECK(oml_frame_decode_n(b, sizeof b, &f) == OML_OK);
+    CHECK(oml_auth_verify(&pc, &f) == OML_OK);
+}
+
+/* The shared vectors of version 3 (tests/link_vectors.py: struct, a bitwise CRC and
+ * Python's hmac, from the document): link.c makes exactly those bytes. */
+static const oml_vector *vector(const char *name)
+{
+    size_t i;
+    for (i = 0; i < sizeof OML_VECTORS / sizeof OML_VECTORS[0]; ++i)
+        if (strcmp(OML_VECTORS[i].name, name) == 0) return &OML_VECTORS[i];
+    return NULL;
+}
+
+static void test_shared_vectors(void)
+{
+    oml_command c = {{1234, -6000, 0}, 6, OML_CMD_ENABLE, 150u};
+    oml_reference r = {{{3000, -1235, 1235}, {-32767, 32767, -32767}, {1, 0, -1}},
+                       0xA1B2, 0x0C0D0E0Fu, OML_REF_ENABLE};
+    uint8_t key[OML_KEY_SIZE], nonce[OML_NONCE_SIZE], b[OML_SIGNED_FRAME_SIZE];
+    oml_frame fc, fr, back;
+    oml_auth pc, robot;
+    const oml_vector *v;
+    int i;
+    for (i = 0; i < OML_KEY_SIZE; ++i) key[i] = (uint8_t)i;
+    for (i = 0; i < OML_NONCE_SIZE; ++i) nonce[i] = (uint8_t)(8 + i);
+    CHECK(oml_pack_command(&c, &fc) == OML_OK);
+    fc.seq = 7;
+    CHECK(oml_pack_reference(&r, &fr) == OML_OK);
+    fr.seq = 4;
+    v = vector("command");
+    CHECK(v && v->len == 32 && oml_frame_encode(&fc, b) == OML_OK && memcmp(b, v->bytes, 32) == 0);
+    v = vector("reference");
+    CHECK(v && v->len == 32 && oml_frame_encode(&fr, b) == OML_OK && memcmp(b, v->bytes, 32) == 0);
+    CHECK(oml_auth_init(&pc, key, sizeof key, 0) == OML_OK);
+    oml_auth_set_nonce(&pc, nonce);
+    v = vector("command_signed");
+    CHECK(v && v->len == 48 && oml_frame_sign(&pc, &fc, OML_VECTOR_TIMESTAMP, b) == OML_OK &&
+          memcmp(b, v->bytes, 48) == 0);
+    v = vector("reference_signed");
+    CHECK(v && v->len == 48 && oml_frame_sign(&pc, &fr, OML_VECTOR_TIMESTAMP, b) == OML_OK &&
+          memcmp(b, v->bytes, 48) == 0); /* the clock stalled: last + 1 */
+    /* and the robot's end takes them */
+    CHECK(oml_auth_init(&robot, key, sizeof key, 1) == OML_OK);
+    oml_auth_set_nonce(&robot, nonce);
+    v = vector("command_signed");
+    CHECK(v && oml_frame_decode_n(v->bytes, 48, &back) == OML_OK &&
+          oml_auth_verify(&robot, &back) == OML_OK && oml_unpack_command(&back, &c) == OML_OK &&
+          c.status_t_ms == 150u);
+}
+
 static void test_signing_rules(void)
 {
     oml_auth a, r;
@@ -647,7 +711,7 @@ static void test_signed_bit_flips_and_version(void)
         unsigned crc;
         unsigned char extra = oml_crc_extra(OML_MSG_PING);
         signed_sample(&tx, OML_MSG_PING, 7, 0, good);
-        good[30] = 3;
+        good[30] = 2; /* version 2: the layouts before freshness */
         crc = bitwise_crc(good + 2, 44, 0xFFFFu);
         crc = bitwise_crc(&extra, 1, crc);
         good[46] = (uint8_t)(crc & 0xFFu);
@@ -659,21 +723,24 @@ static void test_signed_bit_flips_and_version(void)
 
 static void test_session_message(void)
 {
-    oml_session m = {0x01020304u, {9, 8, 7, 6, 5, 4, 3, 2}, 0x1111, 0x2222, 0x3333}, back;
+    oml_session m = {0x01020304u, {9, 8, 7, 6, 5, 4, 3, 2}, 0x1111, 0x2222, 0x3333, 0x4455}, back;
     oml_frame f;
     static const uint8_t payload[25] = {0x04, 0x03, 0x02, 0x01, 9, 8, 7, 6, 5, 4, 3, 2,
-                                        0x11, 0x11, 0x22, 0x22, 0x33, 0x33, 0, 0, 0, 0, 0, 0, 0};
+                                        0x11, 0x11, 0x22, 0x22, 0x33, 0x33, 0x55, 0x44,
+                                        0, 0, 0, 0, 0};
     CHECK(oml_pack_session(&m, &f) == OML_OK);
     CHECK(memcmp(f.payload, payload, 25) == 0);
     CHECK(oml_unpack_session(&f, &back) == OML_OK);
     CHECK(back.token == m.token && memcmp(back.nonce, m.nonce, 8) == 0);
-    CHECK(back.rx_bad_signature == 0x1111 && back.rx_stale == 0x2222 && back.rx_unsigned == 0x3333);
+    CHECK(back.rx_bad_signature == 0x1111 && back.rx_stale == 0x2222 && back.rx_unsigned == 0x3333
+          && back.rx_late == 0x4455);
     f.payload[24] = 1;
     CHECK(oml_frame_validate(&f) == OML_ERR_RESERVED);
 }
 
-/* REFERENCE by the document: 12 int16 LE row by row, flags at 24; units 0.1 mm/s and
- * 1 mrad/s, rounded half away from zero; out of range and NaN refused. */
+/* REFERENCE by the document: 9 int16 LE row by row, status_seq at 18, status_t_ms at 20,
+ * flags at 24; units 0.1 mm/s and 1 mrad/s, rounded half away from zero; out of range
+ * and NaN refused. */
 static void reference_layout(void)
 {
     oml_reference m, back;
@@ -690,16 +757,22 @@ static void reference_layout(void)
     nan3[2] = 0.0;
     CHECK(oml_reference_row_set(&m, 2, nan3) == OML_ERR_RANGE);
     CHECK(oml_reference_row_set(&m, OML_REF_ROWS, row0) == OML_ERR_RANGE);
-    m.xbar[3][2] = -32768;
+    m.xbar[2][2] = -32768;
+    m.status_seq = 0xA1B2;
+    m.status_t_ms = 0x0C0D0E0Fu;
     m.flags = OML_REF_ENABLE;
     CHECK(oml_pack_reference(&m, &f) == OML_OK && f.type == OML_MSG_REFERENCE);
-    for (i = 0; i < 4; ++i)
+    for (i = 0; i < 3; ++i)
         for (j = 0; j < 3; ++j)
             CHECK((int16_t)(f.payload[6 * i + 2 * j] | (f.payload[6 * i + 2 * j + 1] << 8)) ==
                   m.xbar[i][j]);
+    CHECK(f.payload[18] == 0xB2 && f.payload[19] == 0xA1);
+    CHECK(f.payload[20] == 0x0F && f.payload[21] == 0x0E && f.payload[22] == 0x0D &&
+          f.payload[23] == 0x0C);
     CHECK(f.payload[24] == 1);
     CHECK(oml_unpack_reference(&f, &back) == OML_OK && back.flags == 1);
     CHECK(memcmp(back.xbar, m.xbar, sizeof m.xbar) == 0);
+    CHECK(back.status_seq == 0xA1B2 && back.status_t_ms == 0x0C0D0E0Fu);
     oml_reference_row_get(&back, 0, got);
     CHECK(fabs(got[0] - 0.3) < 1e-15 && fabs(got[1] + 0.1235) < 1e-15 &&
           fabs(got[2] - 1.235) < 1e-15);
@@ -709,12 +782,55 @@ static void reference_layout(void)
     CHECK(strcmp(oml_type_string(OML_MSG_REFERENCE), "REFERENCE") == 0);
 }
 
+/* COMMAND by the document: u_mV[3] at 0, status_seq at 6, flags at 8, status_t_ms at 9,
+ * zero from 13. */
+static void command_layout(void)
+{
+    oml_command m = {{-1000, 6000, 1}, 0xBEEF, OML_CMD_ENABLE, 0x01020304u};
+    oml_frame f;
+    static const uint8_t payload[25] = {0x18, 0xFC, 0x70, 0x17, 0x01, 0x00, 0xEF, 0xBE, 0x01,
+                                        0x04, 0x03, 0x02, 0x01, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                                        0, 0};
+    CHECK(oml_pack_command(&m, &f) == OML_OK);
+    CHECK(memcmp(f.payload, payload, 25) == 0);
+    f.payload[13] = 1;
+    CHECK(oml_frame_validate(&f) == OML_ERR_RESERVED);
+}
+
+/* Freshness (docs/protocol.md sec. 6): STATUS frames sent at 800, 850 (a tick merged
+ * away), 950, 1000 ms: 850, 950 and 1000 are answerable, 800 (four back), 900 (never
+ * sent) and 1050 (ahead) are not; each once, in order; times wrap mod 2^32. */
+static void freshness_rule(void)
+{
+    oml_freshness s;
+    oml_fresh_init(&s);
+    CHECK(!oml_fresh_accept(&s, 0u)); /* nothing sent yet */
+    oml_fresh_sent(&s, 800u);
+    oml_fresh_sent(&s, 850u);
+    oml_fresh_sent(&s, 950u);
+    oml_fresh_sent(&s, 1000u);
+    CHECK(!oml_fresh_accept(&s, 800u) && !oml_fresh_accept(&s, 900u));
+    CHECK(!oml_fresh_accept(&s, 1050u) && !oml_fresh_accept(&s, 975u));
+    CHECK(oml_fresh_accept(&s, 850u));
+    CHECK(!oml_fresh_accept(&s, 850u));  /* answered already */
+    CHECK(oml_fresh_accept(&s, 1000u));
+    CHECK(!oml_fresh_accept(&s, 950u));  /* out of order */
+    oml_fresh_init(&s);
+    oml_fresh_sent(&s, 0xFFFFFFCEu);
+    oml_fresh_sent(&s, 0u);
+    CHECK(oml_fresh_accept(&s, 0xFFFFFFCEu) && oml_fresh_accept(&s, 0u)); /* across the wrap */
+}
+
 int main(void)
 {
     test_crc();
     test_types();
     test_layout_by_hand();
     reference_layout();
+    test_reflected_frame();
+    test_shared_vectors();
+    command_layout();
+    freshness_rule();
     test_round_trip();
     test_validation();
     test_volts();

@@ -8,6 +8,7 @@
  * fixed number of instructions; that number is measured here too, on a loop
  * of a known instruction count (2 per iteration), not assumed.  Results go
  * out on UART0 as lines "name counts iterations"; no printf (digits by hand).
+ * Also the freshness check of a driving frame (oml_fresh_sent + oml_fresh_accept per period, sec. 6).
  * The key and frames are arbitrary: the tag values are not checked here
  * (core/tests/test_sha256.c and firmware/tests/test_fw.c do that), only that
  * every verification succeeded.
@@ -23,6 +24,7 @@
 
 void SysTick_Handler(void) {}
 void UART0RX_Handler(void) {}
+void UART0TX_Handler(void) {}
 
 static void put(const char *s)
 {
@@ -151,6 +153,17 @@ int main(void)
     }
     report("decoder_unsigned", since(t0), N);
     report("delivered_unsigned", ok, N);
+    /* the freshness check of every driving frame (docs/protocol.md sec. 6, issue 23) */
+    {
+        static oml_freshness fr;
+        oml_fresh_init(&fr);
+        t0 = now();
+        for (i = 0; i < N; i++) { /* a STATUS sent, a command answering it accepted */
+            oml_fresh_sent(&fr, 50u * (1000u + i));
+            ok += (uint32_t)oml_fresh_accept(&fr, 50u * (1000u + i));
+        }
+        report("freshness_per_period", since(t0), N);
+    }
     put("bench_sign done\n");
     for (;;)
         __asm volatile("wfi");

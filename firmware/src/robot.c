@@ -29,17 +29,29 @@ static void send_frame(fw_robot *r, oml_frame *f, uint32_t tick)
     } else if (oml_frame_encode(f, bytes) != OML_OK) {
         return;
     }
+    if (hal_uart_write(bytes, n) != n) { /* never waits: a full ring drops the frame */
+        r->tx_dropped++;
+        return;
+    }
     r->tx_seq = (uint16_t)(r->tx_seq + 1u); /* +1 per frame sent (sec. 2) */
-    hal_uart_write(bytes, n);
 }
 
 static void motors_zero(fw_robot *r)
 {
     unsigned i;
+    r->wd_armed = 0;
     for (i = 0; i < 3; i++) {
         hal_pwm_set(i, 0);
         r->u_mV[i] = 0;
     }
+}
+
+/* A driving frame was applied: feed the tick interrupt's watchdog, before the motors
+ * are driven, so an interrupt in the middle sees a fresh frame. */
+static void feed_watchdog(fw_robot *r)
+{
+    r->wd_fed = r->tick;
+    r->wd_armed = 1;
 }
 
 /* Drive u [mV]; 1 if a voltage was clipped. */
@@ -85,6 +97,16 @@ void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3])
     r->missed = 0;
     r->pings = 0;
     r->unexpected = 0;
+    oml_fresh_init(&r->freshness);
+    r->late = 0;
+    r->wd_armed = 0;
+    r->wd_fed = 0;
+    r->wd_isr_trips = 0;
+    r->wd_trip_tick = 0;
+    r->ping_answered = 0;
+    r->ping_tick = 0;
+    r->pings_dropped = 0;
+    r->tx_dropped = 0;
 #ifdef FW_ONBOARD
     r->onboard = 0;
     r->ctrl_ok = (uint8_t)(omnimpc_robot_setup() == 0);
@@ -110,6 +132,9 @@ void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3])
         }
         oml_wipe(key, sizeof key); /* only the HMAC states stay (sec. 8, "Rules") */
     }
+    /* no key: drive only if the build says so (sec. 9, no silent unauthenticated mode) */
+    r->locked = (uint8_t)(!r->keyed && !r->cfg.allow_unkeyed);
+    r->locked_rejected = 0;
     motors_zero(r);
 }
 
@@ -118,10 +143,29 @@ static uint32_t robot_ms(const fw_robot *r)
     return r->tick * r->cfg.period_ms + hal_subtick_us() / 1000u;
 }
 
+/* A frame that drives must answer one of the last STATUS frames of this start-up, each
+ * at most once and in order (docs/protocol.md sec. 6, "Freshness"): a command held back
+ * by the radio, or recorded and replayed, is dead within OML_FRESH_STATUSES periods. */
+static int answers_status(fw_robot *r, uint32_t status_t_ms)
+{
+    if (r->locked) { /* no key, and unkeyed driving not allowed */
+        r->locked_rejected++;
+        return 0;
+    }
+    if (!oml_fresh_accept(&r->freshness, status_t_ms)) {
+        r->late++;
+        return 0;
+    }
+    return 1;
+}
+
 static void on_command(fw_robot *r, const oml_frame *f)
 {
     oml_command m;
     if (oml_unpack_command(f, &m) != OML_OK)
+        return;
+    /* motors off is always obeyed (stopping is safe); driving must be fresh */
+    if ((m.flags & OML_CMD_ENABLE) && !answers_status(r, m.status_t_ms))
         return;
     r->fresh = 1;
     r->missed = 0;
@@ -130,6 +174,7 @@ static void on_command(fw_robot *r, const oml_frame *f)
     r->onboard = 0; /* voltages again */
 #endif
     if (m.flags & OML_CMD_ENABLE) {
+        feed_watchdog(r);
         r->cmd_saturated = (uint8_t)motors_drive(r, m.u_mV);
         r->saturated |= r->cmd_saturated;
         r->state = FW_DRIVE;
@@ -172,6 +217,8 @@ static void on_reference(fw_robot *r, const oml_frame *f)
     unsigned i;
     if (oml_unpack_reference(f, &m) != OML_OK)
         return;
+    if ((m.flags & OML_REF_ENABLE) && !answers_status(r, m.status_t_ms))
+        return;
     r->fresh = 1; /* feeds the watchdog like a COMMAND */
     r->missed = 0;
     r->cmd_seq = f->seq;
@@ -189,6 +236,7 @@ static void on_reference(fw_robot *r, const oml_frame *f)
     r->ref_tick = r->tick; /* computed from the STATUS of this tick */
     r->onboard = 1;
     r->state = FW_DRIVE;
+    feed_watchdog(r);
     onboard_step(r, r->tick); /* this period, at once */
 }
 #endif
@@ -202,6 +250,14 @@ static void on_ping(fw_robot *r, const oml_frame *f)
     if (oml_unpack_ping(f, &ping) != OML_OK)
         return;
     r->pings++;
+    /* at most one answer per period: a flood of (recorded) PINGs costs the line at most
+     * 2 frames per period and cannot crowd out STATUS (docs/protocol.md sec. 9) */
+    if (r->ping_answered && r->ping_tick == r->tick) {
+        r->pings_dropped++;
+        return;
+    }
+    r->ping_answered = 1;
+    r->ping_tick = r->tick;
     pong.token = ping.token;
     pong.t_ms = robot_ms(r);
     pong.version = OML_PROTOCOL_VERSION;
@@ -215,6 +271,11 @@ static void on_ping(fw_robot *r, const oml_frame *f)
     if (oml_pack_pong(&pong, &out) == OML_OK)
         send_frame(r, &out, r->tick); /* at once (sec. 6) */
     if (r->keyed) {
+        /* a (verified) PING starts a PC session: its timestamps start afresh, so a PC
+         * whose clock is behind an earlier one's is not rejected as stale until a
+         * reboot (sec. 8); a replayed command this would let through is dead by
+         * freshness (sec. 6) */
+        oml_auth_forget(&r->auth);
         /* right after the PONG: the same token, the nonce, the reject counters
          * (sec. 4 "SESSION", sec. 8 "Handshake with a key") */
         oml_session ses;
@@ -225,6 +286,7 @@ static void on_ping(fw_robot *r, const oml_frame *f)
         ses.rx_bad_signature = (uint16_t)r->dec.count.bad_signature;
         ses.rx_stale = (uint16_t)r->dec.count.stale;
         ses.rx_unsigned = (uint16_t)r->dec.count.unsigned_rejected;
+        ses.rx_late = (uint16_t)r->late;
         if (oml_pack_session(&ses, &out) == OML_OK)
             send_frame(r, &out, r->tick);
     }
@@ -260,6 +322,12 @@ void fw_robot_tick(fw_robot *r, uint32_t k, const uint16_t raw[3])
     oml_pose pose;
     unsigned i;
     uint32_t elapsed = k - r->tick; /* periods since the last tick handled (1 normally) */
+    if (r->state == FW_DRIVE && !r->wd_armed && k - r->wd_trip_tick >= 1u) {
+        /* the tick interrupt zeroed the motors before the period that ends now (this
+         * loop was held up): this STATUS reports them off */
+        motors_zero(r);
+        r->state = FW_WATCHDOG;
+    }
     /* end of period k-1: the encoders at the tick */
     for (i = 0; i < 3; i++) {
         int32_t before = r->enc[i].count;
@@ -285,12 +353,18 @@ void fw_robot_tick(fw_robot *r, uint32_t k, const uint16_t raw[3])
         st.flags |= OML_ST_SATURATED;
     if (oml_pack_status(&st, &f) == OML_OK)
         send_frame(r, &f, k);
+    oml_fresh_sent(&r->freshness, st.t_ms); /* commands may answer it from now on */
     if (hal_pose(pose.pose, pose.twist)) {
         pose.tick = (uint8_t)(k & 0xFFu); /* (t_ms / period_ms) mod 256 */
         if (oml_pack_pose(&pose, &f) == OML_OK) /* refuses non-finite values */
             send_frame(r, &f, k);
     }
-    /* start of period k: the watchdog (sec. 6) */
+    /* start of period k: the watchdog (sec. 6); the tick interrupt may have zeroed the
+     * motors already (fw_robot_watchdog_isr) while this loop was held up */
+    if (r->state == FW_DRIVE && !r->wd_armed) {
+        motors_zero(r);
+        r->state = FW_WATCHDOG;
+    }
     if (k > 0u && !r->fresh) {
         uint32_t m = r->missed + elapsed;
         r->missed = (uint8_t)(m > 255u ? 255u : m);
@@ -313,4 +387,18 @@ void fw_robot_tick(fw_robot *r, uint32_t k, const uint16_t raw[3])
     if (r->onboard && r->state == FW_DRIVE)
         onboard_step(r, k);
 #endif
+}
+
+void fw_robot_watchdog_isr(fw_robot *r, uint32_t ticks)
+{
+    unsigned i;
+    /* ticks - wd_fed periods since the period of the last driving frame: fw_robot_tick
+     * zeroes at watchdog_periods + 1 of them (its "missed" count reaches watchdog_periods) */
+    if (!r->wd_armed || ticks - r->wd_fed <= (uint32_t)r->cfg.watchdog_periods)
+        return;
+    for (i = 0; i < 3; i++)
+        hal_pwm_set(i, 0);
+    r->wd_armed = 0;
+    r->wd_trip_tick = ticks;
+    r->wd_isr_trips = r->wd_isr_trips + 1u;
 }

@@ -3,6 +3,10 @@
     python firmware/tools/e2e.py --name host -- build/firmware/omnimpc-robot-host --port pty
     python firmware/tools/e2e.py --name mps2-an386 -- make -s firmware-qemu-run BOARD=mps2-an386
 
+The supervisor runs with ``--link-loss 20 --not-applied 20``: an emulated board's clock
+can burst ticks on a loaded machine (QEMU), so a few commands arrive more than three
+STATUS frames late and are rightly not applied; the checks below judge the square.
+
 The robot command must print its pty path on the first line of stdout (as
 ``omnimpc robot-sim --port pty`` does).  Checks, each against docs/protocol.md:
 
@@ -28,7 +32,8 @@ sec. 8) the supervisor and this script sign, and, after those checks:
    commands of check 3, move nothing: every STATUS meanwhile has WATCHDOG,
    u = 0, ENABLED clear, and the robot's SESSION counters (read by a signed
    handshake before and after) grew by at least the frames sent: rx_unsigned
-   by the unsigned ones, rx_stale by the replayed ones;
+   by the unsigned ones, rx_stale + rx_late by the replayed ones (a verified PING
+   starts a PC session, so a replay after one is rejected by its age: rx_late);
 6. every frame the robot sent was signed and verified under this key (the
    Python decoder, omnimpc.link.codec, with the key).
 
@@ -141,7 +146,7 @@ ONBOARD = []  # ["--onboard"] with --onboard
 
 
 def key_args(key):
-    return ["--key", str(key)] if key else []
+    return ["--key", str(key)] if key else ["--insecure"]
 
 
 def run_square(port, tmp, key=None):
@@ -149,7 +154,7 @@ def run_square(port, tmp, key=None):
     summary.unlink(missing_ok=True)
     p = subprocess.run([OMNIMPC, "run", *ONBOARD, "--port", port, "--trajectory", "square",
                         "--quiet", "--connect-timeout", str(HANG),
-                        "--link-loss", "20", "--summary", str(summary),
+                        "--link-loss", "20", "--not-applied", "20", "--summary", str(summary),
                         "--log", str(tmp / "run.csv"), *key_args(key)],
                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=120)
     s = json.loads(summary.read_text()) if summary.exists() else {}
@@ -163,7 +168,8 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms, key=None):
     err_path = tmp / "kill.err"
     with open(err_path, "w") as err:
         sup = subprocess.Popen([OMNIMPC, "run", *ONBOARD, "--port", port, "--trajectory", "square",
-                                "--quiet", "--link-loss", "20", "--connect-timeout", str(HANG),
+                                "--quiet", "--link-loss", "20", "--not-applied", "20",
+                                "--connect-timeout", str(HANG),
                                 "--log", str(log),
                                 *key_args(key)], stdout=subprocess.DEVNULL, stderr=err)
         deadline = time.monotonic() + 60
@@ -257,9 +263,11 @@ def measured_watchdog(port, auth=None, record=None):
         while n < 20 and time.monotonic() < end:  # 20 periods driven, one COMMAND per STATUS
             for _t, m in read_frames(fd, 0.06, dec):
                 if isinstance(m, codec.Status):
-                    frame = (codec.encode_reference(seq, [(0.0, 0.1, -0.5)], auth=auth)
+                    frame = (codec.encode_reference(seq, [(0.0, 0.1, -0.5)], auth=auth,
+                                                    status_seq=m.seq, status_t_ms=m.t_ms)
                              if ONBOARD else
-                             codec.encode_command(seq, (0.0, 1.0, -1.0), m.seq, auth=auth))
+                             codec.encode_command(seq, (0.0, 1.0, -1.0), m.seq, auth=auth,
+                                                  status_t_ms=m.t_ms))
                     os.write(fd, frame)
                     if record is not None:
                         record.append(frame)
@@ -285,8 +293,8 @@ def attack_checks(port, key, recorded):
 
     res = {"ok": False}
     p = subprocess.run([OMNIMPC, "run", "--port", port, "--trajectory", "square", "--quiet",
-                        "--link-loss", "20"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                       text=True, timeout=120)
+                        "--link-loss", "20", "--insecure"], stdout=subprocess.DEVNULL,
+                       stderr=subprocess.PIPE, text=True, timeout=120)
     res["unsigned_run_exit"] = p.returncode
     res["unsigned_run_error"] = p.stderr.strip().splitlines()[-1:] if p.stderr else []
     auth = codec.Auth(load_key(key), link_id=0)
@@ -306,7 +314,8 @@ def attack_checks(port, key, recorded):
                     continue
                 statuses.append(m)
                 if sent_unsigned < 20:
-                    os.write(fd, codec.encode_command(seq, (3.0, -3.0, 3.0), m.seq))
+                    os.write(fd, codec.encode_command(seq, (3.0, -3.0, 3.0), m.seq,
+                                                      status_t_ms=m.t_ms))
                     seq, sent_unsigned = seq + 1, sent_unsigned + 1
                 elif sent_replayed < len(recorded):
                     os.write(fd, recorded[sent_replayed])
@@ -329,17 +338,20 @@ def attack_checks(port, key, recorded):
     moved = [m for m in statuses if not m.flags & StatusFlag.WATCHDOG
              or m.flags & StatusFlag.ENABLED or m.u != (0.0, 0.0, 0.0)]
     d_unsigned = (after.rx_unsigned - before.rx_unsigned) & 0xFFFF
+    d_late = (after.rx_late - before.rx_late) & 0xFFFF
     d_stale = (after.rx_stale - before.rx_stale) & 0xFFFF
     res.update({"unsigned_sent": sent_unsigned, "replayed_sent": sent_replayed,
                 "statuses_during": len(statuses), "statuses_moving": len(moved),
                 "rx_unsigned_delta": d_unsigned, "rx_stale_delta": d_stale,
+                "rx_late_delta": d_late,
                 "rx_bad_signature": after.rx_bad_signature,
                 "nonce_unchanged": before.nonce == after.nonce,
                 "verified_frames_after": len(verified),
                 "all_verified": all(m.sig is not None and m.sig.verified for m in verified)})
-    res["ok"] = (p.returncode != 0 and sent_unsigned == 20 and sent_replayed == len(recorded) > 0
+    res["ok"] = (p.returncode != 0 and "signs its frames (it has a key)" in p.stderr
+                 and sent_unsigned == 20 and sent_replayed == len(recorded) > 0
                  and len(statuses) >= 20 and not moved and d_unsigned >= sent_unsigned
-                 and d_stale >= sent_replayed and before.nonce == after.nonce
+                 and d_stale + d_late >= sent_replayed and before.nonce == after.nonce
                  and len(verified) > 0 and res["all_verified"])
     return res
 

@@ -43,7 +43,7 @@
 extern "C" {
 #endif
 
-#define OML_PROTOCOL_VERSION 2
+#define OML_PROTOCOL_VERSION 3
 #define OML_FRAME_SIZE 32
 #define OML_HEADER_SIZE 5
 #define OML_PAYLOAD_SIZE 25
@@ -86,8 +86,13 @@ typedef enum {
 #define OML_CMD_ENABLE 0x01u      /* 1: drive u; 0: motors off (u ignored) */
 #define OML_CMD_RESERVED 0xFEu
 
+/* Freshness (docs/protocol.md sec. 6, "Freshness"): a COMMAND or REFERENCE that drives
+ * is applied only if it answers one of the last OML_FRESH_STATUSES STATUS frames the
+ * robot sent (its status_t_ms), each STATUS answered at most once, in order. */
+#define OML_FRESH_STATUSES 3
+
 /* REFERENCE: rows, units and flags (docs/protocol.md, REFERENCE) */
-#define OML_REF_ROWS 4            /* x(k+1..k+4) of the STATUS it was computed from */
+#define OML_REF_ROWS 3            /* x(k+1..k+3) of the STATUS it was computed from */
 #define OML_REF_V_PER_LSB 1e-4    /* v, v_n: 0.1 mm/s per count (+-3.2767 m/s) */
 #define OML_REF_W_PER_LSB 1e-3    /* w: 1 mrad/s per count (+-32.767 rad/s) */
 #define OML_REF_ENABLE 0x01u      /* 1: track the references; 0: motors off */
@@ -115,7 +120,8 @@ typedef enum {
     OML_ERR_SIGNATURE = 8, /* signed, but the tag is wrong (another key, another session) */
     OML_ERR_STALE = 9,     /* signed, but the timestamp is not newer than the link's last */
     OML_ERR_UNSIGNED = 10, /* unsigned frame where a key is configured */
-    OML_ERR_SESSION = 11   /* session message without a session nonce (no handshake yet) */
+    OML_ERR_SESSION = 11,  /* session message without a session nonce (no handshake yet) */
+    OML_ERR_DIRECTION = 12 /* signed with the receiver's own link id: a reflected frame */
 } oml_error;
 
 /* oml_frame.auth */
@@ -141,13 +147,18 @@ typedef struct {
     int16_t u_mV[3];        /* motor voltages u1..u3 [mV] */
     uint16_t status_seq;    /* seq of the STATUS frame this command was computed from */
     uint8_t flags;          /* OML_CMD_* */
-} oml_command;              /* payload: 0 u_mV[3], 6 status_seq, 8 flags, 9..24 zero */
+    uint32_t status_t_ms;   /* t_ms of that STATUS: the robot's clock, for freshness */
+} oml_command;              /* payload: 0 u_mV[3], 6 status_seq, 8 flags, 9 status_t_ms,
+                               13..24 zero */
 
 typedef struct {
-    int16_t xbar[OML_REF_ROWS][3]; /* [v, v_n, w] of x(k+1..k+4), wire units: v, v_n in
+    int16_t xbar[OML_REF_ROWS][3]; /* [v, v_n, w] of x(k+1..k+3), wire units: v, v_n in
                                       OML_REF_V_PER_LSB, w in OML_REF_W_PER_LSB */
+    uint16_t status_seq;    /* seq of the STATUS frame the references were computed from */
+    uint32_t status_t_ms;   /* t_ms of that STATUS (freshness, as for COMMAND) */
     uint8_t flags;          /* OML_REF_* */
-} oml_reference;            /* payload: 0 xbar[4][3] row by row, 24 flags */
+} oml_reference;            /* payload: 0 xbar[3][3] row by row, 18 status_seq, 20 status_t_ms,
+                               24 flags */
 
 typedef struct {
     uint32_t token;         /* opaque, echoed in PONG (e.g. the PC's clock [us]) */
@@ -188,8 +199,9 @@ typedef struct {
     uint16_t rx_bad_signature; /* the robot decoder's reject counters, mod 2^16 */
     uint16_t rx_stale;
     uint16_t rx_unsigned;
+    uint16_t rx_late;       /* driving frames ignored: answering no recent STATUS (sec. 6) */
 } oml_session;              /* payload: 0 token, 4 nonce[8], 12 rx_bad_signature, 14 rx_stale,
-                               16 rx_unsigned, 18..24 zero */
+                               16 rx_unsigned, 18 rx_late, 20..24 zero */
 
 /* ---- CRC ------------------------------------------------------------ */
 
@@ -256,6 +268,10 @@ int oml_auth_init(oml_auth *a, const uint8_t *key, size_t key_len, uint8_t link_
  * firmware's entropy source), the PC with the nonce of a SESSION reply.
  * Forgets the timestamps accepted so far (the robot's clock restarts with it). */
 void oml_auth_set_nonce(oml_auth *a, const uint8_t nonce[OML_NONCE_SIZE]);
+/* Forget the timestamps accepted from the peers (keep key and nonce): the robot at
+ * each verified PING, a new PC session whose clock may be behind the last one's
+ * (docs/protocol.md sec. 8); a replay this opens is dead by freshness (sec. 6). */
+void oml_auth_forget(oml_auth *a);
 /* Wipe the key. */
 void oml_auth_clear(oml_auth *a);
 /* The 48 wire bytes of f, signed with timestamp max(now, last sent + 1)
@@ -263,7 +279,8 @@ void oml_auth_clear(oml_auth *a);
  * OML_ERR_SESSION (a session message before the nonce is known),
  * OML_ERR_RANGE (the 48-bit timestamp would overflow). */
 int oml_frame_sign(oml_auth *a, const oml_frame *f, uint64_t now, uint8_t out[OML_SIGNED_FRAME_SIZE]);
-/* Check a decoded frame: OML_ERR_UNSIGNED (auth NONE), OML_ERR_SESSION,
+/* Check a decoded frame: OML_ERR_UNSIGNED (auth NONE), OML_ERR_DIRECTION (its link id is
+ * this end's own: one of its own frames reflected back), OML_ERR_SESSION,
  * OML_ERR_SIGNATURE (tag compared in constant time), OML_ERR_STALE (session
  * message not newer than its link's last); on OML_OK the link's timestamp is
  * updated and f->auth becomes OML_AUTH_VERIFIED. */
@@ -290,6 +307,25 @@ int oml_unpack_reference(const oml_frame *f, oml_reference *m);
 int oml_reference_row_set(oml_reference *m, int row, const double x[3]);
 /* Wire units -> [v, v_n, w] of one row. */
 void oml_reference_row_get(const oml_reference *m, int row, double x[3]);
+
+/* Freshness (docs/protocol.md sec. 6): the t_ms of the last OML_FRESH_STATUSES STATUS
+ * frames the robot sent, and the status_t_ms of the last driving frame it applied. */
+typedef struct {
+    uint32_t sent[OML_FRESH_STATUSES]; /* ring of STATUS time stamps [ms] */
+    uint8_t n;              /* how many are held (up to OML_FRESH_STATUSES) */
+    uint8_t next;           /* where the next goes */
+    uint8_t have_answered;
+    uint32_t answered;      /* status_t_ms of the last frame applied */
+} oml_freshness;
+
+/* Forget everything (a start-up). */
+void oml_fresh_init(oml_freshness *s);
+/* A STATUS stamped t_ms was sent. */
+void oml_fresh_sent(oml_freshness *s, uint32_t t_ms);
+/* Does a driving frame carrying status_t_ms answer one of the last STATUS frames sent,
+ * newer than the one the last applied frame answered (times mod 2^32)?  If so 1, and it
+ * is now the last answered; else 0 (ignore the frame). */
+int oml_fresh_accept(oml_freshness *s, uint32_t status_t_ms);
 
 /* volts -> mV, rounded half away from zero; OML_ERR_RANGE (and *mV = 0) for
  * NaN, inf or |volts| > 32.767 V.  mV -> volts is mV / 1000.0. */

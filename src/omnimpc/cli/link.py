@@ -13,6 +13,7 @@ from ._common import (
     EXIT_FAILED,
     EXIT_LINK,
     EXIT_OK,
+    EXIT_USAGE,
     StopFlag,
     add_params,
     add_plant,
@@ -38,15 +39,41 @@ __all__ = ["add_parsers"]
 TRAJECTORIES = ("square", "circle", "figure8", "waypoints")
 
 
+class _NoKey(Exception):
+    """Neither --key nor --insecure: no silent unauthenticated link (usage error)."""
+
+
 def _key(args, command: str) -> bytes | None:
-    """The key of ``--key FILE``, or None after saying once that the link is unauthenticated."""
+    """The key of ``--key FILE``; with ``--insecure`` None, after saying once that the link
+    is unauthenticated; with neither, :class:`_NoKey` (docs/protocol.md section 9)."""
+    if args.key is not None and args.insecure:
+        raise _NoKey(f"{command}: --key and --insecure exclude each other")
     if args.key is None:
-        print(f"omnimpc {command}: no --key: the link is unauthenticated, anyone on the radio "
+        if not args.insecure:
+            raise _NoKey(f"{command}: no --key FILE: the link would be unauthenticated, anyone "
+                         "on the radio channel could command the robot (docs/protocol.md "
+                         "section 9); give the link key (omnimpc keygen), or --insecure to "
+                         "run without one")
+        print(f"omnimpc {command}: --insecure: the link is unauthenticated, anyone on the radio "
               "channel can command the robot (docs/protocol.md section 9)", file=sys.stderr)
         return None
     from ..link.keys import load_key
 
     return load_key(args.key)
+
+
+def _no_silent_insecure(func):
+    """Run a link verb; a missing --key/--insecure is a usage error (exit 2)."""
+
+    def run(args) -> int:
+        try:
+            return func(args)
+        except _NoKey as exc:
+            error(str(exc))
+            return EXIT_USAGE
+
+    run.__name__, run.__doc__ = func.__name__, func.__doc__
+    return run
 
 
 # ---- robot-sim ---------------------------------------------------------
@@ -139,6 +166,7 @@ class _LiveLine:
 
 def _cmd_run(args) -> int:
     from ..controllers import make_controller
+    from ..link import codec
     from ..link.session import LinkSession
     from ..link.supervisor import Supervisor
     from ..link.transport import SerialTransport
@@ -177,6 +205,7 @@ def _cmd_run(args) -> int:
                      duration=args.duration or default_duration, settle_time=settle,
                      pose_source=args.pose, link_loss=args.link_loss,
                      link_timeout=args.link_timeout, window=args.window,
+                     not_applied=args.not_applied,
                      log_path=viz.target(args.log), on_period=live, should_stop=stop,
                      connect_timeout=args.connect_timeout, onboard=args.onboard)
     try:
@@ -191,6 +220,10 @@ def _cmd_run(args) -> int:
     print(f"omnimpc run: {result.reason}; {dumps(summary)}", file=sys.stderr)
     for line in _stall_lines(result.summary, params.T_s):
         print(f"omnimpc run: {line}", file=sys.stderr)
+    jump = result.summary.get("pc_clock_jump_s") or 0.0
+    if abs(jump) > 1.0:  # the signing clock ran on the monotonic clock: nothing rejected
+        print(f"omnimpc run: warning: this PC's wall clock jumped {jump:+.1f} s during the run "
+              "(signing timestamps kept the monotonic clock)", file=sys.stderr)
     write_json(args.summary, summary)
     if result.reason == "interrupted":
         return stop.exit_code
@@ -206,6 +239,12 @@ def _cmd_run(args) -> int:
         error("the robot ignores REFERENCE frames: --onboard needs a firmware built with an "
               "exported controller (README \"Onboard mode\")")
         return EXIT_FAILED
+    if result.reason == "not-applied":
+        error(f"the robot applied none of the last {args.not_applied} commands within "
+              f"{codec.FRESH_STATUSES} periods of their STATUS (its STATUS frames report "
+              "STALE: commands held back, jammed or rejected as stale on the way; "
+              "docs/protocol.md sec. 6 \"Freshness\")")
+        return EXIT_LINK
     if result.reason == "link-lost":
         error(f"the robot stopped answering: no STATUS for {args.link_timeout:g} s "
               f"({result.summary.get('silent_periods')} periods; motors commanded off after "
@@ -301,6 +340,9 @@ def _add_port(p, help_: str = "serial device of the robot's radio") -> None:
     p.add_argument("--baud", type=positive_int, default=DEFAULT_BAUD,
                    help=f"line rate [b/s] (default {DEFAULT_BAUD})")
     p.add_argument("--key", metavar="FILE", help=_KEY_HELP)
+    p.add_argument("--insecure", action="store_true",
+                   help="no key: run unauthenticated, as protocol version 1 (anyone on the "
+                        "radio channel can command the robot); needed when --key is not given")
 
 
 def add_parsers(sub) -> None:
@@ -341,7 +383,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
                    help="stop after this much robot time (default: run until SIGINT/SIGTERM)")
     add_viz_options(p)
-    p.set_defaults(func=_cmd_robot_sim)
+    p.set_defaults(func=_no_silent_insecure(_cmd_robot_sim))
 
     p = sub.add_parser("run", help="supervisor: the cascade driving a robot over the serial "
                                    "link at T_s")
@@ -379,18 +421,23 @@ def add_parsers(sub) -> None:
                         "motors off until statuses come again (default 5)")
     p.add_argument("--link-timeout", type=positive_float, default=2.0, metavar="SECONDS",
                    help="stop (exit 3) after this long without a status (default 2)")
+    p.add_argument("--not-applied", type=positive_int, default=5, metavar="PERIODS",
+                   help="stop (exit 3) after this many commands in a row the robot did not "
+                        "apply within their freshness window (default 5)")
     p.add_argument("--window", type=float, default=0.5, metavar="FRACTION",
                    help="wait this fraction of a period past the deadline for the status")
     p.add_argument("--connect-timeout", type=positive_float, default=3.0, metavar="SECONDS")
     p.add_argument("--quiet", action="store_true", help="no live statistics line")
     add_viz_options(p)
-    p.set_defaults(func=_cmd_run)
+    p.set_defaults(func=_no_silent_insecure(_cmd_run))
 
     p = sub.add_parser("link-test", help="bring-up: round-trip latency and error counts")
     _add_port(p)
     p.add_argument("--count", type=positive_int, default=50, help="pings (default 50)")
-    p.add_argument("--interval", type=nonneg_float, default=0.02, metavar="SECONDS")
+    p.add_argument("--interval", type=nonneg_float, default=0.1, metavar="SECONDS",
+                   help="between PINGs (default 0.1; a robot answers at most one PING per "
+                        "period)")
     p.add_argument("--timeout", type=positive_float, default=0.5, metavar="SECONDS",
                    help="wait per reply (default 0.5)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    p.set_defaults(func=_cmd_link_test)
+    p.set_defaults(func=_no_silent_insecure(_cmd_link_test))

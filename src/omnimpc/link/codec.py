@@ -36,7 +36,7 @@ __all__ = [
     "SeqCounter", "check_voltages", "quantize_voltages",
     "encode_command", "encode_stop", "encode_ping", "encode_status", "encode_pong",
     "encode_pose", "encode_session", "timestamp_now", "Reference", "encode_reference",
-    "REF_ROWS", "quantize_reference",
+    "REF_ROWS", "quantize_reference", "FRESH_STATUSES", "Freshness",
 ]
 
 PROTOCOL_VERSION = lib.OML_PROTOCOL_VERSION
@@ -99,6 +99,7 @@ class Command(NamedTuple):
     status_seq: int
     flags: int
     sig: Signature | None = None
+    status_t_ms: int = 0  # t_ms of the STATUS it answers (freshness, docs/protocol.md sec. 6)
 
 
 class Ping(NamedTuple):
@@ -159,16 +160,19 @@ class Session(NamedTuple):
     rx_stale: int
     rx_unsigned: int
     sig: Signature | None = None
+    rx_late: int = 0  # driving frames ignored: answering no recent STATUS
 
 
 class Reference(NamedTuple):
     """PC -> robot (onboard mode): references x(k+1..k+4) for the robot's own controller."""
 
     seq: int
-    xbar: tuple  # 4 rows of (v [m/s], v_n [m/s], w [rad/s]), as the robot reads them
-    raw: tuple  # the wire values (12 int16)
+    xbar: tuple  # REF_ROWS rows of (v [m/s], v_n [m/s], w [rad/s]), as the robot reads them
+    raw: tuple  # the wire values (3 REF_ROWS int16)
     flags: int
     sig: Signature | None = None
+    status_seq: int = 0  # the STATUS it was computed from: its seq
+    status_t_ms: int = 0  # and its t_ms (freshness)
 
 
 # ---- checks (the only ones on the Python side) ------------------------------------
@@ -218,6 +222,26 @@ def _floats32(values, name: str) -> tuple:
             raise ValueError(f"{name}[{i}] = {v!r}: must be finite and within float32")
         out.append(f)
     return tuple(out)
+
+
+FRESH_STATUSES = lib.OML_FRESH_STATUSES
+
+
+class Freshness:
+    """The robot's freshness state (``oml_freshness``, docs/protocol.md sec. 6): the last
+    :data:`FRESH_STATUSES` STATUS frames sent and the last one answered."""
+
+    def __init__(self) -> None:
+        self._s = ffi.new("oml_freshness *")
+        lib.oml_fresh_init(self._s)
+
+    def sent(self, t_ms: int) -> None:
+        """A STATUS stamped ``t_ms`` [ms] was sent."""
+        lib.oml_fresh_sent(self._s, int(t_ms) & 0xFFFFFFFF)
+
+    def accept(self, status_t_ms: int) -> bool:
+        """Does a driving frame answering ``status_t_ms`` drive (and it is now answered)?"""
+        return bool(lib.oml_fresh_accept(self._s, int(status_t_ms) & 0xFFFFFFFF))
 
 
 def volts_to_mV(u) -> int:
@@ -340,6 +364,10 @@ class Auth:
             raise ValueError(f"nonce: {len(nonce)} bytes, expected {NONCE_SIZE}")
         lib.oml_auth_set_nonce(self._a, nonce)
 
+    def forget_peers(self) -> None:
+        """Forget the peers' timestamps (``oml_auth_forget``): the robot at each PING."""
+        lib.oml_auth_forget(self._a)
+
     def new_session(self) -> bytes:
         """The robot's side: draw a fresh random nonce (os.urandom), start it, return it."""
         nonce = os.urandom(NONCE_SIZE)
@@ -384,22 +412,27 @@ def _finish(f, pack_err: int, seq: int, auth: Auth | None) -> bytes:
 
 
 def encode_command(seq: int, u, status_seq: int = 0, enable: bool = True,
-                   auth: Auth | None = None) -> bytes:
-    """COMMAND frame: voltages ``u`` [V] (checked finite), for the STATUS ``status_seq``."""
+                   auth: Auth | None = None, status_t_ms: int = 0) -> bytes:
+    """COMMAND frame: voltages ``u`` [V] (checked finite), answering the STATUS of seq
+    ``status_seq`` and time stamp ``status_t_ms`` [ms] (a robot drives only with one that
+    answers one of its last STATUS frames: docs/protocol.md sec. 6, "Freshness")."""
     m = ffi.new("oml_command *")
     m.u_mV = _mV3(u)
     m.status_seq = int(status_seq) & 0xFFFF
+    m.status_t_ms = _wrap32(status_t_ms, "status_t_ms")
     m.flags = CMD_ENABLE if enable else 0
     f = ffi.new("oml_frame *")
     return _finish(f, lib.oml_pack_command(m, f), seq, auth)
 
 
-def encode_stop(seq: int, status_seq: int = 0, auth: Auth | None = None) -> bytes:
-    """COMMAND frame that switches the motors off (ENABLE clear, zero volts)."""
-    return encode_command(seq, (0.0, 0.0, 0.0), status_seq, enable=False, auth=auth)
+def encode_stop(seq: int, status_seq: int = 0, auth: Auth | None = None,
+                status_t_ms: int = 0) -> bytes:
+    """COMMAND frame that switches the motors off (ENABLE clear, zero volts; always obeyed)."""
+    return encode_command(seq, (0.0, 0.0, 0.0), status_seq, enable=False, auth=auth,
+                          status_t_ms=status_t_ms)
 
 
-def _reference(xbar, enable: bool = True):
+def _reference(xbar, enable: bool = True, status_seq: int = 0, status_t_ms: int = 0):
     """The oml_reference of rows ``xbar`` (at most REF_ROWS of 3; fewer: the last held)."""
     try:
         rows = [tuple(float(v) for v in row) for row in xbar]
@@ -414,6 +447,8 @@ def _reference(xbar, enable: bool = True):
             raise InputError(f"xbar[{i}] = {r!r}: not finite or outside +-3.2767 m/s, "
                              "+-32.767 rad/s (int16 on the wire)")
     m.flags = lib.OML_REF_ENABLE if enable else 0
+    m.status_seq = int(status_seq) & 0xFFFF
+    m.status_t_ms = _wrap32(status_t_ms, "status_t_ms")
     return m
 
 
@@ -430,10 +465,12 @@ def quantize_reference(xbar) -> tuple:
     return _rows(_reference(xbar))
 
 
-def encode_reference(seq: int, xbar, enable: bool = True, auth: Auth | None = None) -> bytes:
-    """REFERENCE frame: body-velocity references x(k+1..) [m/s, m/s, rad/s] (up to 4 rows,
-    the last held), checked finite and in range."""
-    m = _reference(xbar, enable)
+def encode_reference(seq: int, xbar, enable: bool = True, auth: Auth | None = None,
+                     status_seq: int = 0, status_t_ms: int = 0) -> bytes:
+    """REFERENCE frame: body-velocity references x(k+1..) [m/s, m/s, rad/s] (up to REF_ROWS
+    rows, the last held), checked finite and in range, computed from the STATUS of seq
+    ``status_seq`` and time stamp ``status_t_ms`` [ms] (freshness, as for COMMAND)."""
+    m = _reference(xbar, enable, status_seq, status_t_ms)
     f = ffi.new("oml_frame *")
     return _finish(f, lib.oml_pack_reference(m, f), seq, auth)
 
@@ -496,7 +533,8 @@ def encode_pose(seq: int, pose, twist, tick: int, auth: Auth | None = None) -> b
 def encode_session(seq: int, token: int, nonce: bytes, rx: dict | None = None,
                    auth: Auth | None = None) -> bytes:
     """SESSION frame (robot -> PC after a PONG): the PING's token, the session nonce, and
-    the robot decoder's reject counters ``rx`` (bad_signature, stale, unsigned_rejected)."""
+    the robot decoder's reject counters ``rx`` (bad_signature, stale, unsigned_rejected, and
+    ``late``: driving frames answering no recent STATUS)."""
     rx = rx or {}
     nonce = bytes(nonce)
     if len(nonce) != NONCE_SIZE:
@@ -507,6 +545,7 @@ def encode_session(seq: int, token: int, nonce: bytes, rx: dict | None = None,
     m.rx_bad_signature = _uint(rx.get("bad_signature", 0), "rx_bad_signature", 32) & 0xFFFF
     m.rx_stale = _uint(rx.get("stale", 0), "rx_stale", 32) & 0xFFFF
     m.rx_unsigned = _uint(rx.get("unsigned_rejected", 0), "rx_unsigned", 32) & 0xFFFF
+    m.rx_late = _uint(rx.get("late", 0), "rx_late", 32) & 0xFFFF
     f = ffi.new("oml_frame *")
     return _finish(f, lib.oml_pack_session(m, f), seq, auth)
 
@@ -525,7 +564,8 @@ def _message(f):
         m = ffi.new("oml_command *")
         lib.oml_unpack_command(f, m)
         mv = tuple(m.u_mV)
-        return Command(f.seq, tuple(v / 1000.0 for v in mv), mv, m.status_seq, m.flags, _sig(f))
+        return Command(f.seq, tuple(v / 1000.0 for v in mv), mv, m.status_seq, m.flags, _sig(f),
+                       m.status_t_ms)
     if t == lib.OML_MSG_STATUS:
         m = ffi.new("oml_status *")
         lib.oml_unpack_status(f, m)
@@ -540,7 +580,7 @@ def _message(f):
         m = ffi.new("oml_reference *")
         lib.oml_unpack_reference(f, m)
         raw = tuple(v for row in m.xbar for v in row)
-        return Reference(f.seq, _rows(m), raw, m.flags, _sig(f))
+        return Reference(f.seq, _rows(m), raw, m.flags, _sig(f), m.status_seq, m.status_t_ms)
     if t == lib.OML_MSG_PING:
         m = ffi.new("oml_ping *")
         lib.oml_unpack_ping(f, m)
@@ -554,7 +594,7 @@ def _message(f):
     m = ffi.new("oml_session *")
     lib.oml_unpack_session(f, m)
     return Session(f.seq, m.token, bytes(ffi.buffer(m.nonce, NONCE_SIZE)), m.rx_bad_signature,
-                   m.rx_stale, m.rx_unsigned, _sig(f))
+                   m.rx_stale, m.rx_unsigned, _sig(f), m.rx_late)
 
 
 def decode_frame(data, auth: Auth | None = None):

@@ -10,9 +10,15 @@ as the robot:
   EMULATED);
 * between ticks it decodes what arrives: COMMAND frames are stamped with
   their arrival time, PING frames are answered at once with PONG (which
-  also describes the robot: period, watchdog, encoder resolution).  Bytes
+  also describes the robot: period, watchdog, encoder resolution), at most
+  one per period (the others counted as ``pings_dropped``: a flood of PINGs
+  cannot crowd out STATUS).  Bytes
   found waiting when a tick is handled late count for the period being
   closed (a UART interrupt would have taken them in time);
+* freshness: a COMMAND that drives is applied only if it answers one of the
+  last ``codec.FRESH_STATUSES`` STATUS frames sent, each at most once and in
+  order (docs/protocol.md sec. 6 "Freshness"; the others are counted as
+  ``late``), so a command held back or replayed is dead within 3 periods;
 * the watchdog: once no valid COMMAND has arrived for ``watchdog`` seconds
   (default 3 periods) the motors are zeroed and STATUS carries WATCHDOG,
   until a valid command arrives again.  At power-up the watchdog is tripped.
@@ -142,10 +148,14 @@ class RobotEmulator:
         self._cmd: _Arrival | None = None
         self._last_cmd: float | None = None
         self._status_seq = 0        # seq of the last STATUS sent
+        self._status_t_ms = 0       # and its time stamp [ms]
+        self._tick = 0              # the last tick (STATUS sent)
+        self._ping_tick = None      # the tick of the last PING answered
+        self._freshness = codec.Freshness()  # STATUS frames sent, the last answered
         self._period_info = {"fresh": False, "saturated": False}
         self.T0 = None
         self.stats = {"ticks": 0, "overruns": 0, "unexpected": 0, "pings": 0, "on_time": 0,
-                      "stale": 0, "watchdog_periods": 0}
+                      "stale": 0, "watchdog_periods": 0, "late": 0, "pings_dropped": 0}
         self._log = CsvLog(log_path, columns=EMULATOR_SCHEMA, keep=False) \
             if log_path is not None else None
 
@@ -208,18 +218,28 @@ class RobotEmulator:
             if isinstance(msg, codec.Command):
                 if self.faults.drop_incoming(now, msg.seq, codec.MsgType.COMMAND):
                     continue
-                self._arrivals.append(_Arrival(t, msg.u, bool(msg.flags & CMD_ENABLE), msg.seq,
-                                               msg.status_seq))
+                enable = bool(msg.flags & CMD_ENABLE)
+                # driving needs a command answering one of the last STATUS frames, each
+                # once and in order (docs/protocol.md sec. 6 "Freshness"); a stop never
+                if enable and not self._freshness.accept(msg.status_t_ms):
+                    self.stats["late"] += 1
+                    continue
+                self._arrivals.append(_Arrival(t, msg.u, enable, msg.seq, msg.status_seq))
             elif isinstance(msg, codec.Ping):
                 self.stats["pings"] += 1
+                if self._ping_tick == self._tick:  # one answer per period, as the firmware
+                    self.stats["pings_dropped"] += 1
+                    continue
+                self._ping_tick = self._tick
                 self._send(codec.encode_pong(
                     self._seq.next(), msg.token, round(t * 1000.0) & 0xFFFFFFFF, self.period_ms,
                     min(round(self.watchdog * 1000.0), 0xFFFF), self.cpr,
                     self.decoder.counters(), auth=self.auth), now)
                 if self.auth is not None:
+                    self.auth.forget_peers()  # a PC session starts (as the firmware)
+                    rx = dict(self.decoder.counters(), late=self.stats["late"])
                     self._send(codec.encode_session(self._seq.next(), msg.token,
-                                                    self.auth.nonce, self.decoder.counters(),
-                                                    auth=self.auth), now)
+                                                    self.auth.nonce, rx, auth=self.auth), now)
             else:  # robot -> PC frames coming back: an echoing or crossed link
                 self.stats["unexpected"] += 1
 
@@ -302,8 +322,11 @@ class RobotEmulator:
                       for a in self.plant.wheel_angle]
         now = self.clock()
         self._status_seq = self._seq.next()
+        self._status_t_ms = (k * self.period_ms) & 0xFFFFFFFF
+        self._tick = k
         cmd_seq = self._cmd.seq if self._cmd else 0
-        self._send(codec.encode_status(self._status_seq, (k * self.period_ms) & 0xFFFFFFFF,
+        self._freshness.sent(self._status_t_ms)
+        self._send(codec.encode_status(self._status_seq, self._status_t_ms,
                                        [((c + 2**31) % 2**32) - 2**31 for c in counts],
                                        self._applied(), cmd_seq, int(flags), auth=self.auth),
                    now)

@@ -33,7 +33,12 @@ same log row), with the plant replaced by the link:
    robot's watchdog may have zeroed them) and the guidance goes on from the
    measured pose.
    Each stall is recorded in the summary (``stalls``).
-4. Every STATUS of a driven period must report a command this supervisor
+4. Every command answers the STATUS it was computed from (its seq and time
+   stamp: the robot drives only with one answering one of its last STATUS
+   frames, docs/protocol.md sec. 6 "Freshness"); when ``not_applied``
+   commands in a row were not applied within their freshness window (the
+   STATUS frames say STALE: held back, jammed or rejected on the way), the run
+   stops ("not-applied").  Every STATUS of a driven period must report a command this supervisor
    sent, with its voltages: else another transmitter is commanding the robot
    (signed or not) and the run stops ("foreign-commands").  The log records
    the voltages the robot reports it applied next to those sent.
@@ -99,6 +104,16 @@ class OnboardReference:
         return ControlResult(u=tuple(self.applied), u_c=tuple(self.applied))
 
 
+def _applied_matches(applied: int, sent: int, saturated: bool) -> bool:
+    """Can the robot have applied ``applied`` [mV] for a command of ``sent`` [mV]?  Equal
+    (to the mV), or, when it reports SATURATED, clipped towards zero: the same sign and
+    smaller.  Never "anything goes while saturated": an attacker's over-range voltages
+    with this supervisor's seq are clipped by the robot, not excused (issue 23)."""
+    if abs(applied - sent) <= 1:
+        return True
+    return saturated and applied * sent > 0 and abs(applied) < abs(sent)
+
+
 def _spread(values) -> dict:
     """Median, 99th percentile and maximum of a list of times [s]."""
     a = np.asarray(values, dtype=float)
@@ -136,6 +151,9 @@ class Supervisor:
         on from the measured pose).
     link_timeout : float
         Time without a STATUS [s] that ends the run ("link-lost").
+    not_applied : int
+        Consecutive commands the robot did not apply within their freshness window (its
+        STATUS frames report STALE) that end the run.
     window : float
         How long after its deadline a period waits for its STATUS, in T_s.
     log_path : path or None
@@ -159,6 +177,7 @@ class Supervisor:
                  duration: float, stop_when_done: bool = True, settle_time: float = 1.0,
                  pose_source: str = "odometry", link_loss: int = 5,
                  link_timeout: float = 2.0, window: float = 0.5,
+                 not_applied: int = 5,
                  log_path=None, on_period=None, should_stop=None,
                  connect_timeout: float = 3.0, start_pose=(0.0, 0.0, 0.0),
                  sleep=time.sleep, onboard: bool = False) -> None:
@@ -170,6 +189,8 @@ class Supervisor:
             raise ParameterError("link_loss", link_loss, "must be an integer >= 1 (periods)")
         if not (math.isfinite(link_timeout) and link_timeout > 0):
             raise ParameterError("link_timeout", link_timeout, "must be > 0 s")
+        if not (isinstance(not_applied, int) and not_applied >= 1):
+            raise ParameterError("not_applied", not_applied, "must be an integer >= 1 (periods)")
         if not (0.0 < window < 1.0):
             raise ParameterError("window", window, "must be in (0, 1) periods")
         for what, part in (("controller T_s", controller), ("guidance T_s", guidance)):
@@ -184,6 +205,7 @@ class Supervisor:
         self.duration, self.stop_when_done, self.settle_time = duration, stop_when_done, settle_time
         self.pose_source, self.link_loss, self.window = pose_source, link_loss, window
         self.link_timeout = float(link_timeout)
+        self.not_applied = not_applied
         self.log_path, self.on_period, self.should_stop = log_path, on_period, should_stop
         self.connect_timeout, self.start_pose, self.sleep = connect_timeout, start_pose, sleep
         self.robot = None  # the PONG: the robot's description
@@ -202,14 +224,23 @@ class Supervisor:
             raise HandshakeError("the robot reports no encoder resolution (counts_per_rev 0)")
         self.robot = pong
         deadline = s.clock() + max(1.0, 10 * self.T)
-        msgs = early + s.receive_until(deadline, lambda m: isinstance(m, codec.Status))
-        statuses = [(t, m) for t, m in msgs if isinstance(m, codec.Status)]
+
+        def fresh(m) -> bool:
+            # the origin is a STATUS of the robot's present: not older than its PONG's clock
+            # (a restarted PC must not anchor odometry on an old STATUS replayed to it)
+            return isinstance(m, codec.Status) and \
+                wrap32(m.t_ms - pong.t_ms) > -pong.period_ms
+
+        msgs = s.receive_until(deadline, fresh)
+        statuses = [(t, m) for t, m in msgs if fresh(m)]
         if not statuses:
-            raise HandshakeError("the robot answers PING but sends no STATUS")
+            raise HandshakeError("the robot answers PING but sends no STATUS newer than its "
+                                 "PONG")
         base = statuses[-1][1]
         tick = (base.t_ms // pong.period_ms) & 0xFF
         # the robot's pose at the origin status: POSE frames are reported in the run's frame
-        self._origin = next((np.array(m.pose) for _, m in msgs
+        after = msgs[next(i for i, (_, m) in enumerate(msgs) if m is base):]
+        self._origin = next((np.array(m.pose) for _, m in after[1:2]
                              if isinstance(m, codec.Pose) and m.tick == tick), None)
         return statuses[-1]
 
@@ -245,6 +276,16 @@ class Supervisor:
                                 arrivals=list(getattr(g, "arrivals", [])),
                                 summary=self.summary)
 
+    def _awaited(self, m, want: int) -> bool:
+        """Is ``m`` what period ``want`` waits for: the STATUS ending robot period ``want - 1``,
+        and with ``pose_source="robot"`` the POSE that follows it (or a later STATUS)?"""
+        if isinstance(m, codec.Status):
+            n = self._periods_of(m)
+            return n >= want + 1 if self.pose_source == "robot" else n >= want
+        if isinstance(m, codec.Pose) and self.pose_source == "robot":
+            return m.tick == ((self._base_ms // self.robot.period_ms) + want) & 0xFF
+        return False
+
     def _periods_of(self, status) -> int:
         return round(wrap32(status.t_ms - self._base_ms) / self.robot.period_ms)
 
@@ -252,23 +293,35 @@ class Supervisor:
         """Fold received messages into odometry, poses and robot-side counters."""
         for t, m in msgs:
             if isinstance(m, codec.Status):
+                self._rx_status = m  # the STATUS a POSE right after it belongs to
                 self._check_applied(m)
                 if self.odo.update(m.t_ms, m.counts):
                     self._status, self._arrival = m, t
+                    self._count_unapplied(m)
                     if self.odo.periods >= 2:  # periods we commanded
                         self._robot_stale += bool(m.flags & StatusFlag.STALE)
                         self._robot_watchdog += bool(m.flags & StatusFlag.WATCHDOG)
             elif isinstance(m, codec.Pose):
-                self._poses[m.tick] = m
+                # the POSE of the STATUS just received (its tick says so), never one 256
+                # periods old found by tick mod 256 (issue 23, item 4)
+                st = self._rx_status
+                if st is not None and m.tick == (st.t_ms // self.robot.period_ms) & 0xFF:
+                    self._poses[st.t_ms] = m
+                    while len(self._poses) > 8:
+                        self._poses.pop(next(iter(self._poses)))
 
     def _check_applied(self, m) -> None:
         """A driven period's STATUS must report a command this supervisor sent, with the
-        voltages it sent (to the mV; unless the robot saturated them): anything else means
-        another transmitter is commanding the robot."""
+        voltages it sent (to the mV, or clipped towards zero where the robot says
+        SATURATED: :func:`_applied_matches`): anything else means another transmitter is
+        commanding the robot.  A REFERENCE (onboard mode) is checked by its seq only: the
+        voltages are the robot's own controller's."""
         if m.cmd_seq in self._sent:
             self._acked = True  # the robot acts on this supervisor's frames
-        if not self._sent or not m.flags & StatusFlag.ENABLED:
-            return  # nothing sent yet, or motors off / zeroed by the watchdog
+        if not m.flags & StatusFlag.ENABLED:
+            return  # motors off / zeroed by the watchdog
+        if not self._sent and m.flags & StatusFlag.STALE:
+            return  # nothing sent yet: an earlier run's last command, held (watchdog ahead)
         mine = self._sent.get(m.cmd_seq, ())  # None: a REFERENCE (onboard mode)
         last, self._last_applied = self._last_applied, m.cmd_seq
         if last is not None and ((m.cmd_seq - last) & 0xFFFF) > 0x8000:
@@ -277,8 +330,9 @@ class Supervisor:
         elif mine == ():
             why = f"STATUS {m.seq} reports command seq {m.cmd_seq}, which this supervisor " \
                   f"did not send (applied {tuple(round(v, 3) for v in m.u)} V)"
-        elif mine is not None and not m.flags & StatusFlag.SATURATED and any(
-                abs(a - b) > 1 for a, b in zip(mine, m.u_mV, strict=True)):
+        elif mine is not None and not all(
+                _applied_matches(a, c, bool(m.flags & StatusFlag.SATURATED))
+                for a, c in zip(m.u_mV, mine, strict=True)):
             why = f"STATUS {m.seq} reports {tuple(round(v, 3) for v in m.u)} V applied for " \
                   f"command seq {m.cmd_seq}, which carried {tuple(v / 1e3 for v in mine)} V"
         else:
@@ -287,23 +341,47 @@ class Supervisor:
         if self._foreign_why is None:
             self._foreign_why, self._foreign_t_ms = why, m.t_ms
 
+    def _count_unapplied(self, m) -> None:
+        """Judge the commands sent, in robot time: one is applied when a STATUS reports it
+        (or a later one of this supervisor's) in effect over a period it arrived in; it is
+        dead once a STATUS ends the last period the robot would have taken it in (its
+        freshness window, docs/protocol.md sec. 6).  ``self._unapplied`` counts the dead
+        ones in a row."""
+        if not m.flags & StatusFlag.STALE and m.cmd_seq in self._sent:
+            for seq in list(self._pending):  # that one and those sent before it
+                if ((m.cmd_seq - seq) & 0xFFFF) < 0x8000:
+                    del self._pending[seq]
+                    self._unapplied = 0
+        window = codec.FRESH_STATUSES * self.robot.period_ms
+        for seq, answered in list(self._pending.items()):
+            if ((m.t_ms - answered - window) & 0xFFFFFFFF) < 0x80000000:  # t >= answered + window
+                del self._pending[seq]
+                self._unapplied += 1
+                self._unapplied_total += 1
+
     def _remember(self, seq: int, u) -> None:
         """A frame sent: its voltages in mV, or None for a REFERENCE (the robot's own)."""
         self._sent[seq] = None if u is None else tuple(codec.volts_to_mV(v) for v in u)
         if len(self._sent) > 512:  # seq wraps at 2^16; keep the recent ones
             self._sent.pop(next(iter(self._sent)))
+        self._pending[seq] = self._status.t_ms  # awaiting the robot's verdict
+        if len(self._pending) > 64:
+            self._pending.pop(next(iter(self._pending)))
 
     def _loop(self, arrival: float, base, log: CsvLog) -> str:
         s, T, clock = self.session, self.T, self.session.clock
         ctrl, guidance = self.controller, self.guidance
         self.odo = EncoderOdometry(self.params, self.robot.counts_per_rev, self.start_pose)
         self.odo.start(base.t_ms, base.counts)
-        self._base_ms, base_tick = base.t_ms, base.t_ms // self.robot.period_ms
+        self._base_ms = base.t_ms
         self._status, self._arrival, self._poses = base, arrival, {}
+        self._rx_status = base
         self._robot_stale = self._robot_watchdog = 0
         self._sent, self._foreign, self._foreign_why, self.foreign_at = {}, 0, None, None
         self._acked = False
         self._foreign_t_ms = None
+        self._pending, self._unapplied, self._unapplied_total = {}, 0, 0
+        self._clock_jump = 0.0
         self._last_applied = None  # cmd_seq of the last driven STATUS
         self.stalls, self._stall_counts, self._held = [], {}, 0  # see _stall
         self.silent_periods = 0
@@ -330,6 +408,9 @@ class Supervisor:
             if deadline > now:
                 self.sleep(deadline - now)
             wake = clock()
+            jump = getattr(s, "clock_jump", lambda: 0.0)()
+            if abs(jump) > abs(self._clock_jump):  # reported; the signing clock ignores it
+                self._clock_jump = jump
             late = math.floor((wake - deadline) / T)  # this process did not run (the record)
             want = k + 1 - lag  # the status that ends robot period k - lag
             had = self.odo.periods
@@ -342,10 +423,7 @@ class Supervisor:
             # would answer every status a period late from then on.
             wait_for = want + (lag > 0)
             try:
-                self._absorb(s.receive_until(
-                    listen,
-                    lambda m, w=wait_for: isinstance(m, codec.Status)
-                    and self._periods_of(m) >= w))
+                self._absorb(s.receive_until(listen, lambda m, w=wait_for: self._awaited(m, w)))
             except LinkError as exc:
                 reason, self.link_error = "link-error", exc.strerror or str(exc)
                 break
@@ -398,7 +476,7 @@ class Supervisor:
                     # on dead reckoning.  Motors off, so that what it reads when it comes back
                     # is a stop; its next STATUS resumes the run from the measured pose.
                     try:
-                        s.send_stop(self._status.seq)
+                        s.send_stop(self._status.seq, self._status.t_ms)
                     except LinkError as exc:
                         reason, self.link_error = "link-error", exc.strerror or str(exc)
                         break
@@ -414,8 +492,7 @@ class Supervisor:
                     continue
                 gap = want - self.odo.periods  # dead reckoning; a late status is one behind
                 pose = self.odo.predict(min(gap, 1) if heard else gap)
-            tick = (base_tick + want) & 0xFF
-            robot_pose = self._poses.get(tick) if fresh else None
+            robot_pose = self._poses.get(self._status.t_ms) if fresh else None
             reported = self._in_run_frame(robot_pose.pose) if robot_pose is not None else None
             if self.pose_source == "robot" and reported is not None:
                 pose = reported
@@ -432,11 +509,15 @@ class Supervisor:
             if self.onboard and not self._acked and k >= self.NOT_ONBOARD:
                 reason = "not-onboard"  # REFERENCEs ignored: no controller on the robot
                 break
+            if self._unapplied >= self.not_applied:
+                reason = "not-applied"  # held back, jammed, or rejected as stale
+                break
+            st = self._status
             try:
                 if self.onboard:
-                    self._remember(s.send_reference(ctrl.xbar), None)
+                    self._remember(s.send_reference(ctrl.xbar, st.seq, st.t_ms), None)
                 else:
-                    self._remember(s.send_command(p.u, self._status.seq), p.u)
+                    self._remember(s.send_command(p.u, st.seq, st.t_ms), p.u)
             except LinkError as exc:
                 reason, self.link_error = "link-error", exc.strerror or str(exc)
                 break
@@ -510,6 +591,8 @@ class Supervisor:
             "robot_watchdog": self._robot_watchdog, "link": c,
             "stalls": self.stalls, "stall_counts": self._stall_counts,
             "held_off_periods": self._held, "silent_periods": self.silent_periods,
+            "unapplied_commands": self._unapplied_total,
+            "pc_clock_jump_s": self._clock_jump,
             # errors between the origin status and the last valid frame, for exact accounting
             "link_at_last_frame": self.session.decoder.counters(at_last_frame=True),
             "first_seq": first_seq, "last_seq": (nxt - 1) & 0xFFFF if nxt is not None else None,
@@ -522,10 +605,11 @@ class Supervisor:
     # -- stop ----------------------------------------------------------
     def _stop_motors(self, repeats: int = 3) -> None:
         """Motors off: the command goes out ``repeats`` times, one period apart."""
-        seq = self._status.seq if getattr(self, "_status", None) is not None else 0
+        st = getattr(self, "_status", None)
+        seq, t_ms = (st.seq, st.t_ms) if st is not None else (0, 0)
         for i in range(repeats):
             try:
-                self.session.send_stop(seq)
+                self.session.send_stop(seq, t_ms)
             except LinkError:
                 return
             if i + 1 < repeats:
