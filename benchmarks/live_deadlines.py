@@ -44,7 +44,8 @@ def _one(d: Path, mode: str, duration: float) -> dict:
         select.select([emu.stdout], [], [], 60)
         port = emu.stdout.readline().strip()
         live = ["--live", "127.0.0.1:0"] if mode != "no --live" else []
-        run = subprocess.Popen([*PY, "run", "--port", port, "--insecure", "--controller", "MPC-COMP",
+        run = subprocess.Popen([*PY, "run", "--port", port, "--insecure", "--controller",
+                                "MPC-COMP",
                                 "--duration", str(duration), "--log", str(d / "run.csv"),
                                 "--mcap", str(d / "run.mcap"), "--summary",
                                 str(d / "run.json"), "--quiet", "--link-loss", "20", *live],

@@ -241,7 +241,8 @@ def _port_of(err_path, proc, timeout=60.0):
 
 def test_live_client_gets_every_period_with_the_csv_values(tmp_path):
     emu_err, run_err = open(tmp_path / "emu.err", "w"), open(tmp_path / "run.err", "w")  # noqa: SIM115
-    emu = subprocess.Popen([*PY, "robot-sim", "--port", "pty", "--insecure", "--duration", "120", "--log",
+    emu = subprocess.Popen([*PY, "robot-sim", "--port", "pty", "--insecure", "--duration", "120",
+                            "--log",
                             str(tmp_path / "emu.csv"), "--mcap", str(tmp_path / "emu.mcap")],
                            stdout=subprocess.PIPE, stderr=emu_err, text=True)
     run = None
@@ -249,7 +250,8 @@ def test_live_client_gets_every_period_with_the_csv_values(tmp_path):
         ready, _, _ = select.select([emu.stdout], [], [], 60)
         assert ready, "robot-sim printed no pty path"
         port = emu.stdout.readline().strip()
-        run = subprocess.Popen([*PY, "run", "--port", port, "--insecure", "--controller", "MPC-COMP",
+        run = subprocess.Popen([*PY, "run", "--port", port, "--insecure", "--controller",
+                                "MPC-COMP",
                                 "--duration", "20", "--log", str(tmp_path / "run.csv"),
                                 "--quiet", "--link-loss", "100", "--live", "127.0.0.1:0"],
                                stdout=subprocess.DEVNULL, stderr=run_err)
