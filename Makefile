@@ -24,7 +24,7 @@ _ := $(shell mkdir -p build && find src -name '*.py' | sort > $(PY_FILES_LIST).n
        { cmp -s $(PY_FILES_LIST).new $(PY_FILES_LIST) || mv $(PY_FILES_LIST).new $(PY_FILES_LIST); }; \
        rm -f $(PY_FILES_LIST).new)
 
-.PHONY: all demo test test-c test-c-asan fuzz-short cortex-m test-py lint bench bench-link fuzz clean
+.PHONY: all demo test test-slow test-c test-c-asan fuzz-short cortex-m test-py lint bench bench-link fuzz clean
 
 include firmware/firmware.mk
 
@@ -78,7 +78,11 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests firmware/tools $(wildcard benchmarks)
 
 test-py: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -m "not slow"
+
+# the slow tests: the identification robot family (tests/test_identify_family.py)
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
 
 clean:
 	rm -rf build $(VENV) results

@@ -34,6 +34,7 @@ from omnimpc.identify import (
     write_plan,
 )
 from omnimpc.identify.friction import fit_friction
+from omnimpc.identify.result import HEAD_CHARS
 from omnimpc.identify.sampling import response
 from omnimpc.identify.segments import (
     Run,
@@ -355,8 +356,11 @@ def test_input_delay_is_detected():
 def test_too_few_steady_segments_is_an_error():
     short = design_plan(TABLE_I, hold=0.4, levels=3)
     log = simulate_plan(short, Plant(ROBOTS["heavy"], PlantConfig(encoder_cpr=CPR)))
-    with pytest.raises(InputError, match=r"axis v: 0 steady-state segment\(s\).*did not settle"):
+    with pytest.raises(InputError, match=r"axis v: 0 of 6 holds usable, need 4: 6 too short") \
+            as exc:
         identify(log, TABLE_I)
+    head = str(exc.value)[:HEAD_CHARS]  # the axis, what failed and the one fix, first
+    assert "fix: omnimpc identify plan --hold" in head, head
 
 
 def _short_plan_log(hold, delay=0, seed=0):
@@ -377,9 +381,9 @@ def test_short_holds_are_an_error_that_says_how_long(hold, delay):
                for n in short.notes)
     assert "warning: hold" in short.summary()
     for inertia in (False, True):
-        with pytest.raises(InputError, match=r"axis v: 0 steady-state segment\(s\).*did not "
-                           r"settle \(the holds \(\d\.\d+ s\) are too short.*tau_v = 0\.13\d s"
-                           r".*a hold of at least 1\.10 s; hold 2\.0 s"):
+        with pytest.raises(InputError, match=r"axis v: 0 of 4 holds usable, need 4: 4 too short "
+                           rf"\(held {hold:.2f} s, need 1\.10 s: 5 tau_v = 0\.6\d s \+ 8 "
+                           r"samples\); fix: omnimpc identify plan --hold 2\.0"):
             identify(log, TABLE_I, axes=("v",), inertia=inertia)
 
 
@@ -445,15 +449,17 @@ def test_missing_axis_and_closed_loop_logs_are_errors(heavy_log):
     # exact velocities at the sample instants: sampling="instant" (with the default
     # "average" the transient model is wrong and the flatness test rejects the holds)
     v_only = simulate_plan(design_plan(TABLE_I, levels=3, axes=("v",)), Plant(ROBOTS["heavy"]))
-    with pytest.raises(InputError, match=r"axis vn: 0 steady-state .* run the plan"):
+    with pytest.raises(InputError, match=r"axis vn: no hold .* fix: play the plan"):
         identify(v_only, TABLE_I, sampling="instant")
     res = identify(v_only, TABLE_I, axes=("v",), sampling="instant")
     assert set(res.estimates) == {"B_v", "C_v", "M"} and res.params.B_w == TABLE_I.B_w
     loop = run_closed_loop(make_controller("MPC-COMP", TABLE_I), GoalGuidance(),
                            setup.robot(TABLE_I), 40.0)
     # recognised by its voltages changing in (nearly) every driven period, which does not
-    # depend on round-off; a plan changes in a few % (its holds are >= 1 s)
-    with pytest.raises(InputError, match=r"voltages change in \d+ % .*not a closed-loop run"):
+    # depend on round-off; a plan changes in a few % (its holds are >= 1 s).  It goes to
+    # the closed-loop estimator: the square turns the robot with its legs, so in the body
+    # frame every leg drives the wheels the same way -- not both directions
+    with pytest.raises(InputError, match=r"^wheel \d: not excited in both directions"):
         identify(loop.log, TABLE_I)
     frac, n = voltage_change_fraction(load_log(loop.log, TABLE_I.T_s))
     assert frac > 0.9 and n > 100
@@ -525,3 +531,114 @@ def test_probe_finds_a_robot_four_times_the_friction_and_twice_the_time_constant
         assert abs(res.estimates[key].value / getattr(truth, key) - 1) < 0.05, key
     for key in ("M", "I_n"):
         assert abs(res.estimates[key].value / getattr(truth, key) - 1) < 0.10, key
+
+
+# -- issue 21: steady states of real robots, messages, closed-loop logs ---------
+
+def _hold(y_axis, axis=0, others=None):
+    n = y_axis.size
+    y = np.zeros((n, 3)) if others is None else np.array(others, dtype=float)
+    y[:, axis] = y_axis
+    u = np.array([0.0, 3.0, -3.0]) if axis == 0 else np.array([3.0, 3.0, 3.0])
+    return Run(index=1, t0=0.0, u=u, y=y, axis=axis, zero=False, after_break=False)
+
+
+def test_rippling_hold_is_steady_and_a_drifting_one_is_not():
+    """Flat holds with coloured ripple (rollers: a few % at a period of ~3 samples, plus
+    AR(1) slip noise) pass; a first-order remainder of 3 % of the level, decaying over the
+    window, does not.  The reference is the construction: flat by design or not."""
+    T, n, level = 0.05, 40, 0.475
+    rng = np.random.default_rng(4)
+    k = np.arange(n)
+    flat_ok = 0
+    for _ in range(50):
+        ar = np.zeros(n)
+        for i in range(1, n):  # AR(1), rho 0.8, sd 0.4 % of the level
+            ar[i] = 0.8 * ar[i - 1] + rng.normal(0.0, 0.004 * level * 0.6)
+        ripple = 0.02 * level * np.sin(2 * np.pi * k / 3.3 + rng.uniform(0, 6.3))
+        # quantised like 1216-count encoders seen on v (3.6 mm/s)
+        y = np.round((level + ripple + ar) / 0.0036) * 0.0036
+        flat_ok += steady_state(_hold(y), 0, 0.05, T, n_tau=0.0, quantum=0.0036).steady
+    assert flat_ok == 50
+    drifting = level * (1.0 - 0.03 * np.exp(-k / 15.0)) + rng.normal(0.0, 5e-4, n)
+    s = steady_state(_hold(drifting), 0, 0.05, T, n_tau=0.0, quantum=0.0036)
+    assert not s.steady and s.reason.startswith("v still drifting")
+
+
+def test_off_axis_jitter_does_not_reject_a_flat_hold():
+    """The issue's robot: v flat at 0.475 m/s while w jitters by a few hundredths of a
+    rad/s about zero (roller passing, slip): the v hold is steady."""
+    rng = np.random.default_rng(5)
+    n = 40
+    others = np.zeros((n, 3))
+    others[:, 2] = np.round(rng.normal(0.0, 0.03, n) / 0.01) * 0.01
+    v = np.round((0.475 + rng.normal(0.0, 0.001, n)) / 0.0036) * 0.0036
+    s = steady_state(_hold(v, 0, others), 0, 0.05, 0.05, n_tau=0.0, quantum=0.0036)
+    assert s.steady and s.moving
+
+
+def test_probe_settling_time_sees_the_slow_mode_the_rise_time_misses():
+    """A step 0.9 (1 - e^{-t/0.1}) + 0.1 (1 - e^{-t/1.0}): t95 comes with the fast mode
+    (~1.5 s); settled means every 8-sample mean within 1 % of the end, i.e. the slow
+    mode's 0.1 e^{-t} averaged over 8 samples below 0.01: from t_k = ln(10 S), S the mean
+    of e^{-j T} over j = 0..7 (the fast mode is e^{-20} by then)."""
+    from omnimpc.identify.segments import settle_time
+
+    T = 0.05
+    t = (np.arange(200) + 1) * T
+    y = 0.9 * (1 - np.exp(-t / 0.1)) + 0.1 * (1 - np.exp(-t / 1.0))
+    t95 = t[np.argmax(y >= 0.95 * y[-1])]
+    ts = settle_time(y, T)
+    t_k = math.log(10.0 * np.mean(np.exp(-np.arange(8) * T)))
+    # settle_time counts from the start of the first settled sample (t_k - T); the final
+    # level is the last quarter's mean (e^{-7.5} off the end): one sample either way
+    assert t95 < 1.6 < 2.0 < ts and ts == pytest.approx(t_k - T, abs=T + 1e-9)
+
+
+def test_error_messages_say_axis_failure_and_fix_first():
+    """Three deliberately bad logs: the first 200 characters name the axis or wheel,
+    what failed and the fix (tests the contract of docs/identification.md sec. 6)."""
+    from omnimpc.identify.result import IdentificationError
+
+    short = simulate_plan(design_plan(TABLE_I, hold=0.4, levels=3),
+                          Plant(ROBOTS["heavy"], PlantConfig(encoder_cpr=CPR)))
+    sticky = simulate_plan(design_plan(TABLE_I, levels=3, axes=("w",)),
+                           Plant(ROBOTS["heavy"].replace(C_w=0.12, Cs_w=0.15),
+                                 PlantConfig(encoder_cpr=CPR)))
+    for log, kw, want in ((short, {}, r"^axis v: 0 of 6 holds usable.*too short.*fix: "),
+                          (sticky, {"axes": ("w",)}, r"^axis w: 2 of 6 holds usable.*stayed at "
+                           r"rest.*fix: raise the lowest level")):
+        with pytest.raises(IdentificationError) as exc:
+            identify(log, TABLE_I, **kw)
+        msg = str(exc.value)
+        assert re.search(want, msg[:HEAD_CHARS]), msg
+        assert len(msg) <= 400 and not msg.endswith("...")  # never cut by the CLI
+        assert exc.value.details["rejected"] or exc.value.details["stuck"]
+
+
+def _closed_loop_log(goals, seconds):
+    from test_wheel_friction import WHEEL
+
+    plant = Plant(WHEEL, PlantConfig(encoder_cpr=1216))
+    ctrl = make_controller("MPC-COMP-OF", TABLE_I, encoder_cpr=1216)
+    return run_closed_loop(ctrl, GoalGuidance(goals), plant, seconds).log, WHEEL
+
+
+def test_closed_loop_log_gives_the_wheel_friction_with_intervals():
+    """MPC-COMP-OF out and back along x and y (Table I's friction as the guess) on a plant
+    with per-wheel friction: the friction the plant was given lies in the 95 % intervals
+    and within 2 % (Coulomb) and 20 % (viscous)."""
+    from omnimpc.guidance import Goal
+
+    goals = (Goal(1.0, 0.0, 0.0, 0.2), Goal(0.0, 0.0, 0.0, 0.5), Goal(0.0, 1.0, 0.0, 0.2),
+             Goal(0.0, 0.0, 0.0, 0.5), Goal(1.0, 1.0, 0.0, 0.5), Goal(0.0, 0.0, 0.0, 0.2))
+    log, truth = _closed_loop_log(goals, 60.0)
+    with pytest.warns(IdentificationWarning, match="a closed-loop run"):
+        res = identify(log, TABLE_I)
+    w = res.wheel
+    for i in range(3):
+        cw, bw = truth.C_wheel[i], truth.B_wheel[i]
+        assert w.Cw_ci[i, 0] <= cw <= w.Cw_ci[i, 1] and abs(w.Cw[i] / cw - 1) < 0.02
+        assert w.Bw_ci[i, 0] <= bw <= w.Bw_ci[i, 1] and abs(w.Bw[i] / bw - 1) < 0.20
+    assert res.friction_model == "wheel" and res.params.C_v == 0.0
+    assert res.params.Cw2 == pytest.approx(w.Cw[1])

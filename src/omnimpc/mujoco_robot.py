@@ -156,7 +156,7 @@ _HUB_MASS_FRACTION = 0.03       # of M, per wheel
 _ROLLERS_MASS_FRACTION = 0.015  # of M, per wheel, all rollers together
 _ROLLER_RADIUS_FRACTION = 0.9   # rho / r
 _CHASSIS_COM_HEIGHT = 0.4       # chassis CoM above the floor, in units of r
-_ROLLER_DAMPING = 1e-7          # N m s/rad, numerical hygiene only
+_ROLLER_DAMPING = 1e-7          # N m s/rad, numerical hygiene only (the default)
 _CONTACT_SOLREF = (0.004, 1.0)
 _FRICTION_SOLREF = (0.002, 1.0)
 _FRICTION_SOLIMP = (0.999, 0.9999, 0.001)
@@ -218,6 +218,13 @@ class MuJoCoConfig:
         Motor rotor inertia [kg m^2] (reflected as l^2 J at the wheel).  None:
         the params' ``J_rotor``/``J_m`` if it has one, else
         :data:`AMAX22_ROTOR_INERTIA`.
+    roller_damping : float
+        Viscous friction of each roller's bearing [N m s/rad] (default 1e-7:
+        numerical hygiene only; a worn bearing is 1e-5 or more).
+    rollers_mass_fraction : float
+        Mass of all rollers of one wheel as a fraction of M, in (0, 0.1]
+        (default 0.015).  Heavier rollers (with fewer of them) make each roller
+        transition a small impact: a ripple on the wheel speeds.
 
     Raises
     ------
@@ -235,6 +242,8 @@ class MuJoCoConfig:
     input_delay: int = 0
     seed: int = 0
     rotor_inertia: float | None = None
+    roller_damping: float = _ROLLER_DAMPING
+    rollers_mass_fraction: float = _ROLLERS_MASS_FRACTION
 
     def __post_init__(self) -> None:
         n = self.rollers_per_wheel
@@ -261,6 +270,11 @@ class MuJoCoConfig:
         J = self.rotor_inertia
         if J is not None and (not _real(J) or J < 0.0):
             raise ParameterError("rotor_inertia", J, "must be finite and >= 0 (or None)")
+        if not _real(self.roller_damping) or self.roller_damping < 0.0:
+            raise ParameterError("roller_damping", self.roller_damping, "must be finite and >= 0")
+        f = self.rollers_mass_fraction
+        if not _real(f) or not 0.0 < f <= 0.1:
+            raise ParameterError("rollers_mass_fraction", f, "must be in (0, 0.1]")
 
 
 def _real(v) -> bool:
@@ -364,7 +378,7 @@ def mass_split(params: RobotParams, config: MuJoCoConfig | None = None) -> dict:
     rho = _ROLLER_RADIUS_FRACTION * r
     Rc = r - rho
     m_hub = _HUB_MASS_FRACTION * params.M
-    m_rol = _ROLLERS_MASS_FRACTION * params.M / N
+    m_rol = cfg.rollers_mass_fraction * params.M / N
     hub_len = rho  # axial length of the hub
     # hub: cylinder of radius Rc about its own axis (local z)
     I_hub_axis = 0.5 * m_hub * Rc**2
@@ -482,7 +496,7 @@ def robot_mjcf(params: RobotParams = TABLE_I, config: MuJoCoConfig | None = None
             lines += [
                 f'        <body name="roller{i}_{k}" pos="{_v(*c)}">',
                 f'          <joint name="roller{i}_{k}" type="hinge" axis="{_v(*t)}" '
-                f'damping="{_v(_ROLLER_DAMPING)}"/>',
+                f'damping="{_v(cfg.roller_damping)}"/>',
                 f'          <inertial pos="0 0 0" mass="{_v(s["m_roller"])}" '
                 f'diaginertia="{_v(s["I_roller"], s["I_roller"], s["I_roller"])}"/>',
                 f'          <geom name="roller{i}_{k}" type="sphere" size="{_v(rho)}" '

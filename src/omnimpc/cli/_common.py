@@ -126,6 +126,15 @@ def add_plant(p, *, cpr_default=None, noise_default=None, seed_delay: bool = Tru
                    help="MuJoCo: wheel viscous friction [N m s/rad] (default 1e-3)")
     g.add_argument("--floor-friction", type=positive_float, default=None, metavar="MU",
                    help="MuJoCo: roller-floor friction coefficient (default 1.0)")
+    g.add_argument("--rotor-inertia", type=nonneg_float, default=None, metavar="KG_M2",
+                   help="MuJoCo: motor rotor inertia, reflected l^2 J at the wheel "
+                        "(default 4.0e-7, Maxon A-max 22)")
+    g.add_argument("--rollers", type=int, default=None, metavar="N",
+                   help="MuJoCo: rollers per wheel, 6..64 (default 20)")
+    g.add_argument("--roller-damping", type=nonneg_float, default=None, metavar="NMS",
+                   help="MuJoCo: roller bearing friction [N m s/rad] (default 1e-7)")
+    g.add_argument("--roller-mass", type=positive_float, default=None, metavar="FRACTION",
+                   help="MuJoCo: mass of one wheel's rollers as a fraction of M (0.015)")
     g.add_argument("--cpr", type=int, default=cpr_default, metavar="COUNTS",
                    help="encoder counts per wheel revolution, 0: exact speeds (model: "
                         "38912, MuJoCo: 1216)")
@@ -136,6 +145,12 @@ def add_plant(p, *, cpr_default=None, noise_default=None, seed_delay: bool = Tru
                        help="seed of the plant's noise (default 0)")
         g.add_argument("--plant-delay", type=int, default=0, choices=[0, 1],
                        help="input delay of the plant [samples] (default 0)")
+
+
+# --option (argparse dest) -> MuJoCoConfig field
+_MUJOCO_OPTIONS = (("floor_friction", "floor_friction"), ("rotor_inertia", "rotor_inertia"),
+                   ("rollers", "rollers_per_wheel"), ("roller_damping", "roller_damping"),
+                   ("roller_mass", "rollers_mass_fraction"))
 
 
 def plant_spec(args, *, model_config=None, extra=None):
@@ -155,14 +170,15 @@ def plant_spec(args, *, model_config=None, extra=None):
             kw["wheel_breakaway_V"] = args.breakaway
         if args.wheel_viscous is not None:
             kw["wheel_viscous"] = args.wheel_viscous
-        if args.floor_friction is not None:
-            kw["floor_friction"] = args.floor_friction
+        for opt, field in _MUJOCO_OPTIONS:
+            if getattr(args, opt, None) is not None:
+                kw[field] = getattr(args, opt)
         if cpr is not None:
             kw["encoder_cpr"] = cpr if cpr > 0 else None
         if noise is not None:
             kw["noise_std"] = noise
         return PlantSpec("mujoco", mujoco_config=MuJoCoConfig(**kw))
-    for name in ("breakaway", "wheel_viscous", "floor_friction"):
+    for name in ("breakaway", "wheel_viscous", *(o for o, _ in _MUJOCO_OPTIONS)):
         if getattr(args, name, None) is not None:
             from ..errors import InputError
 

@@ -107,11 +107,25 @@ def _cmd_fit(args) -> int:
     output_file(args.out)
     output_dir(args.plot, "--plot")
     output_file(args.json, "--json")
+    from ..identify.result import IdentificationError
+
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        res = identify(args.log, params, axes=_axes(args.axes), input_delay=args.input_delay,
-                       sampling=args.sampling, level=args.level, inertia=not args.no_inertia,
-                       friction=args.friction)
+        try:
+            res = identify(args.log, params, axes=_axes(args.axes),
+                           input_delay=args.input_delay, sampling=args.sampling,
+                           level=args.level, inertia=not args.no_inertia,
+                           friction=args.friction)
+        except IdentificationError as exc:
+            # the message says what failed and the fix; the evidence goes where asked
+            if args.json:
+                write_text(Path(args.json), dumps({"error": str(exc), **exc.details},
+                                                  indent=1))
+            if args.plot:
+                from ..identify.report import plot_rejected
+
+                plot_rejected(exc.details, args.plot)
+            raise
     for w in caught:
         if not any(str(w.message) == r for r in res.warnings):
             warn(str(w.message))

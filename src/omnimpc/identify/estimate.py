@@ -61,17 +61,21 @@ from .result import (
     Estimate,
     FitOutcome,
     Identification,
+    IdentificationError,
     IdentificationWarning,
     assemble,
+    compose,
     hold_advice,
     too_few_message,
 )
 from .sampling import check_sampling
 from .segments import (
+    CLOSED_LOOP_CHANGE,
     MIN_WINDOW,
     N_TAU,
     _at_rest,
-    check_not_closed_loop,
+    axis_quantum,
+    data_settle_time,
     data_time_constant,
     drive_force,
     load_log,
@@ -80,6 +84,8 @@ from .segments import (
     steady_state,
     stop_time,
     time_constants,
+    voltage_change_fraction,
+    wheel_quantum,
 )
 
 __all__ = ["IdentificationWarning", "Estimate", "Identification", "identify", "apply_estimates"]
@@ -102,9 +108,15 @@ def _damping(params: RobotParams) -> np.ndarray:
     return drive_gains(params)[1] * np.diag(G @ G.T)
 
 
-def _classify(runs, tau, params, T, n_tau, min_window, sampling):
-    """Steady-state statistics of every run (None for mixed triples)."""
+def _classify(runs, tau, params, T, n_tau, min_window, sampling, settled=(0.0, 0.0, 0.0)):
+    """Steady-state statistics of every run (None for mixed triples).
+
+    ``settled`` [s] per axis: the log's steps from rest settled this long
+    (segments.data_settle_time); a hold's window starts no earlier.
+    """
     damping = _damping(params)
+    ys = [r.y for r in runs if r.y.size]
+    quantum = axis_quantum(wheel_quantum(np.vstack(ys), params) if ys else 0.0, params)
     out = []
     for i, r in enumerate(runs):
         prev = runs[i - 1] if i > 0 and not r.after_break else None
@@ -112,6 +124,7 @@ def _classify(runs, tau, params, T, n_tau, min_window, sampling):
         settle = 0.0
         if r.axis is not None:
             ax = r.axis
+            settle = float(settled[ax])
         elif r.zero:
             ax = prev.axis if prev is not None and prev.axis is not None else int(np.argmax(tau))
             if prev is not None:  # a run-down: wait until the model says it stopped
@@ -130,7 +143,7 @@ def _classify(runs, tau, params, T, n_tau, min_window, sampling):
         elif prev is not None and prev.zero and _at_rest(prev.y):
             x0 = 0.0  # a rest too short for a window (the plan's first): still at rest
         out.append(steady_state(r, ax, float(tau[ax]), T, n_tau, min_window, settle, x0,
-                                sampling))
+                                sampling, float(quantum[ax])))
     return out
 
 
@@ -170,10 +183,19 @@ def _transients(runs, st, axes, params, tau, T, n_fit_tau):
     return found
 
 
+def rejected_hold(r, s, axis, T) -> dict:
+    """A hold the steady-state rule rejected, as --json and --plot show it."""
+    return {"t0_s": r.t0, "axis": AXES[axis], "u": r.u.tolist(), "reason": s.reason,
+            "T_s": T, "skip": int(s.skip), "drift": s.drift,
+            "y": [float(v) if np.isfinite(v) else None for v in r.y[:, axis]]}
+
+
 def _friction_data(runs, st, axis, params, tau, T):
     pts, stuck = [], []
     counts = {"segments": 0, "unsettled": 0, "stuck": 0, "reasons": [], "short": 0,
-              "need_s": 0.0, "hold_s": 0.0, "tau": float(tau)}
+              "outlier": 0,
+              "need_s": 0.0, "hold_s": 0.0, "tau": float(tau), "rejected": [],
+              "from_probe": any(int(np.sum(np.abs(r.u) > 1e-9)) == 1 for r in runs)}
     for r, s in zip(runs, st, strict=True):
         if r.axis != axis or s is None:
             continue
@@ -182,8 +204,11 @@ def _friction_data(runs, st, axis, params, tau, T):
         if not s.steady:
             counts["unsettled"] += 1
             counts["reasons"].append(f"t = {r.t0:.2f} s: {s.reason}")
+            counts["rejected"].append(rejected_hold(r, s, axis, T))
             if not math.isfinite(s.drift):  # too few samples after the skip
                 counts["short"] += 1
+            elif s.reason.startswith("a sample"):
+                counts["outlier"] += 1
             counts["need_s"] = max(counts["need_s"], s.need_s)
             continue
         F = drive_force(params, r.u, s.mean)[axis]
@@ -291,7 +316,13 @@ def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None 
             raise InputError(f"axis {a!r}: must be one of {', '.join(AXES)}")
     idx = [AXES.index(a) for a in axes]
     data = load_log(source, params.T_s)
-    check_not_closed_loop(data, str(source) if isinstance(source, (str, Path)) else "log")
+    name = str(source) if isinstance(source, (str, Path)) else "log"
+    frac, driven = voltage_change_fraction(data)
+    if driven and frac >= CLOSED_LOOP_CHANGE:  # a feedback controller's run: no holds
+        res = _identify_closed_loop(data, params, level, input_delay or 0, name, frac)
+        for n in res.warnings:
+            warnings.warn(n, IdentificationWarning, stacklevel=2)
+        return res
     opts = dict(idx=idx, axes=axes, sampling=sampling, n_tau=n_tau, min_window=min_window,
                 min_segments=min_segments, min_transients=min_transients,
                 n_fit_tau=n_fit_tau, level=level, inertia=inertia, max_passes=max_passes)
@@ -344,11 +375,61 @@ def identify(source, params: RobotParams, *, axes=AXES, input_delay: int | None 
     return res
 
 
+def _identify_closed_loop(data, params: RobotParams, level: float, input_delay: int, name: str,
+                          frac: float) -> Identification:
+    """Per-wheel friction of a closed-loop log (closedloop.py); the rest as given."""
+    from .closedloop import fit_closed_loop
+
+    wfit = fit_closed_loop(data, params, level=level, input_delay=input_delay, name=name)
+    res = Identification(params=params, estimates={}, friction={}, inertia={}, steady=[],
+                         breakaway={}, warnings=list(data.notes), T=data.T,
+                         input_delay=input_delay)
+    res.warnings.append(
+        f"{name}: a closed-loop run (the voltages change in {100 * frac:.0f} % of the "
+        f"periods): friction at the wheels from {len(wfit.points)} steady stretches; M, I_n "
+        "kept as given (docs/identification.md sec. 5.8)")
+    res.wheel, res.params_axis = wfit, params
+    _use_wheel_friction(res, params, wfit)
+    res.friction_model = "wheel"
+    res.params = res.params_wheel
+    return res
+
+
+def _use_wheel_friction(res: Identification, params: RobotParams, wfit) -> None:
+    """``res.params_wheel``: ``res.params`` with the wheel friction of ``wfit`` in and the
+    body-axis friction 0 (the same friction is not counted twice); Csw by the given ratio."""
+    ratio = [params.Cs_wheel[i] / params.C_wheel[i] if params.C_wheel[i] > 0 else 1.0
+             for i in range(3)]
+    changes = {}
+    for i in range(3):
+        changes[f"Cw{i + 1}"] = float(wfit.Cw[i])
+        changes[f"Bw{i + 1}"] = float(wfit.Bw[i])
+        changes[f"Csw{i + 1}"] = float(wfit.Cw[i] * max(ratio[i], 1.0))
+    for a in AXES:
+        changes.update({f"B_{a}": 0.0, f"C_{a}": 0.0, f"Cs_{a}": 0.0})
+    res.params_wheel = res.params.replace(**changes)
+
+
+def _wheel_shortage(pts, runs, need: int = 4) -> str:
+    """The error of a per-wheel fit without enough steady points: the worst wheel first."""
+    counts = []
+    for i in range(3):
+        om = [p.omega[i] for p in pts if p.moving[i]]
+        counts.append((min(sum(o > 0 for o in om), sum(o < 0 for o in om)), i, om))
+    _, i, om = min(counts)
+    fwd, back = sum(o > 0 for o in om), sum(o < 0 for o in om)
+    alone = any(int(np.sum(np.abs(r.u) > 1e-9)) == 1 for r in runs)
+    fix = ("hold each wheel longer: omnimpc identify plan --probe PROBE-LOG.csv --hold 4"
+           if alone else "plan with a probe, which adds holds of each wheel alone: omnimpc "
+           "identify plan --probe PROBE-LOG.csv")
+    return (f"wheel {i + 1}: {len(om)} steady hold(s) with it turning ({fwd} forward, {back} "
+            f"backward), need >= {need} and both directions; fix: {fix}")
+
+
 def _wheel_stage(res: Identification, data, params: RobotParams, level: float,
                  friction: str) -> None:
     """Per-wheel friction, the model comparison and the cross-axis warning (sec. 5.7)."""
     from .wheels import (
-        _quantum,
         compare_models,
         cross_axis_motion,
         fit_wheel_friction,
@@ -360,7 +441,8 @@ def _wheel_stage(res: Identification, data, params: RobotParams, level: float,
     runs = split_runs(data, params, res.input_delay)
     pts = wheel_steady_states(runs, params, M=res.params.M)
     ys = [r.y for r in runs if r.y.size]
-    moved = cross_axis_motion(pts, params, quantum=_quantum(np.vstack(ys), params) if ys else 0.0)
+    moved = cross_axis_motion(pts, params,
+                              quantum=wheel_quantum(np.vstack(ys), params) if ys else 0.0)
     if moved:
         res.warnings.append(
             f"{len(moved)} single-axis hold(s) also moved other axes ({moved[0]}): the "
@@ -370,23 +452,12 @@ def _wheel_stage(res: Identification, data, params: RobotParams, level: float,
     wfit = fit_wheel_friction(pts, params, level=level)
     if wfit is None:
         if friction == "wheel":
-            raise InputError("per-wheel friction: too few steady segments with each wheel "
-                             "moving both ways; plan with a probe (omnimpc identify plan "
-                             "--probe LOG.csv adds holds of each wheel alone)")
+            raise IdentificationError(_wheel_shortage(pts, runs))
         return
     axis_BC = {AXES.index(a): (f.B, f.C) for a, f in res.friction.items()}
     res.wheel = wfit
     res.comparison = compare_models(pts, params, wfit, axis_BC if len(axis_BC) == 3 else None)
-    ratio = [params.Cs_wheel[i] / params.C_wheel[i] if params.C_wheel[i] > 0 else 1.0
-             for i in range(3)]
-    changes = {}
-    for i in range(3):
-        changes[f"Cw{i + 1}"] = float(wfit.Cw[i])
-        changes[f"Bw{i + 1}"] = float(wfit.Bw[i])
-        changes[f"Csw{i + 1}"] = float(wfit.Cw[i] * max(ratio[i], 1.0))
-    for a in AXES:
-        changes.update({f"B_{a}": 0.0, f"C_{a}": 0.0, f"Cs_{a}": 0.0})
-    res.params_wheel = res.params.replace(**changes)
+    _use_wheel_friction(res, params, wfit)
     better = res.comparison["better"]
     res.friction_model = better if friction == "auto" else friction
     if res.friction_model == "wheel":
@@ -417,10 +488,13 @@ def _identify_with_delay(data, params, input_delay, *, idx, axes, sampling, n_ta
         tau_data = data_time_constant(runs, j, T, float(tau[j]), sampling)
         if tau_data is not None:
             tau[j] = tau_data
+    ys = [r.y for r in runs if r.y.size]
+    q_axis = axis_quantum(wheel_quantum(np.vstack(ys), params) if ys else 0.0, params)
+    settled = [data_settle_time(runs, j, T, float(q_axis[j])) for j in range(3)]
     current, prev_key, passes = params, None, 0
     while True:
         passes += 1
-        st = _classify(runs, tau, current, T, n_tau, min_window, sampling)
+        st = _classify(runs, tau, current, T, n_tau, min_window, sampling, settled)
         key = tuple(None if s is None else (s.steady, s.moving, s.skip) for s in st)
         fits, pass_notes, points, stuck_all = {}, [], {}, {}
         for j in idx:
@@ -430,15 +504,21 @@ def _identify_with_delay(data, params, input_delay, *, idx, axes, sampling, n_ta
             if len(pts) < min_segments:
                 msg = too_few_message(name, counts, len(pts), min_segments)
                 gaps = [n for n in data.notes if "NaN" in n or "gap" in n]
-                if gaps:  # the log lost samples: that, not the holds, may be what is short
-                    msg += ("; but first: the log has missing samples (" + "; ".join(gaps)
-                            + "), which cut segments short: repair or re-record the log")
-                raise InputError(msg)
+                if gaps and (counts["unsettled"] or counts["segments"] == 0):
+                    # the log lost samples: that, not the holds, is what cut them short
+                    msg = compose(f"axis {name}: {len(pts)} of {counts['segments']} holds "
+                                  f"usable, need {min_segments}: the log has missing samples "
+                                  "that cut them short; fix: repair or re-record the log",
+                                  *gaps, msg)
+                raise IdentificationError(msg, {"axis": name, "usable": len(pts),
+                                                "need": min_segments,
+                                                "rejected": counts["rejected"],
+                                                "stuck": counts["stuck"],
+                                                "tau_s": counts["tau"]})
             if counts["unsettled"]:
                 pass_notes.append(
-                    f"axis {name}: {counts['unsettled']} of {counts['segments']} segment(s) "
-                    f"did not settle and are not used ({hold_advice(name, counts)}; e.g. "
-                    f"{counts['reasons'][0]})")
+                    f"axis {name}: {counts['unsettled']} of {counts['segments']} hold(s) not "
+                    f"used: {hold_advice(name, counts)} (e.g. {counts['reasons'][0]})")
             vel = np.array([p[0] for p in pts])
             force = np.array([p[1] for p in pts])
             if np.all(vel > 0) or np.all(vel < 0):

@@ -214,7 +214,8 @@ def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometr
         What the break-away probe measured (docs/identification.md sec. 3.1): the
         lowest level of each axis is then ``margin`` x its measured break-away,
         and every hold (and run-down) at least ``HOLD_T95`` x the measured 95 %
-        rise time, whatever the given parameters say.
+        rise time and the measured settling time + MIN_WINDOW + 4 samples,
+        whatever the given parameters say.
     wheels : bool or None
         Also hold each wheel alone (u = U e_i, both signs, from ``margin`` x
         its measured break-away to ``top`` x u_max): the steady states of the
@@ -271,7 +272,11 @@ def design_plan(params: RobotParams, *, levels: int = 6, spacing: str = "geometr
     t95 = getattr(probe, "t95", {}) or {}
     hold_t95 = 2.5
     longest = max((v for v in t95.values() if math.isfinite(v)), default=0.0)
-    probe_hold = hold_t95 * longest if probe is not None else 0.0
+    settled = max((v for v in (getattr(probe, "settle", {}) or {}).values()
+                   if math.isfinite(v)), default=0.0)
+    # the fit skips the settling (segments.settle_time) and then needs MIN_WINDOW samples
+    probe_hold = max(hold_t95 * longest, settled + (MIN_WINDOW + 4) * T) \
+        if probe is not None else 0.0
     hold_used = []
     for axis in axes:
         j = _axis_index(axis)

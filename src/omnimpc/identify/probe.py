@@ -14,12 +14,14 @@ settle.  The probe measures both first, open loop, in the plan format (so
   the ramp's U one sample before the first motion (wheel speeds above
   ``motion_counts`` encoder counts per sample or 6 noise standard deviations);
 * a step per axis to ``step_level`` x saturation, held ``step_s``: the time to
-  reach 95 % of the step's final speed (``t95``), which bounds the hold the
-  fit needs (wheel slip makes the response slower than first order).
+  reach 95 % of the step's final speed (``t95``) and the time until it stays
+  within the fit's drift floor of it (``settle``, segments.settle_time), which
+  bound the hold the fit needs (wheel slip makes the response slower than
+  first order: a slow tail t95 does not see).
 
 :func:`analyze_probe` reads the probe's log; ``design_plan(params, probe=...)``
 then chooses the levels from the measured break-away and holds of at least
-``HOLD_T95`` x t95.
+``HOLD_T95`` x t95 and the settling time plus ``MIN_WINDOW`` + 4 samples.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from ..errors import InputError, ParameterError
 from ..model import wheel_speeds
 from ..params import RobotParams
 from .plan import AXES, Plan, Segment, axis_pattern, saturation_voltage
-from .segments import load_log
+from .segments import axis_quantum, load_log, settle_time
 
 __all__ = ["WHEELS", "TARGETS", "Probe", "design_probe", "analyze_probe", "target_pattern",
            "HOLD_T95"]
@@ -136,12 +138,17 @@ class Probe:
     threshold : float
         Wheel speed counted as motion [rad/s].
     notes : list of str
+    settle : dict axis -> float
+        Time from the step until it stays settled by the fit's own measure
+        (segments.settle_time: within the drift floor of its final level) [s]:
+        the slow part of the response that t95 misses.
     """
 
     breakaway: dict
     t95: dict
     threshold: float
     notes: list = field(default_factory=list)
+    settle: dict = field(default_factory=dict)
 
     def summary(self) -> str:
         lines = ["break-away probe: motion = a wheel speed above "
@@ -149,7 +156,8 @@ class Probe:
         for t in TARGETS:
             b = self.breakaway.get(t, math.nan)
             lines.append(f"  {t:>6}: break-away U = {b:.3g} V" + (
-                f", 95 % rise {self.t95[t]:.2f} s" if t in self.t95 else ""))
+                f", 95 % rise {self.t95[t]:.2f} s" if t in self.t95 else "") + (
+                f", settled {self.settle[t]:.2f} s" if t in self.settle else ""))
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
@@ -207,7 +215,8 @@ def analyze_probe(source, params: RobotParams, *, motion_counts: float = 3.0) ->
         scales.append(s)
     scales = np.array(scales)
     breakaway = {t: [] for t in TARGETS}
-    t95, notes = {}, []
+    t95, settle, notes = {}, {}, []
+    q_axis = axis_quantum(quantum, params)
     k, n = 0, len(labels)
     while k < n:
         if labels[k] is None:
@@ -242,6 +251,13 @@ def analyze_probe(source, params: RobotParams, *, motion_counts: float = 3.0) ->
                     reach = np.flatnonzero(np.abs(y) >= 0.95 * abs(final))
                     if reach.size:
                         t95[target] = max(t95.get(target, 0.0), float(reach[0] + 1) * T)
+                    ts = settle_time(y, T, float(q_axis[jj]))
+                    if math.isfinite(ts):
+                        settle[target] = max(settle.get(target, 0.0), ts)
+                    said = any(n.startswith(f"{target}: the step") for n in notes)
+                    if ts > 0.7 * y.size * T and not said:
+                        notes.append(f"{target}: the step had not settled {y.size * T:.1f} s "
+                                     "after it (a slow mode): the plan's holds may be short")
         k = j
     out = {}
     for t in TARGETS:
@@ -249,4 +265,4 @@ def analyze_probe(source, params: RobotParams, *, motion_counts: float = 3.0) ->
     if all(math.isnan(v) for v in out.values()):
         raise InputError("the log shows no ramp of the break-away probe (omnimpc identify "
                          "probe); play the probe's plan and pass its log")
-    return Probe(breakaway=out, t95=t95, threshold=thr, notes=notes)
+    return Probe(breakaway=out, t95=t95, threshold=thr, notes=notes, settle=settle)

@@ -11,7 +11,7 @@ from .. import plots
 from .estimate import Identification
 from .plan import AXES
 
-__all__ = ["report_text", "report_dict", "plot_fit"]
+__all__ = ["report_text", "report_dict", "plot_fit", "plot_rejected"]
 
 _ORDER = ("B_v", "B_vn", "B_w", "C_v", "C_vn", "C_w", "M", "I_n")
 _VEL_UNIT = {"v": "m/s", "vn": "m/s", "w": "rad/s"}
@@ -153,4 +153,32 @@ def plot_fit(res: Identification, out_dir: str | Path) -> list[Path]:
                       label=f"{AXES[j]}: measured (dots), model sample averages (lines)")
         axes.legend(fontsize=8)
         files.append(plots.save(fig, out / f"identify_transients_{name}.png"))
+    return files
+
+
+def plot_rejected(details: dict, out_dir: str | Path) -> list[Path]:
+    """PNG per hold the steady-state rule rejected (an IdentificationError's details):
+    the samples on the judged axis, the window after the skip, its half means, why."""
+    out = Path(out_dir)
+    files = []
+    for k, h in enumerate(details.get("rejected", [])):
+        y = np.array([np.nan if v is None else v for v in h["y"]], dtype=float)
+        T = h["T_s"]
+        t = h["t0_s"] + (np.arange(y.size) + 1) * T
+        j = AXES.index(h["axis"])
+        fig, ax = plots.new_axes(f"rejected {h['axis']} hold at t = {h['t0_s']:.2f} s",
+                                 "t [s]", plots.AXIS_LABELS[j])
+        ax.plot(t, y, ".-", color=plots.COLORS[j], ms=3, lw=0.6, label="samples")
+        skip = int(h["skip"])
+        if skip < y.size:
+            ax.axvspan(t[skip] - T, t[-1], color="0.9", label="window after the skip")
+            win = y[skip:]
+            half = win.size // 2
+            if half:
+                for part, c in ((win[:half], "k"), (win[win.size - half:], "r")):
+                    ax.hlines(np.nanmean(part), t[skip], t[-1], colors=c, linestyles="--",
+                              lw=0.8)
+        fig.text(0.01, 0.01, h["reason"][:150], fontsize=6)
+        ax.legend(fontsize=7)
+        files.append(plots.save(fig, out / f"identify_rejected_{k:02d}_{h['axis']}.png"))
     return files

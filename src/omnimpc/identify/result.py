@@ -11,14 +11,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import t as student_t
 
+from ..errors import InputError
 from ..params import RobotParams
 from .friction import FrictionFit
 from .inertia import InertiaFit
 from .plan import AXES
 from .segments import drive_force
 
-__all__ = ["IdentificationWarning", "Estimate", "Identification", "FitOutcome", "assemble",
-           "too_few_message", "hold_advice"]
+__all__ = ["IdentificationWarning", "IdentificationError", "Estimate", "Identification",
+           "FitOutcome", "assemble", "too_few_message", "hold_advice", "hold_fix", "compose",
+           "HEAD_CHARS"]
 
 _UNITS = {"B_v": "N s/m", "B_vn": "N s/m", "B_w": "N m s/rad", "C_v": "N", "C_vn": "N",
           "C_w": "N m", "M": "kg", "I_n": "kg m^2"}
@@ -138,41 +140,93 @@ class FitOutcome:
     T: float
 
 
-def too_few_message(name, counts, n, need):
-    msg = (f"axis {name}: {n} steady-state segment(s) with motion, need >= {need}. "
-           f"The log has {counts['segments']} segment(s) of constant voltage exciting {name} "
-           "alone")
-    if counts["segments"] == 0:
-        return msg + " (its triple is U x axis_pattern: (0,U,-U) v, (-2U,U,U) vn, (U,U,U) w); " \
-                     "run the plan of 'omnimpc identify plan'"
-    parts = []
-    if counts["unsettled"]:
-        parts.append(f"{counts['unsettled']} did not settle ({hold_advice(name, counts)}; "
-                     f"e.g. {counts['reasons'][0]})")
-    if counts["stuck"]:
-        parts.append(f"{counts['stuck']} stayed at rest (below break-away: raise the lowest U)")
-    return msg + (": " + "; ".join(parts) if parts else "")
+class IdentificationError(InputError):
+    """A log identification cannot use: the message's first clause names the axis or
+    wheel, what failed and the one fix; ``details`` holds the rest (every rejected
+    hold with its samples and the test it failed), for ``--json`` and ``--plot``."""
+
+    def __init__(self, message: str, details: dict | None = None) -> None:
+        super().__init__(message)
+        self.details = details or {}
+
+
+#: the CLI shows this many characters of a message (cli: shorten); the head of every
+#: identification message fits in HEAD_CHARS, the rest is cut at a clause, never inside
+HEAD_CHARS = 200
+SHOWN_CHARS = 400
+
+
+def compose(head: str, *more: str, limit: int = SHOWN_CHARS) -> str:
+    """``head`` then as many of the clauses ``more`` as fit in ``limit`` characters, whole;
+    the clauses left out are announced (they are in --json and --plot)."""
+    text, left = head, 0
+    for clause in more:
+        if not clause:
+            continue
+        if left == 0 and len(text) + 2 + len(clause) <= limit - 40:
+            text += "; " + clause
+        else:
+            left += 1
+    if left:
+        text += f" (+{left} more in --json/--plot)"
+    return text
+
+
+def hold_fix(name: str, counts: dict) -> str:
+    """The one fix for holds that did not settle along ``name`` (what the data show)."""
+    tau, used = counts["tau"], counts["hold_s"]
+    factor = 4.0 if name == "w" else 1.0
+    rule_s = max(15.0 * tau, 1.5) * factor  # design_plan's rule, with the log's tau
+    if counts["short"]:
+        hold = math.ceil(max(rule_s, counts["need_s"]) * 10.0) / 10.0
+        return f"omnimpc identify plan --hold {hold:.1f}"
+    longer = math.ceil(max(2.0 * used, rule_s) * 10.0) / 10.0
+    if counts.get("from_probe"):  # the plan was made from a probe: its holds were too short
+        return (f"hold longer: omnimpc identify plan --probe PROBE-LOG.csv --hold "
+                f"{longer:.1f} (the response is slower than the probe's rise time)")
+    return ("plan with a probe, which measures the rise time: omnimpc identify probe, play "
+            "it, omnimpc identify plan --probe PROBE-LOG.csv")
 
 
 def hold_advice(name, counts):
-    """What hold the steady-state rule needs along ``name`` (for the messages)."""
-    tau = counts["tau"]
-    factor = 4.0 if name == "w" else 1.0
-    default = max(15.0 * tau, 1.5) * factor  # design_plan's rule, with the log's tau
-    rule = f"{15 * factor:g} tau, >= {1.5 * factor:g} s"
-    used = counts["hold_s"]
-    if default <= used * 1.05:  # the rule's hold was used and did not suffice: longer than it
-        default = math.ceil(2.0 * used * 10.0) / 10.0
-        rule = (f"twice the {used:.2f} s used: the response is slower than first order "
-                "(wheel slip, gearbox); or plan with a probe, identify plan --probe")
+    """Why holds along ``name`` did not settle and the fix, one clause (for warnings)."""
     if counts["short"]:
-        return (f"the holds ({counts['hold_s']:.2f} s) are too short: the steady-state rule "
-                f"skips {counts['n_tau']:g} time constants (tau_{name} = {tau:.3g} s as the log "
-                f"shows) and then needs {counts['min_window']} samples, a hold of at least "
-                f"{counts['need_s']:.2f} s; hold {default:.1f} s ({rule}: the plan's rule, "
-                f"e.g. omnimpc identify plan --hold {default:.1f})")
-    return (f"still drifting after {counts['n_tau']:g} tau: hold longer, e.g. {default:.1f} s "
-            f"({rule}: the plan's rule)")
+        return (f"{counts['short']} too short (held {counts['hold_s']:.2f} s, need "
+                f"{counts['need_s']:.2f} s: {counts['n_tau']:g} tau_{name} = "
+                f"{counts['n_tau'] * counts['tau']:.2f} s + {counts['min_window']} samples); "
+                f"fix: {hold_fix(name, counts)}")
+    drifting = counts["unsettled"] - counts.get("outlier", 0)
+    odd = (f"{counts['outlier']} with one sample far off the rest (a slip, or a wrong input "
+           "delay: fix with --input-delay)") if counts.get("outlier") else ""
+    if not drifting:
+        return odd
+    return compose(f"{drifting} still drifting on {name} after {counts['n_tau']:g} tau_{name} "
+                   f"({counts['n_tau'] * counts['tau']:.2f} s); fix: {hold_fix(name, counts)}",
+                   odd)
+
+
+def too_few_message(name, counts, n, need):
+    """The error for too few steady holds along ``name``: what failed and the fix first."""
+    segs = counts["segments"]
+    if segs == 0:
+        return (f"axis {name}: no hold of constant voltage excites {name} alone (need "
+                f"{need}); fix: play the plan of omnimpc identify plan (its {name} triple "
+                "is U x axis_pattern: (0,U,-U) v, (-2U,U,U) vn, (U,U,U) w)")
+    head = f"axis {name}: {n} of {segs} holds usable, need {need}: "
+    causes = []  # (count, clause with its fix)
+    if counts["unsettled"]:
+        causes.append((counts["unsettled"], hold_advice(name, counts)))
+    if counts["stuck"]:
+        fix = ("omnimpc identify plan --probe PROBE-LOG.csv --margin 2" if
+               counts.get("from_probe") else "plan with a probe, which measures the "
+               "break-away: omnimpc identify plan --probe PROBE-LOG.csv")
+        causes.append((counts["stuck"], f"{counts['stuck']} stayed at rest (below "
+                       f"break-away); fix: raise the lowest level, {fix}"))
+    causes.sort(key=lambda c: -c[0])
+    if not causes:
+        return head + "too few distinct holds; fix: more levels (omnimpc identify plan --levels 8)"
+    example = f"e.g. {counts['reasons'][0]}" if counts["reasons"] else ""
+    return compose(head + causes[0][1], *(c[1] for c in causes[1:]), example)
 
 
 def assemble(out: FitOutcome, level: float, axes, inertia: bool) -> Identification:

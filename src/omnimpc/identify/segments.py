@@ -20,24 +20,23 @@ the plan therefore needs (ceil(5 tau / T_s) + ``min_window``) samples, 1.1 s
 for v in Table I (``Steady.need_s``); the plan's default is 15 tau.
 
 The segment is *steady* if the window has >= ``min_window`` finite samples
-and is flat: the mean of its second half differs from the mean of its first
-half by at most 4 standard errors of that difference plus 0.01 % of the
-velocity (a floor for noise-free logs).  The test is on what the samples
-leave after the first-order transient when the velocity at the voltage
-change is known (x0: the segment before was steady, and no reversal), i.e.
-on y_i - x_ss - (x0 - x_ss) g_i with g_i the samples' reading of
-exp(-t/tau) (sampling.sample_decay) and x_ss the tail-corrected mean, so the
-small remainder of a correct 5-tau skip passes and anything the model does
-not explain -- a transient still running because tau is wrong, a sample of
-the next segment in the window because the input delay is wrong -- does not.
-Its noise scale is the robust one of the successive differences,
-1.4826 MAD(diff r) / sqrt(2), which a trend, a step between the halves or a
-single outlying sample do not inflate (the sample standard deviation of a
-drifting window does, which once let a window 2 % below its plateau pass).
-Noise correlated over many samples makes the test stricter than nominal: a
-segment is then rejected, never silently biased.
+and is flat on the axis it excites (:func:`drift_test`; off-axis motion is
+reported by the per-wheel stage, never rejects): the mean of its second half
+differs from the mean of its first half by less than the physical floor (one
+encoder count on the axis, or DRIFT_FLOOR_REL = 1 % of the level), or by no
+more than noise -- Student's t times the standard error from the window's
+own long-run variance (Newey-West: coloured ripple of rollers, gears and
+slip is noise) -- while its quarter means are not monotone (a transient's
+remainder is).  One sample far off the rest (of the next segment) rejects.
+The test is on what the samples leave after the first-order transient when
+the velocity at the voltage change is known (x0: the segment before was
+steady, and no reversal), i.e. on y_i - x_ss - (x0 - x_ss) g_i with g_i the
+samples' reading of exp(-t/tau) (sampling.sample_decay) and x_ss the
+tail-corrected mean.  The skip is at least the log's own settling time
+(:func:`data_settle_time`) so a slow mode the first-order tau misses is
+waited out.
 
-A steady segment is *moving* if |mean| > 4 standard errors, else *stuck*
+A steady segment is *moving* if |mean| > 4 standard errors (long-run), else *stuck*
 (below break-away).  When x0 is known, the little that is left of the
 first-order transient in the window is removed from the mean
 (:meth:`Steady.correct_tail`; the B fit is sensitive to it).
@@ -55,6 +54,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.optimize import minimize_scalar
+from scipy.stats import t as student_t
 
 from ..errors import InputError
 from ..log import read_log
@@ -66,12 +66,18 @@ __all__ = [
     "LogData", "Run", "Steady", "load_log", "split_runs", "steady_state", "drive_force",
     "time_constants", "data_time_constant", "stop_time", "onset_delay", "N_TAU", "MIN_WINDOW",
     "voltage_change_fraction", "check_not_closed_loop", "CLOSED_LOOP_CHANGE",
+    "drift_test", "DriftTest", "long_run_variance", "wheel_quantum", "axis_quantum",
+    "settle_time", "data_settle_time",
 ]
 
 N_TAU = 5.0  # time constants skipped after a voltage change
 MIN_WINDOW = 8  # samples a steady window needs
-FLAT_Z = 4.0  # flatness test: standard errors of the half-window difference allowed
-FLAT_REL = 1e-4  # ... plus this fraction of the velocity (noise-free logs)
+FLAT_P = 1e-4  # flatness test: a drift above the floor passes as noise at this level
+# a drift below this fraction of the level (or below one encoder count) is steady: the
+# physical floor (half of it biases the mean by <= 1 %, the friction fit's B by ~5 %)
+DRIFT_FLOOR_REL = 0.01
+AXIS_NAMES = ("v", "vn", "w")
+OUTLIER_SPREAD, OUTLIER_FLOOR = 8.0, 10.0  # a sample off by both is not of this hold
 REST_FRACTION = 0.75  # a window this much exactly 0 is at rest (quantised encoders)
 # A plan holds each voltage for >= 1 s (20 periods): its driven periods change voltage in
 # ~1-5 % of cases; a feedback controller's change in nearly every one (100 % on the square).
@@ -365,8 +371,11 @@ def stop_time(x0: float, tau: float, B: float, C: float, damping: float) -> floa
 
 def steady_state(run: Run, axis: int, tau: float, T: float, n_tau: float = N_TAU,
                  min_window: int = MIN_WINDOW, settle_s: float = 0.0, x0: float | None = None,
-                 sampling: str = "average") -> Steady:
+                 sampling: str = "average", quantum: float = 0.0) -> Steady:
     """Apply the steady-state rule of the module docstring to ``run`` on ``axis``.
+
+    ``quantum`` is one encoder count of velocity on ``axis`` (:func:`axis_quantum`):
+    a drift below it is steady whatever the noise estimate says.
 
     ``settle_s`` [s] is a longer settling time if known (a run-down's stop time).
     ``x0`` is the velocity on ``axis`` at the voltage change if known (the
@@ -386,7 +395,10 @@ def steady_state(run: Run, axis: int, tau: float, T: float, n_tau: float = N_TAU
                       f"{n} samples after {skip * T:.2f} s of settling (need {min_window}, "
                       f"i.e. a hold >= {need_s:.2f} s)", need_s=need_s)
     mean = win.mean(axis=0)
-    se = win.std(axis=0, ddof=1) / math.sqrt(n)
+    # standard error of the mean from the long-run variance: ripple (rollers, gears,
+    # slip) is correlated from sample to sample, and an i.i.d. standard error would
+    # call a rippling hold "moving" or "drifting" on noise alone
+    se = np.array([math.sqrt(long_run_variance(win[:, k])[0] / n) for k in range(3)])
     samples = skip + np.flatnonzero(ok)
     y = win[:, axis]
     if np.mean(win == 0.0) >= REST_FRACTION:
@@ -405,22 +417,146 @@ def steady_state(run: Run, axis: int, tau: float, T: float, n_tau: float = N_TAU
     else:
         x_ss = float(mean[axis])
         r = y - x_ss
-    h = n // 2
-    drift = float(np.mean(r[n - h:]) - np.mean(r[:h]))
-    dr = np.diff(r)
-    sigma = 1.4826 * float(np.median(np.abs(dr - np.median(dr)))) / math.sqrt(2.0)
-    se_drift = sigma * math.sqrt(2.0 / h)
-    if abs(drift) > FLAT_Z * se_drift + FLAT_REL * abs(x_ss):
-        z = abs(drift) / se_drift if se_drift > 0 else math.inf
+    test = drift_test(r, x_ss, quantum)
+    drift = test.drift
+    if test.outlier:
         return Steady(False, False, mean, se, n, skip,
-                      f"still drifting: the second half of the window after {skip * T:.2f} s "
-                      f"differs from the first by {drift:.3g} ({z:.1f} standard errors"
-                      f"{'' if model else ', no transient model'}); hold longer",
+                      f"a sample of {AXIS_NAMES[axis]} {test.outlier:.3g} off the rest of the "
+                      f"window after {skip * T:.2f} s (of another segment: wrong input delay?)",
+                      samples=samples, need_s=need_s, drift=drift)
+    if not test.flat:
+        return Steady(False, False, mean, se, n, skip,
+                      f"{AXIS_NAMES[axis]} still drifting {skip * T:.2f} s after the voltage "
+                      f"change: the window's halves differ by {drift:.3g} "
+                      f"({test.z:.1f} standard errors, above {test.floor:.3g}, "
+                      f"{'' if model else 'no transient model, '}{n} samples)",
                       samples=samples, need_s=need_s, drift=drift)
     s = Steady(True, moving, mean, se, n, skip, samples=samples, need_s=need_s, drift=drift)
     if model:
         s.correct_tail(axis, float(x0), tau, T, sampling)
     return s
+
+
+@dataclass(frozen=True)
+class DriftTest:
+    """Outcome of :func:`drift_test`: is a window flat, and by how much it is not."""
+
+    flat: bool
+    drift: float     # second-half minus first-half mean
+    se: float        # its standard error from the long-run variance
+    floor: float     # the physical floor: a drift below it is steady
+    z: float         # |drift| / se (inf for se = 0)
+    outlier: float = 0.0  # a sample this far from the window's median rejected it
+
+
+def long_run_variance(y: np.ndarray) -> tuple[float, int]:
+    """Newey-West (Bartlett kernel) long-run variance of ``y`` about a straight line.
+
+    var(mean of n samples) = LRV / n for stationary noise of any colour: the
+    autocovariances up to lag L = ceil(sqrt(n)) count, with Bartlett weights
+    1 - l/(L + 1) (never negative).  The line fitted first keeps a trend from
+    passing for coloured noise; samples beyond 3.5 robust standard deviations
+    of the line are clipped before it is refitted, so one foreign sample (of the
+    next segment) inflates it little.  Returns ``(LRV, L)``.
+    """
+    y = np.asarray(y, dtype=float)
+    y = y[np.isfinite(y)]
+    n = y.size
+    if n < 4:
+        return (float(np.var(y)) if n > 1 else 0.0), 0
+    t = np.linspace(-1.0, 1.0, n)
+    V = np.column_stack([np.ones(n), t])
+    e = y - V @ np.linalg.lstsq(V, y, rcond=None)[0]
+    s = 1.4826 * float(np.median(np.abs(e - np.median(e))))
+    if s > 0.0:  # clip the outliers and refit (quantised data may have s = 0: no clip)
+        yc = y - e + np.clip(e, -3.5 * s, 3.5 * s)
+        e = yc - V @ np.linalg.lstsq(V, yc, rcond=None)[0]
+    L = min(n - 2, math.ceil(math.sqrt(n)))
+    lrv = float(e @ e) / n
+    for lag in range(1, L + 1):
+        lrv += 2.0 * (1.0 - lag / (L + 1.0)) * float(e[lag:] @ e[:-lag]) / n
+    return max(lrv, 0.0) * n / (n - 2), L
+
+
+def drift_test(r: np.ndarray, level: float, quantum: float = 0.0) -> DriftTest:
+    """Whether a window ``r`` (on the excited axis or wheel) is flat.
+
+    The drift is the second-half minus first-half mean.  Below the physical
+    floor -- one encoder count ``quantum`` or DRIFT_FLOOR_REL of the ``level``
+    -- the window is steady.  Above it, the window is steady only if the drift
+    is noise: within the critical value of Student's t (FLAT_P two-sided,
+    n/(L + 1) degrees of freedom: Newey-West's variance of a short window is
+    itself uncertain) times the standard error from the window's own long-run
+    variance (:func:`long_run_variance`: coloured, deterministic ripple of
+    rollers, gears and slip counts as the noise it is), and the four quarter
+    means are not monotone (what is left of a transient decays monotonically,
+    ripple does not).  A sample further from the window's median than
+    OUTLIER_SPREAD robust standard deviations and OUTLIER_FLOOR floors (a
+    sample of the next segment) makes it not steady either.
+    """
+    r = np.asarray(r, dtype=float)
+    r = r[np.isfinite(r)]
+    n = r.size
+    h = n // 2
+    drift = float(np.mean(r[n - h:]) - np.mean(r[:h]))
+    lrv, L = long_run_variance(r)
+    se = math.sqrt(lrv * 2.0 / h)
+    floor = max(float(quantum), DRIFT_FLOOR_REL * abs(float(level)), 1e-12)
+    z = abs(drift) / se if se > 0 else math.inf
+    dev = np.abs(r - np.median(r))
+    spread = 1.4826 * float(np.median(dev))
+    # one sample far off the rest (of another segment: a wrong input delay) is not ripple
+    worst = float(dev.max()) if n else 0.0
+    if worst > max(OUTLIER_SPREAD * spread, OUTLIER_FLOOR * floor):
+        return DriftTest(flat=False, drift=drift, se=se, floor=floor, z=math.inf,
+                         outlier=worst)
+    flat = abs(drift) <= floor
+    if not flat and n >= 8:
+        q = np.array([np.mean(c) for c in np.array_split(r, 4)])
+        monotone = bool(np.all(np.diff(q) > 0) or np.all(np.diff(q) < 0))
+        crit = float(student_t.ppf(1.0 - FLAT_P / 2.0, max(n / (L + 1.0), 1.0)))
+        flat = z <= crit and not monotone
+    return DriftTest(flat=flat, drift=drift, se=se, floor=floor, z=z)
+
+
+def settle_time(y: np.ndarray, T: float, quantum: float = 0.0) -> float:
+    """Time [s] after which a step response ``y`` (samples from the voltage change) stays
+    settled by the steady-state rule's own measure, whatever the order of the response.
+
+    Settled from sample k on: the mean of every MIN_WINDOW samples from k on is
+    within the drift floor (one count ``quantum``, DRIFT_FLOOR_REL of the final
+    level: the mean of the last quarter) plus 4 of their standard errors of the
+    final level.  A slow mode (wheel slip, a second time constant) shows here,
+    where a rise time to 95 % would miss it.  NaN if ``y`` is too short.
+    """
+    y = np.asarray(y, dtype=float)
+    y = y[np.isfinite(y)]
+    n = y.size
+    if n < 2 * MIN_WINDOW:
+        return math.nan
+    tail = y[-max(MIN_WINDOW, n // 4):]
+    final = float(np.mean(tail))
+    lrv, _ = long_run_variance(tail)
+    tol = max(float(quantum), DRIFT_FLOOR_REL * abs(final)) + 4.0 * math.sqrt(lrv / MIN_WINDOW)
+    m = np.convolve(y, np.ones(MIN_WINDOW) / MIN_WINDOW, mode="valid")
+    off = np.flatnonzero(np.abs(m - final) > tol)
+    return float((off[-1] + 1 if off.size else 0) * T)
+
+
+def wheel_quantum(y: np.ndarray, params: RobotParams) -> float:
+    """One encoder count of wheel speed [rad/s] the log shows: its smallest wheel speed
+    above 1e-3 rad/s (0 if none)."""
+    G = wheel_matrix(params.b, params.delta)
+    om = np.abs(np.nan_to_num(y) @ G / params.r)
+    om = om[om > 1e-3]
+    return float(om.min()) if om.size else 0.0
+
+
+def axis_quantum(q_wheel: float, params: RobotParams) -> np.ndarray:
+    """One wheel's encoder count ``q_wheel`` [rad/s] seen on each body axis [m/s, m/s, rad/s]
+    (the largest of the three wheels'; x = (G')^-1 r omega)."""
+    G = wheel_matrix(params.b, params.delta)
+    return q_wheel * params.r * np.abs(np.linalg.inv(G.T)).max(axis=1)
 
 
 def drive_force(params: RobotParams, u: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -474,6 +610,22 @@ def data_time_constant(runs: list[Run], axis: int, T: float, tau0: float,
     sol = minimize_scalar(sse, bounds=(tau0 / 5.0, 10.0 * tau0), method="bounded",
                           options={"xatol": 1e-4 * tau0})
     return float(sol.x)
+
+
+def data_settle_time(runs: list[Run], axis: int, T: float, quantum: float = 0.0) -> float:
+    """Median settling time [s] (:func:`settle_time`) of the log's steps from rest on
+    ``axis`` that broke away; 0 with none.  The fit skips at least this long."""
+    found = []
+    for i in range(1, len(runs)):
+        r, prev = runs[i], runs[i - 1]
+        if r.axis != axis or r.after_break or not prev.zero or prev.y.shape[0] < 2:
+            continue
+        if not _at_rest(prev.y) or _at_rest(r.y[:, axis:axis + 1]):
+            continue
+        ts = settle_time(r.y[:, axis], T, quantum)
+        if math.isfinite(ts):
+            found.append(ts)
+    return float(np.median(found)) if found else 0.0
 
 
 def onset_delay(data: LogData, params: RobotParams, min_snr: float = 200.0,

@@ -29,6 +29,7 @@ from scipy.stats import t as student_t
 
 from ..params import RobotParams, wheel_matrix
 from .friction import FrictionFit, fit_friction
+from .segments import drift_test, long_run_variance, wheel_quantum
 
 __all__ = ["WheelSteady", "WheelFrictionFit", "wheel_steady_states", "fit_wheel_friction",
            "compare_models", "cross_axis_motion"]
@@ -69,29 +70,23 @@ class WheelFrictionFit:
     _v_per_nm: float = 1.0
 
 
-def _quantum(y: np.ndarray, params: RobotParams) -> float:
-    G = wheel_matrix(params.b, params.delta)
-    om = np.abs(np.nan_to_num(y) @ G / params.r)
-    om = om[om > 1e-3]
-    return float(om.min()) if om.size else 0.0
-
-
 def wheel_steady_states(runs, params: RobotParams, *, M: float | None = None,
-                        min_samples: int = 12, rel_drift: float = 0.02,
-                        motion_counts: float = 3.0) -> list[WheelSteady]:
+                        min_samples: int = 12, motion_counts: float = 3.0) -> list[WheelSteady]:
     """The steady segments of ``runs`` (``segments.split_runs``) as wheel points.
 
     A run of constant non-zero voltage with at least ``min_samples`` samples
-    is steady when, on its last half, the mean wheel speeds of the two
-    quarters differ by at most ``rel_drift`` of the speed, 2 encoder counts
-    or 4 standard errors; a wheel moves above ``motion_counts`` counts.
+    is steady when, on its last half, every moving wheel is flat by the
+    steady-state rule's drift test (:func:`omnimpc.identify.segments.drift_test`:
+    long-run variance, floor of one encoder count or 1 % of the speed); a
+    wheel moves above ``motion_counts`` counts and 4 standard errors.  A wheel
+    that does not move is not judged (it may creep or jitter at its break-away).
     """
     G = wheel_matrix(params.b, params.delta)
     Ginv = np.linalg.inv(G)
     k_m = params.l * params.K_t / params.R_a
     mass = params.M if M is None else M
     allq = [r.y for r in runs if r.y.size]
-    q = _quantum(np.vstack(allq), params) if allq else 0.0
+    q = wheel_quantum(np.vstack(allq), params) if allq else 0.0
     out = []
     for r in runs:
         if r.zero or r.after_break or r.y.shape[0] < min_samples:
@@ -102,17 +97,15 @@ def wheel_steady_states(runs, params: RobotParams, *, M: float | None = None,
         if win.shape[0] < min_samples // 2:
             continue
         om = win @ G / params.r
-        h = om.shape[0] // 2
-        a, b = om[:h].mean(axis=0), om[h:].mean(axis=0)
-        se = om.std(axis=0, ddof=1) / math.sqrt(om.shape[0])
+        nw = om.shape[0]
+        se = np.array([math.sqrt(long_run_variance(om[:, i])[0] / nw) for i in range(3)])
         mean = om.mean(axis=0)
-        if np.any(np.abs(b - a) > np.maximum.reduce([rel_drift * np.abs(mean), 2.0 * q + 0 * mean,
-                                                     4.0 * se])):
+        moving = (np.abs(mean) > max(motion_counts * q, 1e-9)) & (np.abs(mean) > 4.0 * se)
+        if not all(drift_test(om[:, i], mean[i], q).flat for i in range(3) if moving[i]):
             continue
         x = win.mean(axis=0)
         F_cor = np.array([-mass * x[2] * x[1], mass * x[2] * x[0], 0.0])
         tau = k_m * (r.u - params.K_v * params.l * mean) - params.r * (Ginv @ F_cor)
-        moving = np.abs(mean) > max(motion_counts * q, 4.0 * float(np.max(se)), 1e-9)
         # body axes: the same test in body units (one wheel's count seen on each axis)
         se_x = win.std(axis=0, ddof=1) / math.sqrt(win.shape[0])
         per_axis = np.abs(np.linalg.inv(G.T)).max(axis=1) * params.r
