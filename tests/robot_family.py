@@ -26,7 +26,8 @@ import numpy as np
 from omnimpc import TABLE_I, dump_params
 from omnimpc.params import RobotParams
 
-__all__ = ["Robot", "FAMILY", "mjcf_truth", "run_workflow", "SQUARE_IDEAL"]
+__all__ = ["Robot", "FAMILY", "mjcf_truth", "truth_params", "run_workflow", "square",
+           "SQUARE_IDEAL"]
 
 SQUARE_IDEAL = (5.0, 2.0, 5.0, 2.0)  # s: 1 m legs at 0.2 m/s, 1 m at 0.5 m/s
 
@@ -41,6 +42,9 @@ class Robot:
     params: RobotParams            # the datasheet: motor, geometry, mass (friction: Table I's)
     flags: tuple = ()              # --plant mujoco options
     config: dict = field(default_factory=dict)  # the same as MuJoCoConfig fields
+    # False: no controller meets the square's limits on this robot, not even with the
+    # truth (truth_params); the identified TOML is then held to the truth's square
+    square_limits: bool = True
 
     def mujoco_config(self):
         from omnimpc.mujoco_robot import MuJoCoConfig
@@ -48,7 +52,7 @@ class Robot:
         return MuJoCoConfig(**self.config)
 
 
-def _robot(key, hard, params=TABLE_I, **cfg):
+def _robot(key, hard, params=TABLE_I, square_limits=True, **cfg):
     flag = {"wheel_breakaway_V": "--breakaway", "wheel_viscous": "--wheel-viscous",
             "rotor_inertia": "--rotor-inertia", "rollers_per_wheel": "--rollers",
             "roller_damping": "--roller-damping", "rollers_mass_fraction": "--roller-mass",
@@ -57,7 +61,7 @@ def _robot(key, hard, params=TABLE_I, **cfg):
     for k, v in cfg.items():
         text = ",".join(f"{x:g}" for x in v) if isinstance(v, tuple) else f"{v:g}"
         flags += [flag[k], text]
-    return Robot(key, hard, params, tuple(flags), dict(cfg))
+    return Robot(key, hard, params, tuple(flags), dict(cfg), square_limits)
 
 
 # (a) light and strong: 0.9 kg (wheel load 2.9 N, traction limit ~2.9 N at mu = 1) with
@@ -67,7 +71,9 @@ LIGHT = TABLE_I.replace(M=0.9, I_n=0.6 * TABLE_I.I_n, R_a=0.5 * TABLE_I.R_a)
 FAMILY = {
     "a": _robot("a", "light (0.9 kg), motors twice as strong: the wheels slip on steps",
                 LIGHT, wheel_breakaway_V=0.75),
-    "b": _robot("b", "rotor armature: time constants ~7x Table I's",
+    # 5.7x the mass to accelerate at 6 V: with the truth, MPC-COMP-W/-OF leave the square's
+    # corners by 6.8/7.1 cm -- the robot, not the model, misses the 5 cm
+    "b": _robot("b", "rotor armature: time constants ~6x Table I's", square_limits=False,
                 rotor_inertia=1.6e-5),
     "c": _robot("c", "10 heavy rollers per wheel with bearing friction: the speeds ripple",
                 rollers_per_wheel=10, rollers_mass_fraction=0.06, roller_damping=2e-5),
@@ -127,22 +133,44 @@ def run_workflow(robot: Robot, work: Path, *, square: bool = True) -> dict:
     out["fit"] = json.loads((work / "fit.json").read_text())
     out["truth"] = mjcf_truth(robot_mjcf(robot.params, robot.mujoco_config()))
     if square:
-        # the controller on the identified TOML, the plant the robot itself (compare's
-        # --params would also rebuild the MuJoCo robot from the identified M and I_n)
-        from omnimpc.controllers import make_controller
-        from omnimpc.experiments.fig6 import square_metrics
-        from omnimpc.experiments.setup import PlantSpec
-        from omnimpc.guidance import TABLE_II, GoalGuidance
-        from omnimpc.loop import run_closed_loop
         from omnimpc.params import load_params
 
-        ident = load_params(work / "robot.toml")
-        spec = PlantSpec("mujoco", mujoco_config=robot.mujoco_config())
-        out["square"] = {}
         t1 = time.perf_counter()
-        for name in ("MPC-COMP-W", "MPC-COMP-OF"):
-            res = run_closed_loop(make_controller(name, ident, **spec.controller_options()),
-                                  GoalGuidance(TABLE_II), spec.make(robot.params), 40.0)
-            out["square"][name] = square_metrics(res)
+        out["square"] = square(robot, load_params(work / "robot.toml"))
         out["square_wall_s"] = time.perf_counter() - t1
+    return out
+
+
+def truth_params(robot: Robot) -> RobotParams:
+    """The robot as the model should see it: the MJCF's wheel friction, and the mass and
+    yaw inertia with the wheels' spin inertia (mujoco_robot.effective_mass_matrix)."""
+    from omnimpc.mujoco_robot import effective_mass_matrix, robot_mjcf
+
+    cfg = robot.mujoco_config()
+    t = mjcf_truth(robot_mjcf(robot.params, cfg))
+    me = np.diag(effective_mass_matrix(robot.params, cfg))
+    c, b = t["coulomb_Nm"], t["viscous_Nms"]
+    zero = {k: 0.0 for k in ("B_v", "B_vn", "B_w", "C_v", "C_vn", "C_w", "Cs_v", "Cs_vn",
+                             "Cs_w")}
+    return robot.params.replace(**zero, M=float(me[0]), I_n=float(me[2]), Cw1=c[0], Cw2=c[1],
+                                Cw3=c[2], Csw1=c[0], Csw2=c[1], Csw3=c[2], Bw1=b[0], Bw2=b[1],
+                                Bw3=b[2])
+
+
+def square(robot: Robot, params: RobotParams) -> dict:
+    """The square's metrics (fig6.square_metrics) of MPC-COMP-W and MPC-COMP-OF on
+    ``params`` driving the robot itself (compare --params would also rebuild the MuJoCo
+    robot from the identified M and I_n)."""
+    from omnimpc.controllers import make_controller
+    from omnimpc.experiments.fig6 import square_metrics
+    from omnimpc.experiments.setup import PlantSpec
+    from omnimpc.guidance import TABLE_II, GoalGuidance
+    from omnimpc.loop import run_closed_loop
+
+    spec = PlantSpec("mujoco", mujoco_config=robot.mujoco_config())
+    out = {}
+    for name in ("MPC-COMP-W", "MPC-COMP-OF"):
+        res = run_closed_loop(make_controller(name, params, **spec.controller_options()),
+                              GoalGuidance(TABLE_II), spec.make(robot.params), 40.0)
+        out[name] = square_metrics(res)
     return out

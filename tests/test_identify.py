@@ -441,7 +441,8 @@ def test_robot_that_never_breaks_away_is_an_error():
     sticky = ROBOTS["heavy"].replace(C_w=0.12, Cs_w=0.15)
     plan = design_plan(TABLE_I, levels=3, axes=("w",))
     log = simulate_plan(plan, Plant(sticky, PlantConfig(encoder_cpr=CPR)))
-    with pytest.raises(InputError, match=r"axis w: 2 steady-state.*stayed at rest.*raise the"):
+    with pytest.raises(InputError, match=r"axis w: 2 of 6 holds usable.*stayed at rest.*"
+                       r"fix: raise the lowest level"):
         identify(log, TABLE_I, axes=("w",))
 
 
@@ -507,8 +508,13 @@ def test_cli_plan_simulate_fit(tmp_path, capsys):
     assert main(["identify", "fit", str(short_log), "--axes", "v", "--no-inertia", "--json",
                  str(tmp_path / "short.json")]) == 1
     err = capsys.readouterr().err
-    assert "the holds (1.00 s) are too short" in err and "at least 1.10 s" in err, err
-    assert not (tmp_path / "short.json").exists()
+    assert "too short (held 1.00 s, need 1.10 s" in err, err
+    # the first 200 characters of the message, after the CLI's "omnimpc: error: "
+    assert "fix: omnimpc identify plan --hold 2.0" in err[:HEAD_CHARS + 16], err
+    # the error's evidence goes to --json: every rejected hold with its samples
+    data = json.loads((tmp_path / "short.json").read_text())
+    assert data["error"] in err and data["axis"] == "v" and len(data["rejected"]) == 4
+    assert all(len(h["y"]) == 20 for h in data["rejected"])
     bad = tmp_path / "bad.csv"
     bad.write_text("t_s,v\n0,0\n")
     assert main(["identify", "fit", str(bad)]) == 1

@@ -21,8 +21,9 @@ The MJCF (:func:`robot_mjcf`)
   :func:`omnimpc.model.wheel_speeds` (tested).
 * **Rollers**: N (``rollers_per_wheel``, default 20) spheres of radius
   rho = 0.9 r centred at r - rho = 0.1 r from the axle, each on a hinge
-  tangent to the rim, frictionless (1e-7 N m s/rad damping only), so a wheel
-  rolls freely sideways: the roller in contact spins at (lateral speed)/rho.
+  tangent to the rim, frictionless (1e-7 N m s/rad damping only; a worn
+  bearing: ``roller_damping``), so a wheel rolls freely sideways: the roller
+  in contact spins at (lateral speed)/rho.
   Spheres give the cheapest and smoothest contact (analytic sphere-plane).  A
   real roller is a barrel whose profile in the wheel plane follows the rim
   circle; a sphere's profile has curvature 1/rho, so the envelope of the
@@ -32,8 +33,9 @@ The MJCF (:func:`robot_mjcf`)
   The lateral radius rho only sets how fast a roller spins.  Only rollers
   touch the floor (roller-roller and chassis contacts are off).
 * **Mass split** (so that the whole robot has Table I's M and I_n): each
-  wheel's rotating part is 4.5 % of M (hub 3 %, rollers 1.5 % in total; 67.5 g
-  per wheel for M = 1.5 kg), the chassis carries the rest.  The chassis yaw
+  wheel's rotating part is 4.5 % of M (hub 3 %, rollers 1.5 % in total,
+  ``rollers_mass_fraction``; 67.5 g per wheel for M = 1.5 kg), the chassis
+  carries the rest.  The chassis yaw
   inertia is I_n minus what the wheels and rollers contribute about P (their
   m |p|^2 plus their own inertia), computed in closed form; the test checks
   MuJoCo's composite mass and yaw inertia (mj_fullM).  The chassis CoM is

@@ -114,8 +114,8 @@ def fit_closed_loop(data: LogData, params: RobotParams, *, level: float = 0.95,
                     f"({pos} forward, {neg} backward; need >= {min_points}, both signs)")
             raise IdentificationError(
                 f"wheel {i + 1}: not excited in both directions: the closed-loop run {what}; "
-                "fix: a run that turns it both ways at steady speeds (the square, or a "
-                "figure-eight), or the plan of omnimpc identify plan --probe",
+                "fix: a run that drives it both ways at steady speeds (out and back: omnimpc "
+                "run --trajectory waypoints), or the plan of omnimpc identify plan --probe",
                 {"wheel": i + 1, "stretches": [
                     {"t0_s": p.t0, "omega": p.omega.tolist(), "moving": p.moving.tolist()}
                     for p in pts]})
