@@ -510,7 +510,8 @@ def test_cli_plan_simulate_fit(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "too short (held 1.00 s, need 1.10 s" in err, err
     # the first 200 characters of the message, after the CLI's "omnimpc: error: "
-    assert "fix: omnimpc identify plan --hold 2.0" in err[:HEAD_CHARS + 16], err
+    line = next(x for x in err.splitlines() if x.startswith("omnimpc: error: "))
+    assert "fix: omnimpc identify plan --hold 2.0" in line[:HEAD_CHARS + 16], err
     # the error's evidence goes to --json: every rejected hold with its samples
     data = json.loads((tmp_path / "short.json").read_text())
     assert data["error"] in err and data["axis"] == "v" and len(data["rejected"]) == 4
