@@ -92,7 +92,7 @@ def test_friction_term_is_eq16(dmodel):
 def test_no_compensation_and_paper_sign_at_rest(dmodel):
     xbar = np.tile([0.3, 0.0, 0.0], (3, 1))
     r = MPCComp(dmodel).step(np.zeros(3), xbar)
-    assert r.u_f == (0.0, 0.0, 0.0)  # sgn(0) = 0: no compensation at rest
+    assert r.u_f == (0.0, 0.0, 0.0)  # sgn(0) = 0: no compensation at rest (F 0 = 0 exactly)
     r = MPCComp(dmodel, compensation=False).step([0.2, 0.1, 0.5], xbar)
     assert r.u_f == (0.0, 0.0, 0.0)
     u_ref, _, _ = reference_u(dmodel, np.array([0.2, 0.1, 0.5]), xbar, compensation=False)
@@ -210,5 +210,8 @@ def test_iteration_counts_repeat_exactly(dmodel):
             ctrl = MPCComp(dmodel, MPCTuning(solver=solver))
             totals.append([ctrl.step(inst.x[k], inst.xbar[k]).iterations
                            for k in range(len(inst))])
+    # exact is right: integers, the same process and QP data; across CPUs the data differ in
+    # their last bits (numpy builds H), so counts are bounded, not pinned: here at most 6 and
+    # 7 (the same with OpenBLAS's Nehalem kernels), far inside the limits
     assert totals[0] == totals[2] and totals[1] == totals[3]
     assert max(totals[0]) <= 25 and max(totals[1]) <= 4 * 3  # IPM / active-set limits

@@ -9,6 +9,7 @@ module         verbs
 ``identify``   ``identify plan|simulate|fit``
 ``export``     ``export``
 ``sweep``      ``sweep``
+``logs``       ``log convert`` (and ``--mcap``/``--live`` of the verbs above)
 =============  ==========================================
 
 Every user error -- a bad value, file, line or option, an unreadable or
@@ -22,8 +23,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..errors import InputError, ParameterError
-from . import export, identify, link, model, reproduce, sweep
+from ..errors import InputError, MissingExtraError, ParameterError, UsageError
+from . import export, identify, link, logs, model, reproduce, sweep
 from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, error, shorten
 
 __all__ = ["main", "build_parser"]
@@ -33,8 +34,8 @@ class _Parser(argparse.ArgumentParser):
     """argparse with usage errors as one ``omnimpc: error: ...`` line (exit status 2)."""
 
     def error(self, message: str):
-        error(f"{self.prog.removeprefix('omnimpc ')}: {shorten(message, 300)} "
-              f"(see {self.prog} --help)")
+        where = self.prog.removeprefix("omnimpc").strip()  # error() adds "omnimpc: "
+        error(f"{where + ': ' if where else ''}{shorten(message, 300)} (see {self.prog} --help)")
         raise SystemExit(EXIT_USAGE)
 
 
@@ -46,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
                "130 interrupted",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    for group in (model, reproduce, link, identify, export, sweep):
+    for group in (model, reproduce, link, identify, export, sweep, logs):
         group.add_parsers(sub)
     return parser
 
@@ -66,8 +67,14 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         return args.func(args)
+    except UsageError as exc:
+        error(f"{args.command}: {shorten(str(exc), 300)} (see omnimpc {args.command} --help)")
+        return EXIT_USAGE
     except (ParameterError, InputError) as exc:
         error(shorten(str(exc), 400))
+        return EXIT_FAILED
+    except MissingExtraError as exc:  # before OSError/ImportError handling: one line
+        error(str(exc))
         return EXIT_FAILED
     except LinkError as exc:  # an OSError too: the link's own status first
         error(shorten(exc.strerror or str(exc), 400))

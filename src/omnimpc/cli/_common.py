@@ -19,6 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from ..atomic import atomic_path
 from ..errors import InputError
 
 __all__ = [
@@ -162,7 +163,10 @@ def plant_spec(args, *, model_config=None, extra=None):
     cpr = getattr(args, "cpr", None)
     noise = getattr(args, "noise", None)
     if args.plant == "mujoco":
+        from ..errors import require_extra
         from ..mujoco_robot import MuJoCoConfig
+
+        require_extra("mujoco", "the MuJoCo robot (--plant mujoco)")  # before any work
 
         kw = {"seed": args.plant_seed, "input_delay": args.plant_delay}
         kw.update(extra or {})
@@ -227,14 +231,33 @@ def _probe_dir(d: Path, what: str, target: Path | None = None) -> None:
         raise InputError(f"{what}: cannot write there{where}: {exc.strerror}") from None
 
 
-def output_dir(path, what: str = "--out") -> Path | None:
-    """``path`` as a directory the command can write into (created), or InputError now."""
+RUN_MARKER = ".omnimpc-run.json"  # which run wrote a results directory
+
+
+def output_dir(path, what: str = "--out", run: str | None = None,
+               force: bool = False) -> Path | None:
+    """``path`` as a directory the command can write into (created), or InputError now.
+
+    ``run`` names what writes there (e.g. ``"compare square, plant mujoco"``): a directory
+    that holds another run's results (its marker names another run) is refused unless
+    ``force``, so one verb never silently replaces another's report beside stale CSVs.
+    """
     if path is None:
         return None
     d = Path(path)
     if d.exists() and not d.is_dir():
         raise InputError(f"{what} {d}: exists and is not a directory")
     _probe_dir(d, what)
+    if run is not None:
+        marker = d / RUN_MARKER
+        try:
+            before = json.loads(marker.read_text(encoding="utf-8")).get("run")
+        except (OSError, ValueError, AttributeError):
+            before = None
+        if before is not None and before != run and not force:
+            raise InputError(f"{what} {d}: holds the results of another run ({before}); "
+                             "choose another directory, or --force to write over them")
+        write_text(marker, json.dumps({"run": run}) + "\n")
     return d
 
 
@@ -253,16 +276,8 @@ def output_file(path, what: str = "--out") -> Path | None:
 def write_text(path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (a temporary file in the same directory, then
     rename), so a failure never leaves a half-written or misleading file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
 
 
 def json_safe(obj):

@@ -25,6 +25,7 @@ from ._common import (
     positive_int,
     write_json,
 )
+from .logs import add_viz_options, viz_session
 
 #: ``omnimpc run``'s controller: MPC-COMP-OF (per-wheel compensation, the robust sign and
 #: offset-free action) is the variant that works best on the MuJoCo robot (friction at
@@ -61,12 +62,13 @@ def _cmd_robot_sim(args) -> int:
         output_file(path, what)
     faults = FaultConfig(drop=args.drop, corrupt=args.corrupt, delay=args.delay,
                          delay_jitter=args.delay_jitter, drop_rx=args.drop_rx, seed=args.seed)
+    spec = plant_spec(args)  # a missing extra is the one line, before anything is said
     key = _key(args, "robot-sim")
+    viz = viz_session(args, "robot-sim", params=params)
     transport = open_transport(args.port, args.baud)  # a LinkError: exit 3 (omnimpc.cli)
     stop = StopFlag()
-    spec = plant_spec(args)
     emu = RobotEmulator(transport, params, spec.model_config, watchdog=args.watchdog,
-                        apply=args.apply, faults=faults, log_path=args.log,
+                        apply=args.apply, faults=faults, log_path=viz.target(args.log),
                         fault_log_path=args.fault_log, key=key,
                         plant=spec.make(params) if spec.kind == "mujoco" else None)
     if args.port == "pty":
@@ -78,6 +80,7 @@ def _cmd_robot_sim(args) -> int:
         summary = emu.run(duration=args.duration, should_stop=stop)
     finally:
         transport.close()
+        viz.close()
     print(f"omnimpc robot-sim: stopped; {dumps(summary)}", file=sys.stderr, flush=True)
     write_json(args.summary, summary)
     return stop.exit_code
@@ -142,17 +145,19 @@ def _cmd_run(args) -> int:
     from ..params import load_params
 
     params = load_params(args.params)
+    settle = args.settle
     if args.onboard and args.plan:
         raise ParameterError("--onboard", "--plan", "a plan plays voltages: run it without "
                              "--onboard")
     if args.plan:  # identification: play the plan's voltages, log what the robot does
-        from ..guidance import VelocityProfile
-        from ..identify.plan import PlanPlayer, read_plan
+        from ..identify.plan import PlanGuidance, PlanPlayer, read_plan
 
         plan = read_plan(args.plan)
         controller = PlanPlayer(plan)
-        guidance = VelocityProfile(lambda t: (0.0, 0.0, 0.0), params.T_s)  # unused
-        default_duration = float(plan.t[-1]) + 2 * params.T_s
+        # done when every row was played (periods a loaded PC skips do not cut the plan
+        # short), then two periods of zeros; the duration is only a bound
+        guidance, settle = PlanGuidance(controller), 2 * params.T_s
+        default_duration = 2 * float(plan.t[-1]) + 10.0
     elif args.onboard:  # the robot runs the controller; the name is only the log's
         from ..link.supervisor import OnboardReference
 
@@ -163,24 +168,29 @@ def _cmd_run(args) -> int:
         guidance, default_duration = _guidance(args, params)
     output_file(args.log, "--log")
     output_file(args.summary, "--summary")
+    viz = viz_session(args, "run", params=params, guidance=guidance)
     key = _key(args, "run")
     transport = SerialTransport(args.port, args.baud)
     stop = StopFlag()
     live = _LiveLine(args.quiet)
     sup = Supervisor(LinkSession(transport, key=key), controller, guidance, params,
-                     duration=args.duration or default_duration, settle_time=args.settle,
-                     pose_source=args.pose, link_loss=args.link_loss, window=args.window,
-                     log_path=args.log, on_period=live, should_stop=stop,
+                     duration=args.duration or default_duration, settle_time=settle,
+                     pose_source=args.pose, link_loss=args.link_loss,
+                     link_timeout=args.link_timeout, window=args.window,
+                     log_path=viz.target(args.log), on_period=live, should_stop=stop,
                      connect_timeout=args.connect_timeout, onboard=args.onboard)
     try:
         result = sup.run()
     finally:
         live.end()
         transport.close()
+        viz.close()
     summary = dict(result.summary, arrivals=result.arrivals,
                    controller="identify-plan" if args.plan else args.controller,
                    trajectory=args.plan or args.trajectory)
     print(f"omnimpc run: {result.reason}; {dumps(summary)}", file=sys.stderr)
+    for line in _stall_lines(result.summary, params.T_s):
+        print(f"omnimpc run: {line}", file=sys.stderr)
     write_json(args.summary, summary)
     if result.reason == "interrupted":
         return stop.exit_code
@@ -197,9 +207,43 @@ def _cmd_run(args) -> int:
               "exported controller (README \"Onboard mode\")")
         return EXIT_FAILED
     if result.reason == "link-lost":
-        error(f"the robot stopped answering: no STATUS for {args.link_loss} periods in a row")
+        error(f"the robot stopped answering: no STATUS for {args.link_timeout:g} s "
+              f"({result.summary.get('silent_periods')} periods; motors commanded off after "
+              f"{args.link_loss})")
         return EXIT_LINK
     return EXIT_OK if result.completed else EXIT_FAILED
+
+
+_STALL_WHAT = {
+    "pc": "this process ran {n} period(s) late (a stall on the PC): went on from the "
+          "robot's newest status",
+    "robot-silent": "no STATUS for {n} period(s) (the robot or the radio stalled), then "
+                    "statuses again",
+    "robot-behind": "the robot's statuses came {n} period(s) later than the schedule (it "
+                    "lost ticks, or runs late): followed it",
+}
+_STALL_LINES = 10  # at most this many lines; the summary has them all
+
+
+def _stall_lines(summary: dict, T_s: float) -> list[str]:
+    """One line per stall the supervisor re-synchronised after (Supervisor._stall), for
+    those longer than a period or that the motors felt; the rest are counted."""
+    out, quiet = [], 0
+    for st in summary.get("stalls", []):
+        if st["periods"] < 2 and not (st.get("motors_held_off") or st["robot_watchdog"]):
+            quiet += 1
+            continue
+        what = _STALL_WHAT[st["side"]].format(n=st["periods"])
+        if st.get("motors_held_off"):
+            what += ", the motors commanded off meanwhile"
+        if st["robot_watchdog"]:
+            what += "; the robot's watchdog had zeroed the motors, re-enabled"
+        out.append(f"t = {st['period'] * T_s:.2f} s: {what}")
+    more = max(0, len(out) - _STALL_LINES) + quiet
+    out = out[:_STALL_LINES]
+    if more > 0:
+        out.append(f"and {more} more stall(s) of a period or so (summary: stalls)")
+    return out
 
 
 # ---- link-test -----------------------------------------------------------
@@ -290,12 +334,13 @@ def add_parsers(sub) -> None:
     p.add_argument("--drop-rx", type=float, default=0.0, metavar="P",
                    help="ignore each received command with probability P")
     p.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
-    p.add_argument("--log", metavar="FILE.csv", help="per-period log (applied voltages, watchdog, "
-                                                     "true pose, counters)")
+    p.add_argument("--log", metavar="FILE.csv|.mcap",
+                   help="per-period log (applied voltages, watchdog, true pose, counters)")
     p.add_argument("--fault-log", metavar="FILE.csv", help="one row per injected fault")
     p.add_argument("--summary", metavar="FILE.json", help="counters at exit")
     p.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
                    help="stop after this much robot time (default: run until SIGINT/SIGTERM)")
+    add_viz_options(p)
     p.set_defaults(func=_cmd_robot_sim)
 
     p = sub.add_parser("run", help="supervisor: the cascade driving a robot over the serial "
@@ -320,7 +365,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--waypoints", metavar="FILE.csv", help="t,x,y,theta rows (--trajectory "
                                                            "waypoints)")
     add_params(p, "controller's robot model (default Table I)")
-    p.add_argument("--log", metavar="FILE.csv", help="per-period log, flushed row by row")
+    p.add_argument("--log", metavar="FILE.csv|.mcap", help="per-period log, flushed row by "
+                                                          "row (MCAP by extension)")
     p.add_argument("--summary", metavar="FILE.json", help="counters and timing at the end")
     p.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
                    help="longest run (default: 40 s for the square, the path's length else)")
@@ -329,11 +375,15 @@ def add_parsers(sub) -> None:
     p.add_argument("--pose", choices=["odometry", "robot"], default="odometry",
                    help="pose for the guidance: encoder odometry or the robot's POSE frames")
     p.add_argument("--link-loss", type=positive_int, default=5, metavar="PERIODS",
-                   help="stop after this many periods in a row without a status (default 5)")
+                   help="after this many periods in a row without a status, command the "
+                        "motors off until statuses come again (default 5)")
+    p.add_argument("--link-timeout", type=positive_float, default=2.0, metavar="SECONDS",
+                   help="stop (exit 3) after this long without a status (default 2)")
     p.add_argument("--window", type=float, default=0.5, metavar="FRACTION",
                    help="wait this fraction of a period past the deadline for the status")
     p.add_argument("--connect-timeout", type=positive_float, default=3.0, metavar="SECONDS")
     p.add_argument("--quiet", action="store_true", help="no live statistics line")
+    add_viz_options(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("link-test", help="bring-up: round-trip latency and error counts")

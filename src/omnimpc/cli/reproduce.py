@@ -7,6 +7,7 @@ import importlib
 from ..errors import ParameterError
 from ..params import load_params
 from ._common import EXIT_OK, add_params, add_plant, info, output_dir, plant_spec, write_text
+from .logs import add_viz_options, viz_session
 
 __all__ = ["add_parsers", "FIGURES"]
 
@@ -22,23 +23,25 @@ def _cmd_reproduce(args) -> int:
 
     params = load_params(args.params)
     plant = plant_spec(args)
-    out = output_dir(args.out)
+    out = output_dir(args.out, run=f"reproduce, plant {plant.kind}", force=args.force)
     names = list(FIGURES) if args.figure == "all" else [args.figure]
     sections = ["# omnimpc reproduction of Barreto S. et al. (2014)", ""]
     metrics_path = out / "metrics.json"
     if metrics_path.exists() and args.figure == "all":
         metrics_path.unlink()
+    viz = viz_session(args, "reproduce", params=params)
     for name in names:
         module = importlib.import_module(f"..experiments.{FIGURES[name]}", __package__)
         info(f"reproducing {name} ...")
-        if plant.kind != "model":
-            if name not in CLOSED_LOOP:  # open-loop model figures: no plant to choose
-                info(f"  {name} uses the model only; --plant {plant.kind} does not apply")
-                metrics, report = module.run(out, params=params)
+        with viz.defaults():
+            if plant.kind != "model":
+                if name not in CLOSED_LOOP:  # open-loop model figures: no plant to choose
+                    info(f"  {name} uses the model only; --plant {plant.kind} does not apply")
+                    metrics, report = module.run(out, params=params)
+                else:
+                    metrics, report = module.run(out, params=params, plant=plant)
             else:
-                metrics, report = module.run(out, params=params, plant=plant)
-        else:
-            metrics, report = module.run(out, params=params)
+                metrics, report = module.run(out, params=params)
         write_metrics(metrics_path, metrics)
         sections.append(report)
     write_text(out / "report.md", "\n".join(sections))
@@ -47,7 +50,8 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from ..controllers import CONTROLLERS
+    from ..controllers import CONTROLLERS, EXTRA_OF
+    from ..errors import MissingExtraError, has_extra
     from ..experiments import compare
     from ..experiments.output import write_metrics
 
@@ -56,9 +60,17 @@ def _cmd_compare(args) -> int:
     for n in names:
         if n not in CONTROLLERS:
             raise ParameterError("controllers", n, f"unknown; choose from {', '.join(CONTROLLERS)}")
-    out = output_dir(args.out)
-    metrics, report = compare.run(out, names, args.experiment, params, args.waypoints,
-                                  plant=plant_spec(args))
+        if n in EXTRA_OF and not has_extra(EXTRA_OF[n]):  # asked for by name: not skipped
+            raise MissingExtraError(n, EXTRA_OF[n])
+    out = output_dir(args.out, run=f"compare {args.experiment}, plant {args.plant}",
+                     force=args.force)
+    viz = viz_session(args, "compare", params=params)
+    try:
+        with viz.defaults():
+            metrics, report = compare.run(out, names, args.experiment, params, args.waypoints,
+                                          plant=plant_spec(args))
+    finally:
+        viz.close()
     write_metrics(out / "metrics.json", metrics)
     write_text(out / "report.md", report)
     print(report)
@@ -69,8 +81,11 @@ def add_parsers(sub) -> None:
     p = sub.add_parser("reproduce", help="reproduce the paper's figures in simulation")
     p.add_argument("figure", choices=[*FIGURES, "all"])
     p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--force", action="store_true",
+                   help="write into a directory that holds another run's results")
     add_params(p)
     add_plant(p)
+    add_viz_options(p, mcap_file=False, live=False)
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("compare", help="compare controllers on one experiment")
@@ -80,6 +95,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--experiment", default="square", choices=EXPERIMENTS)
     p.add_argument("--waypoints", metavar="FILE.csv", help="t,x,y,theta rows (waypoints)")
     p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--force", action="store_true",
+                   help="write into a directory that holds another run's results")
     add_params(p)
     add_plant(p)
+    add_viz_options(p, mcap_file=False)
     p.set_defaults(func=_cmd_compare)

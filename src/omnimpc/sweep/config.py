@@ -27,7 +27,12 @@ plant ``noise_std`` [rad/s], ``encoder_cpr`` (0: exact speeds), ``cs_ratio``
 (break-away / Coulomb, >= 1), ``input_delay`` (0, 1), ``mismatch_M``,
 ``mismatch_I_n``, ``mismatch_B``, ``mismatch_C`` (the plant's value is the
 controller's times 1 + m, |m| <= 0.5; B and C scale all three axes),
-``floor_friction`` (MuJoCo only; cs_ratio, mismatch_B and mismatch_C are
+``friction_error_1``..``_3`` (the friction the controller identified at wheel i is
+the true one times 1 + e, e in [-0.5, 1]: its compensation voltage on wheel i is
+scaled, ``MPCTuning.friction_scale``; controllers without a friction model ignore it),
+``floor_friction`` and ``wheel_breakaway_V`` (MuJoCo only: the floor's
+friction coefficient, and the wheels' break-away friction as the motor voltage
+that balances it at stall, omnimpc.mujoco_robot; cs_ratio, mismatch_B and mismatch_C are
 the simulated robot's only); tuning ``Q``, ``R``, ``H_p``, ``H_u``,
 ``bound``, ``sign_at_rest`` (MPC controllers; MPC-COMP-REF always uses the
 reference's sign).  Every error names the key, the value and the rule.
@@ -89,7 +94,11 @@ AXES = {
     "mismatch_I_n": (0.0, _real(-0.5, 0.5), "real"),
     "mismatch_B": (0.0, _real(-0.5, 0.5), "real"),
     "mismatch_C": (0.0, _real(-0.5, 0.5), "real"),
+    "friction_error_1": (0.0, _real(-0.5, 1.0), "real"),
+    "friction_error_2": (0.0, _real(-0.5, 1.0), "real"),
+    "friction_error_3": (0.0, _real(-0.5, 1.0), "real"),
     "floor_friction": (1.0, _real(0.0, 10.0, lo_open=True), "real"),
+    "wheel_breakaway_V": (1.5, _real(0.0, 6.0), "real"),
     "Q": (100.0, _real(0.0, 1e9, lo_open=True), "real"),
     "R": (0.01, _real(0.0, 1e9, lo_open=True), "real"),
     "H_p": (3, _integer(1, 64), "int"),
@@ -270,7 +279,7 @@ def parse_config(data: dict, where: str = "") -> SweepConfig:
             _fail(where, f"fixed.{name}", v, "is also swept")
     # axes the chosen plant does not have: the simulated robot has no floor; the MuJoCo
     # robot's friction is at its wheels (omnimpc.mujoco_robot), not the body-axis B, C, Cs
-    unused = ("floor_friction",) if plant == "simulated" else \
+    unused = ("floor_friction", "wheel_breakaway_V") if plant == "simulated" else \
         ("cs_ratio", "mismatch_B", "mismatch_C")
     for section in ("grid", "random", "fixed"):
         for name in unused:
@@ -305,7 +314,8 @@ EXAMPLE = """\
 [sweep]
 design = "grid"
 experiments = ["deadzone"]
-controllers = ["MPC-COMP", "MPC-COMP-REF", "MPC-NOCOMP", "MPC-LMI", "PID"]
+controllers = ["MPC-COMP", "MPC-COMP-REF", "MPC-COMP-W", "MPC-COMP-OF", "MPC-NOCOMP",
+               "MPC-LMI", "PID"]
 seeds = 3
 seed = 0
 plant = "simulated"

@@ -27,24 +27,17 @@ import sys
 import time
 from pathlib import Path
 
-from ..errors import ParameterError
+from ..atomic import atomic_path
+from ..errors import require_extra
 from ..params import RobotParams
 from .config import SweepConfig
 from .runner import run_points
 
 __all__ = ["run_sweep", "need_extra", "read_results", "write_parquet"]
 
-_EXTRA = "needs the optional extra: pip install 'omnimpc[sweep]'"
-
-
 def need_extra():
-    """Import the sweep's optional dependencies, or one clear error."""
-    try:
-        import distributed  # noqa: F401
-        import pyarrow  # noqa: F401
-        import pyarrow.parquet  # noqa: F401
-    except ImportError as exc:
-        raise ParameterError("sweep", exc.name or "dask", _EXTRA) from None
+    """Import the sweep's optional dependencies, or one clear error (MissingExtraError)."""
+    require_extra("sweep", "omnimpc sweep")
 
 
 def write_parquet(rows: list[dict], path: Path) -> None:
@@ -52,14 +45,8 @@ def write_parquet(rows: list[dict], path: Path) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    with atomic_path(path) as tmp:
         pq.write_table(pa.Table.from_pylist(rows), tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def read_results(out: Path) -> list[dict]:
@@ -106,11 +93,13 @@ class _Progress:
 def _batches(todo, c_batch: int = 40, py_batch: int = 2):
     """Runs of the fast loop in big batches (one C call each), Python-loop runs in small
     ones (they take 100-1000x longer), each in point order."""
-    from .runner import MPC_FAMILY
+    from .runner import C_CONTROLLERS
 
-    fast = [it for it in todo if it[1].controller in MPC_FAMILY and it[1].plant == "simulated"]
-    slow = [it for it in todo if not (it[1].controller in MPC_FAMILY
-                                      and it[1].plant == "simulated")]
+    def in_c(point):
+        return point.controller in C_CONTROLLERS and point.plant == "simulated"
+
+    fast = [it for it in todo if in_c(it[1])]
+    slow = [it for it in todo if not in_c(it[1])]
     out = [slow[i:i + py_batch] for i in range(0, len(slow), py_batch)]
     out += [fast[i:i + c_batch] for i in range(0, len(fast), c_batch)]
     return out
