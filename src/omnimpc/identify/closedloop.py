@@ -119,7 +119,8 @@ def fit_closed_loop(data: LogData, params: RobotParams, *, level: float = 0.95,
                 {"wheel": i + 1, "stretches": [
                     {"t0_s": p.t0, "omega": p.omega.tolist(), "moving": p.moving.tolist()}
                     for p in pts]})
-        if np.unique(np.round(np.abs(vel), 3)).size < 2:
+        # one speed (within 5 %: a cruise speed's own wobble): B and C are collinear
+        if np.ptp(np.abs(vel)) <= 0.05 * float(np.max(np.abs(vel))):
             raise IdentificationError(
                 f"wheel {i + 1}: one speed only in its {len(sel)} steady stretches: Coulomb "
                 "and viscous friction cannot be separated; fix: a run at two speeds (the "
