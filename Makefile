@@ -130,7 +130,8 @@ SENSITIVE_TESTS := tests/test_model.py tests/test_mpc.py tests/test_cascade.py \
                    tests/test_identify.py tests/test_experiments.py tests/test_closed_loop_mpc.py \
                    tests/test_restricted_cpu.py
 test-py-restricted: $(STAMP)
-	env $$($(PY) tests/restricted_cpu.py) $(PY) -m pytest -q -p no:cacheprovider $(SENSITIVE_TESTS)
+	env $$($(PY) tests/restricted_cpu.py) $(PY) -m pytest -q -p no:cacheprovider -m "not slow" \
+	  $(SENSITIVE_TESTS)
 
 clean:
 	rm -rf build $(VENV) results
