@@ -32,8 +32,8 @@ _ := $(shell mkdir -p build && find src -name '*.py' | sort > $(PY_FILES_LIST).n
        { cmp -s $(PY_FILES_LIST).new $(PY_FILES_LIST) || mv $(PY_FILES_LIST).new $(PY_FILES_LIST); }; \
        rm -f $(PY_FILES_LIST).new)
 
-.PHONY: all demo test test-c test-c-asan fuzz-short cortex-m test-py test-py-restricted test-readme lint bench \
-        bench-link fuzz clean lock
+.PHONY: all demo test test-slow test-c test-c-asan fuzz-short cortex-m test-py test-py-restricted \
+        test-readme lint bench bench-link fuzz clean lock
 
 include firmware/firmware.mk
 
@@ -112,7 +112,11 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests firmware/tools $(wildcard benchmarks)
 
 test-py: $(STAMP)
-	$(PY) -m pytest -q --ignore=tests/test_readme.py
+	$(PY) -m pytest -q -m "not slow" --ignore=tests/test_readme.py
+
+# the slow tests: the identification robot family (tests/test_identify_family.py)
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow --ignore=tests/test_readme.py
 
 # Every command block of README.md, executed (tests/test_readme.py): after the firmware
 # targets, whose host images the README's firmware blocks start.
@@ -126,7 +130,8 @@ SENSITIVE_TESTS := tests/test_model.py tests/test_mpc.py tests/test_cascade.py \
                    tests/test_identify.py tests/test_experiments.py tests/test_closed_loop_mpc.py \
                    tests/test_restricted_cpu.py
 test-py-restricted: $(STAMP)
-	env $$($(PY) tests/restricted_cpu.py) $(PY) -m pytest -q -p no:cacheprovider $(SENSITIVE_TESTS)
+	env $$($(PY) tests/restricted_cpu.py) $(PY) -m pytest -q -p no:cacheprovider -m "not slow" \
+	  $(SENSITIVE_TESTS)
 
 clean:
 	rm -rf build $(VENV) results
