@@ -1,12 +1,17 @@
 """omnimpc export: the exported C equals MPCComp.step; float within 1e-4 V of exact.
 
 The exported pair is compiled here with the host's C compiler, as double and
-with -DOMC_FLOAT, and run on the benchmark's 2 039 instances (benchmarks/
-bench.py make_instances), in order, from a fresh setup, as MPCComp.step runs
-them.  Float is also held against the extended-precision reference of the
-benchmark (quadprog's active set re-solved in long double: independent of
-the core).  The cross builds, freestanding with -Werror and their undefined
-symbols: ``make export-check``.
+with -DOMC_FLOAT, and run on closed-loop sequences of more than 2 000 steps
+(the square of Table II and a figure eight, on the simulated robot with
+quantised, noisy wheel speeds): the measured x and the references xbar
+MPCComp.step saw in the loop, fed in the same order to the exported step from
+a fresh setup.  The robust sign's memory and the observer's estimate make a
+step depend on every step before it, so single instances would not show that
+the exported code keeps them.  MPC-COMP is also held, on the benchmark's
+2 039 instances, against the extended-precision reference of the benchmark
+(quadprog's active set re-solved in long double: independent of the core).
+The cross builds, freestanding with -Werror and their undefined symbols:
+``make export-check``.
 """
 
 from __future__ import annotations
@@ -21,11 +26,14 @@ import pytest
 import bench
 from omnimpc import TABLE_I
 from omnimpc.cli import main
-from omnimpc.controllers import make_controller
+from omnimpc.controllers import make_controller, mpc_variant
 from omnimpc.discretize import discretize
 from omnimpc.export import EXPORTABLE, design_for, export_controller
+from omnimpc.guidance import TABLE_II, FigureEightPath, GoalGuidance, PathGuidance
+from omnimpc.loop import run_closed_loop
 from omnimpc.model import continuous_model
-from omnimpc.mpc import MPCComp, MPCTuning
+from omnimpc.mpc import MPCComp
+from omnimpc.plant import Plant, PlantConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 HARNESS = ROOT / "tests" / "export_harness.c"
@@ -34,14 +42,64 @@ WARN = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-Wshadow
         "-Wconversion", "-Wno-sign-conversion"]
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler")
 
+# friction at the wheels only (what identify fit writes for the MuJoCo robot)
+CW = (0.101, 0.08, 0.12)
+WHEEL = TABLE_I.replace(C_v=0.0, C_vn=0.0, C_w=0.0, Cs_v=0.0, Cs_vn=0.0, Cs_w=0.0,
+                        Cw1=CW[0], Cw2=CW[1], Cw3=CW[2], Csw1=CW[0], Csw2=CW[1], Csw3=CW[2])
+PARAMS = {"table1": TABLE_I, "wheel": WHEEL}
+# the robot's encoder and noise: the robust sign's thresholds and a loop in which the
+# sign and the observer change state
+SENSOR = {"encoder_cpr": 1216, "noise_std": 0.02}
+# (5 ms integration without the armature: a realistic sequence at a sixth of the cost)
+PLANT = PlantConfig(dt=0.005, encoder_cpr=SENSOR["encoder_cpr"],
+                    noise_std=SENSOR["noise_std"], seed=3)
 
-@pytest.fixture(scope="module")
-def instances():
-    inst = bench.make_instances()
-    text = f"{len(inst)}\n" + "".join(
-        " ".join(repr(float(v)) for v in [*inst.x[k], *inst.xbar[k].ravel()]) + "\n"
-        for k in range(len(inst)))
-    return inst, text
+
+class Recorder:
+    """A controller that records what it was given and what it answered."""
+
+    def __init__(self, ctrl):
+        self.ctrl, self.name, self.H_p, self.T_s = ctrl, ctrl.name, ctrl.H_p, ctrl.T_s
+        self.x, self.xbar, self.u, self.status = [], [], [], []
+
+    def reset(self):
+        assert not self.x, "the sequence must come from one fresh controller"
+        self.ctrl.reset()
+
+    def step(self, x, xbar):
+        r = self.ctrl.step(x, xbar)
+        self.x.append(np.array(x, dtype=float))
+        self.xbar.append(np.array(xbar, dtype=float).ravel())
+        self.u.append(r.u)
+        self.status.append(r.status)
+        return r
+
+
+_SEQUENCES = {}
+
+
+def closed_loop_sequence(name: str, params_key: str, solver: str) -> Recorder:
+    """The steps of ``name`` in the loop: the square, then a figure eight (6 laps)."""
+    key = (name, params_key, solver)
+    if key not in _SEQUENCES:
+        params = PARAMS[params_key]
+        # the controller of omnimpc.controllers with this solver
+        t, comp = mpc_variant(name, params, SENSOR, {"solver": solver})
+        rec = Recorder(MPCComp(discretize(continuous_model(params)), t, u_max=params.u_max,
+                               compensation=comp, name=name, params=params))
+        run_closed_loop(rec, GoalGuidance(TABLE_II), Plant(params, PLANT), 40.0)
+        path = FigureEightPath(size=0.6, period=16.0, laps=6.0)
+        plant = Plant(params, PLANT)
+        plant.reset(pose=path.pose(0.0))
+        run_closed_loop(rec, PathGuidance(path, params.T_s), plant, path.duration,
+                        stop_when_done=False)
+        _SEQUENCES[key] = rec
+    return _SEQUENCES[key]
+
+
+def _text(x, xbar) -> str:
+    return f"{len(x)}\n" + "".join(" ".join(repr(float(v)) for v in [*x[k], *xbar[k]]) + "\n"
+                                    for k in range(len(x)))
 
 
 def _run_exported(tmp_path, d, name, text, single):
@@ -56,30 +114,83 @@ def _run_exported(tmp_path, d, name, text, single):
     return a[:, 0].astype(int), a[:, 1:]
 
 
-CASES = [("MPC-COMP", "active_set"), ("MPC-COMP", "ipm"), ("MPC-COMP-REF", "ipm"),
-         ("MPC-NOCOMP", "active_set")]
+CASES = [("MPC-COMP", "table1", "active_set"), ("MPC-COMP", "table1", "ipm"),
+         ("MPC-COMP-REF", "table1", "ipm"), ("MPC-NOCOMP", "table1", "active_set"),
+         ("MPC-COMP-W", "wheel", "active_set"), ("MPC-COMP-OF", "table1", "ipm"),
+         ("MPC-COMP-OF", "wheel", "active_set")]
 
 
-@pytest.mark.parametrize("name,solver", CASES)
-def test_exported_steps_equal_mpccomp(tmp_path, instances, name, solver):
-    inst, text = instances
-    d = design_for(name, TABLE_I, {"solver": solver})
-    ctrl = MPCComp(discretize(continuous_model(TABLE_I)),
-                   MPCTuning(solver=solver, **{k: v for k, v in EXPORTABLE[name].items()
-                                               if k != "compensation"}),
-                   compensation=EXPORTABLE[name].get("compensation", True))
-    steps = [ctrl.step(inst.x[k], inst.xbar[k]) for k in range(len(inst))]
-    u_py = np.array([r.u for r in steps])
+@pytest.mark.parametrize("name,params_key,solver", CASES)
+def test_exported_steps_equal_mpccomp_in_the_loop(tmp_path, name, params_key, solver):
+    rec = closed_loop_sequence(name, params_key, solver)
+    assert len(rec.x) >= 2000
+    u_py = np.array(rec.u)
+    assert np.ptp(u_py) > 1.0  # the loop drove the robot
+    d = design_for(name, PARAMS[params_key], {"solver": solver}, sensor=SENSOR)
+    text = _text(rec.x, rec.xbar)
     status, u_d = _run_exported(tmp_path, d, name, text, single=False)
-    np.testing.assert_array_equal(status, [r.status for r in steps])
+    np.testing.assert_array_equal(status, rec.status)
+    # the same C arithmetic on the same inputs in the same order: equal to rounding of
+    # the two compilations (no FMA contraction on x86-64 baseline), state and all
     assert np.max(np.abs(u_d - u_py)) <= 1e-12
     status_f, u_f = _run_exported(tmp_path, d, name, text, single=True)
-    assert np.all(status_f == 0)
+    assert np.all(status_f <= 1)  # solved (or max_iter with the last iterate): no fallback
+    # single precision: rounding 6e-8 relative on voltages of a few V, through the
+    # observer and the solve (README "Float build"): within 1e-4 V of the double step
     assert np.max(np.abs(u_f - u_py)) <= 1e-4
-    if name == "MPC-COMP":  # against the independent extended-precision solutions
-        u_ref = bench.reference_solutions(ctrl, inst)
-        assert np.max(np.abs(u_d - u_ref)) <= 1e-9
-        assert np.max(np.abs(u_f - u_ref)) <= 1e-4
+
+
+def test_exported_mpc_comp_against_the_extended_precision_reference(tmp_path):
+    inst = bench.make_instances()
+    text = _text(inst.x, [xb.ravel() for xb in inst.xbar])
+    d = design_for("MPC-COMP", TABLE_I, {"solver": "active_set"})
+    ctrl = make_controller("MPC-COMP", TABLE_I)
+    u_ref = bench.reference_solutions(ctrl, inst)
+    for single, tol in ((False, 1e-9), (True, 1e-4)):
+        _, u = _run_exported(tmp_path, d, "MPC-COMP", text, single=single)
+        assert np.max(np.abs(u - u_ref)) <= tol
+
+
+def test_setup_starts_the_state_afresh(tmp_path):
+    # the observer's estimate and the sign's memory are the exported file's: setup (and
+    # reset) clear them, so a second pass from setup repeats the first bit for bit
+    rec = closed_loop_sequence("MPC-COMP-OF", "wheel", "active_set")
+    n = 300
+    text = _text(rec.x[:n], rec.xbar[:n])
+    out = tmp_path / "twice"
+    export_controller(out, design_for("MPC-COMP-OF", WHEEL, {"solver": "active_set"},
+                                      sensor=SENSOR), "MPC-COMP-OF")
+    main_c = out / "twice.c"
+    main_c.write_text(HARNESS.read_text().replace("int main(void)", "static int run(void)")
+                      + "int main(void) { return run() || (rewind(stdin), run()); }\n")
+    exe = out / "twice"
+    subprocess.run([CC, *WARN, "-I", str(out), str(main_c), str(out / "omnimpc_robot.c"),
+                    "-o", str(exe), "-lm"], check=True)
+    stdin = out / "in.txt"
+    stdin.write_text(text)
+    with stdin.open() as f:
+        res = subprocess.run([str(exe)], stdin=f, capture_output=True, text=True, check=True)
+    lines = res.stdout.splitlines()
+    assert len(lines) == 2 * n and lines[:n] == lines[n:]
+    first = np.array([[float(v) for v in ln.split()[1:]] for ln in lines[:n]])
+    assert np.max(np.abs(first - np.array(rec.u[:n]))) <= 1e-12
+
+
+def test_an_export_carries_one_solver(tmp_path):
+    # the active-set export has no interior point in it, and the other way round
+    # (the IPM keeps the active-set iterations of its polish)
+    for solver, absent in (("active_set", "ipm_solve"), ("ipm", "as_solve")):
+        out = tmp_path / solver
+        export_controller(out, design_for("MPC-COMP-OF", WHEEL, {"solver": solver}),
+                          "MPC-COMP-OF")
+        obj = out / "c.o"
+        # -O0: every static function keeps its symbol (none inlined)
+        subprocess.run([CC, *WARN, "-O0", "-c", "-I", str(out), str(out / "omnimpc_robot.c"), "-o",
+                        str(obj)], check=True)
+        syms = subprocess.run(["nm", str(obj)], capture_output=True, text=True,
+                              check=True).stdout.split()
+        assert absent not in syms
+        assert ("ipm_solve" if solver == "ipm" else "as_solve") in syms
 
 
 def test_design_is_the_controllers(dmodel):
@@ -155,17 +266,22 @@ def test_members_added_later_are_written():
         assert text in src, text
 
 
-@pytest.mark.parametrize("name", ["MPC-COMP-W", "MPC-COMP-OF"])
-def test_friction_controllers_are_refused_not_exported_wrong(name, tmp_path, capsys):
-    # the robust sign and the observer are not checked on the exported step yet
-    from omnimpc.errors import ParameterError
-
-    with pytest.raises(ParameterError, match="not exportable yet"):
-        design_for(name, TABLE_I)
-    assert main(["export", "--controller", name, "--out", str(tmp_path / "o")]) != 0
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "not exportable yet" in err[0]
-    assert not (tmp_path / "o").exists()
+def test_cli_exports_the_friction_controllers(tmp_path, capsys):
+    # MPC-COMP-OF with the robot's encoder: the robust sign's thresholds and the observer
+    # in the file, and the step its design's (the data are MPCComp's own)
+    out = tmp_path / "of"
+    assert main(["export", "--controller", "MPC-COMP-OF", "--solver", "active_set",
+                 "--cpr", "38912", "--out", str(out)]) == 0
+    src = (out / "omnimpc_robot.c").read_text()
+    head = (out / "omnimpc_robot.h").read_text()
+    d = design_for("MPC-COMP-OF", TABLE_I, {"solver": "active_set"},
+                   sensor={"encoder_cpr": 38912})
+    for text in ("c.observer = 1;", "#define OMQ_ONLY_ACTIVE_SET", ".L = omnimpc_robot_L,",
+                 f"c.sign_on[0] = OMC_R({float(d.config_extra['sign_on'][0])!r});"):
+        assert text in src, text
+    assert '#define OMNIMPC_ROBOT_CONTROLLER "MPC-COMP-OF"' in head
+    assert "#define OMNIMPC_ROBOT_T_S 0.05" in head
+    assert "38912 counts/rev" in head
 
 
 def test_the_design_carries_the_friction_members():

@@ -16,6 +16,12 @@
  *
  * Linear algebra: LDL' (no square roots) with reciprocal pivots stored, so
  * the solves are division-free.  No allocation, no I/O.
+ *
+ * One method only (an exported controller carries the solver it was exported
+ * with, omnimpc export): -DOMQ_ONLY_ACTIVE_SET leaves the interior point out,
+ * -DOMQ_ONLY_IPM the active-set solve (the IPM's polish keeps the active-set
+ * iterations it uses); omq_setup then refuses the other method
+ * (OMQ_ERR_SETTINGS).
  */
 #include "omnimpc/boxqp.h"
 
@@ -23,6 +29,20 @@
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
+
+#if defined(OMQ_ONLY_ACTIVE_SET) && defined(OMQ_ONLY_IPM)
+#error "OMQ_ONLY_ACTIVE_SET and OMQ_ONLY_IPM: choose one method"
+#endif
+#if defined(OMQ_ONLY_ACTIVE_SET)
+#define OMQ_HAVE_IPM 0
+#define OMQ_HAVE_AS 1
+#elif defined(OMQ_ONLY_IPM)
+#define OMQ_HAVE_IPM 1
+#define OMQ_HAVE_AS 0
+#else
+#define OMQ_HAVE_IPM 1
+#define OMQ_HAVE_AS 1
+#endif
 
 /* Working-set states (active set method and polish). */
 enum { W_FREE = 0, W_LOWER = 1, W_UPPER = 2, W_FIXED = 3 };
@@ -261,7 +281,8 @@ int omq_setup(omq_solver *S, const omc_real *H, const omq_settings *settings)
         st = *settings;
     else
         omq_default_settings(&st);
-    if ((st.method != OMQ_METHOD_IPM && st.method != OMQ_METHOD_ACTIVE_SET) || st.max_iter < 1 ||
+    if ((!(OMQ_HAVE_IPM && st.method == OMQ_METHOD_IPM) &&
+         !(OMQ_HAVE_AS && st.method == OMQ_METHOD_ACTIVE_SET)) || st.max_iter < 1 ||
         st.max_iter > OMQ_MAX_ITER_LIMIT || !(st.tol > OMC_R(0.0) && st.tol < OMC_R(1.0)) ||
         !(st.tau > OMC_R(0.0) && st.tau < OMC_R(1.0)) || st.polish < 0 || st.polish > 2)
         return OMQ_ERR_SETTINGS;
@@ -568,6 +589,7 @@ static int as_run(omq_solver *S, const omc_real *g, const omc_real *lb, const om
     return status;
 }
 
+#if OMQ_HAVE_AS
 static int as_solve(omq_solver *S, const omc_real *g, const omc_real *lb, const omc_real *ub, omc_real *z,
                     omc_real *y, omq_info *info, omc_real gn)
 {
@@ -613,6 +635,9 @@ static int as_solve(omq_solver *S, const omc_real *g, const omc_real *lb, const 
     return finish(S, g, lb, ub, z, y, info, status, it, 1);
 }
 
+#endif /* OMQ_HAVE_AS */
+
+#if OMQ_HAVE_IPM
 /* ------------------------------------------------------------------------ */
 /* interior point, eqs. (24)-(29)                                            */
 /*
@@ -1088,6 +1113,8 @@ static int ipm_solve(omq_solver *S, const omc_real *g, const omc_real *lb, const
     return finish(S, g, lb, ub, z, y, info, status, it, 1);
 }
 
+#endif /* OMQ_HAVE_IPM */
+
 /* ------------------------------------------------------------------------ */
 
 int omq_solve(omq_solver *S, const omc_real *g, const omc_real *lb, const omc_real *ub, omc_real *z,
@@ -1115,7 +1142,11 @@ int omq_solve(omq_solver *S, const omc_real *g, const omc_real *lb, const omc_re
 
     /* unconstrained minimiser, one mat-vec with the stored H^-1 */
     zu = S->zu;
-    if (S->set.method == OMQ_METHOD_ACTIVE_SET) {
+#if OMQ_HAVE_AS
+#if OMQ_HAVE_IPM
+    if (S->set.method == OMQ_METHOD_ACTIVE_SET)
+#endif
+    {
         int inside = 1;
         chk = OMC_R(0.0);
         for (i = 0; i < n; ++i) {
@@ -1149,6 +1180,8 @@ int omq_solve(omq_solver *S, const omc_real *g, const omc_real *lb, const omc_re
         }
         return as_solve(S, g, lb, ub, z, y, info, gn);
     }
+#endif
+#if OMQ_HAVE_IPM
     for (i = 0; i < n; ++i) {
         const omc_real *Ri = S->Hinv + i * n;
         omc_real v = OMC_R(0.0);
@@ -1156,6 +1189,7 @@ int omq_solve(omq_solver *S, const omc_real *g, const omc_real *lb, const omc_re
         zu[i] = v;
     }
     return ipm_solve(S, g, lb, ub, z, y, info, gn);
+#endif
 }
 
 const char *omq_status_string(int status)

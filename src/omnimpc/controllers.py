@@ -15,28 +15,54 @@ from .model import continuous_model
 from .mpc import MPCComp, MPCTuning
 from .params import RobotParams
 
-__all__ = ["CONTROLLERS", "make_controller"]
+__all__ = ["CONTROLLERS", "MPC_VARIANTS", "make_controller", "mpc_variant"]
 
-CONTROLLERS = {
+# The MPC-COMP family: one C core, options of MPCTuning.  A variant is a function of
+# the robot parameters giving (MPCTuning fields, compensation on); variants with the
+# robust sign also take the sensor options.  omnimpc.export exports exactly these.
+MPC_VARIANTS = {
     # the paper's controller: sgn(0) = 0
-    "MPC-COMP": lambda d, p, s: MPCComp(d, u_max=p.u_max, params=p),
+    "MPC-COMP": lambda p: ({}, True),
     # the same with the reference's sign where the robot is measured at rest
-    "MPC-COMP-REF": lambda d, p, s: MPCComp(
-        d, MPCTuning(sign_at_rest="reference"), u_max=p.u_max, name="MPC-COMP-REF", params=p
-    ),
+    "MPC-COMP-REF": lambda p: ({"sign_at_rest": "reference"}, True),
     # per-wheel compensation from the signs of the wheel speeds, with the robust
     # sign (thresholds in encoder counts, hysteresis, reference at rest)
-    "MPC-COMP-W": lambda d, p, s: MPCComp(
-        d, MPCTuning(compensation_model=_where(p), sign_at_rest="robust", **s),
-        u_max=p.u_max, name="MPC-COMP-W", params=p),
+    "MPC-COMP-W": lambda p: ({"compensation_model": _where(p), "sign_at_rest": "robust"}, True),
     # MPC-COMP-W with offset-free action: input disturbance per wheel, Kalman
     # filter, steady-state target (Pannocchia & Rawlings 2003)
-    "MPC-COMP-OF": lambda d, p, s: MPCComp(
-        d, MPCTuning(compensation_model=_where(p), sign_at_rest="robust", offset_free=True,
-                     ubar="steady", **s),
-        u_max=p.u_max, name="MPC-COMP-OF", params=p),
+    "MPC-COMP-OF": lambda p: ({"compensation_model": _where(p), "sign_at_rest": "robust",
+                               "offset_free": True, "ubar": "steady"}, True),
     # the same MPC without friction compensation (u_f = 0)
-    "MPC-NOCOMP": lambda d, p, s: MPCComp(d, u_max=p.u_max, compensation=False, params=p),
+    "MPC-NOCOMP": lambda p: ({}, False),
+}
+
+
+def mpc_variant(name: str, params: RobotParams, sensor: dict | None = None,
+                tuning: dict | None = None) -> tuple:
+    """(MPCTuning, compensation) of the MPC variant ``name`` for ``params``.
+
+    ``tuning`` holds MPCTuning fields to start from (a command line's); the
+    variant's own fields win, and ``sensor`` (encoder_cpr, noise_std) is added
+    where the variant has the robust sign."""
+    if name not in MPC_VARIANTS:
+        raise ParameterError("controller", name, "does not run in the C core; it runs there: "
+                             + ", ".join(MPC_VARIANTS))
+    fields, compensation = MPC_VARIANTS[name](params)
+    fields = {**(tuning or {}), **fields}
+    if fields.get("sign_at_rest") == "robust":
+        fields.update(sensor or {})
+    return MPCTuning(**fields), compensation
+
+
+def _mpc(name: str):
+    def make(d, p, s):
+        t, comp = mpc_variant(name, p, s)
+        return MPCComp(d, t, u_max=p.u_max, compensation=comp, name=name, params=p)
+    return make
+
+
+CONTROLLERS = {
+    **{name: _mpc(name) for name in MPC_VARIANTS},
     # Araujo et al. (2011), the paper's comparison: incremental model, LMI cost bound
     "MPC-LMI": lambda d, p, s: _lmi(d, p),
     # PI per body axis with anti-windup (gains from the model)

@@ -13,16 +13,17 @@ the binding) and ``omnimpc export`` (which writes it as C constants).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import _core
 from .discretize import DiscreteModel
-from .errors import ParameterError
+from .errors import CompensationWarning, ParameterError
 from .params import wheel_matrix
 
-__all__ = ["ControllerData", "controller_data", "prediction_matrices",
+__all__ = ["ControllerData", "CompensationWarning", "controller_data", "prediction_matrices",
            "wheel_compensation", "sign_thresholds", "observer_gain",
            "CONFIG_FIELDS", "DATA_FIELDS"]
 
@@ -47,6 +48,23 @@ CONFIG_FIELDS = (
 )
 # omc_data members (mpc.h), in order; None-valued arrays are NULL pointers.
 DATA_FIELDS = ("F", "Mss", "Hr", "Gr", "Pz", "Pp")
+
+
+def axis_equivalent(model: DiscreteModel, params) -> np.ndarray | None:
+    """K_d of eq. (15) for friction that the parameters have at the wheels only.
+
+    A per-axis controller (eq. 16) multiplies sgn(x); wheel friction multiplies the
+    signs of the wheel speeds, sgn(G'x) (docs/model.md sec. 11).  For a motion along
+    body axis j alone those are sgn(G[j, :]), so column j of the equivalent is
+    Kw_d sgn(G[j, :]): exact for single-axis motion, an approximation in between.
+    None when there is nothing to convert (axis friction given, or no wheel friction).
+    """
+    if np.any(model.Kd != 0.0) or model.Kwd is None or not np.any(model.Kwd != 0.0):
+        return None
+    if params is None:
+        raise ParameterError("params", None, "friction at the wheels only: a per-axis "
+                             "controller needs the robot's RobotParams to convert it")
+    return model.Kwd @ np.sign(wheel_matrix(params.b, params.delta)).T
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,6 +259,20 @@ def controller_data(model: DiscreteModel, tuning, *, u_max: float = _core.DEFAUL
     if (wheel or robust) and params is None:
         raise ParameterError("params", None, "compensation_model='wheel' and "
                              "sign_at_rest='robust' need the robot's RobotParams")
+    if compensation and not wheel:
+        # the one check of every verb: a per-axis controller given per-wheel friction
+        # (C_v = C_vn = C_w = 0, Cw* > 0) would compensate nothing (issue: identify, then
+        # export MPC-COMP): it compensates the per-axis equivalent, and says so
+        Kd_eq = axis_equivalent(model, params)
+        if Kd_eq is not None:
+            F = -Bd_inv @ Kd_eq
+            warnings.warn(
+                "the parameters have friction at the wheels only (Cw1..3; C_v = C_vn = C_w = "
+                "0): a per-axis controller (eq. 16) compensates their per-axis equivalent "
+                "(|u_f| up to " + ", ".join(f"{v:.3g}" for v in np.abs(F).sum(axis=1))
+                + " V on motors 1..3); MPC-COMP-W and MPC-COMP-OF compensate them at the "
+                "wheels",
+                CompensationWarning, stacklevel=2)
     if wheel:
         S = wheel_matrix(params.b, params.delta).T / params.r  # omega = G'x/r
         F = wheel_compensation(model, params)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["ParameterError", "InputError"]
+__all__ = ["ParameterError", "InputError", "CompensationWarning"]
 
 
 class ParameterError(ValueError):
@@ -17,3 +17,8 @@ class ParameterError(ValueError):
 
 class InputError(ValueError):
     """Bad data given to a command (a malformed line, a wrong shape)."""
+
+
+class CompensationWarning(UserWarning):
+    """A controller compensates the friction in another form than the parameters give it
+    (omnimpc.design.controller_data: per-wheel friction, a per-axis controller)."""

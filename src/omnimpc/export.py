@@ -26,31 +26,23 @@ from pathlib import Path
 import numpy as np
 
 from . import _core
-from .controllers import CONTROLLERS
+from .controllers import CONTROLLERS, MPC_VARIANTS, mpc_variant
 from .design import ControllerData, controller_data
 from .discretize import discretize
 from .errors import ParameterError
 from .model import continuous_model
-from .mpc import MPCTuning
 from .params import RobotParams
 
 __all__ = ["EXPORTABLE", "ExportedFiles", "design_for", "export_controller", "render",
            "core_sources"]
 
-# Controllers of omnimpc.controllers that run in the C core, and what each
-# changes from the tuning given on the command line (MPCTuning fields, and
-# "compensation").  A controller the friction work adds is one entry here.
-EXPORTABLE = {
-    "MPC-COMP": {},
-    "MPC-COMP-REF": {"sign_at_rest": "reference"},
-    "MPC-NOCOMP": {"compensation": False},
-}
+# Controllers of omnimpc.controllers that run in the C core: the MPC-COMP family,
+# each with its own options (omnimpc.controllers.MPC_VARIANTS); the robust sign's
+# memory and the observer's estimate live in the exported controller's buffer.
+EXPORTABLE = tuple(MPC_VARIANTS)
 
-# Controllers that run in the C core but whose export is not done yet: the robust
-# sign (per-wheel S, hysteresis) and the observer (its state, its model) are not
-# checked against the exported step and the firmware, so they are refused.
-NOT_EXPORTABLE_YET = ("MPC-COMP-W", "MPC-COMP-OF")
-
+# the define of core/src/boxqp.c that keeps one method only, by omq_method
+_ONLY_METHOD = {_core.METHOD_IPM: "OMQ_ONLY_IPM", _core.METHOD_ACTIVE_SET: "OMQ_ONLY_ACTIVE_SET"}
 _CORE_FILES = ("include/omnimpc/boxqp.h", "include/omnimpc/mpc.h", "src/boxqp.c", "src/mpc.c")
 _PREFIX_RULE = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,40}\Z")
 
@@ -66,25 +58,19 @@ def core_sources() -> dict:
 
 
 def design_for(name: str, params: RobotParams, tuning: dict | None = None,
-               compensation: bool = True) -> ControllerData:
+               compensation: bool = True, sensor: dict | None = None) -> ControllerData:
     """The C data of controller ``name`` for ``params``: ``tuning`` holds MPCTuning
-    fields (the command line's), the controller's own entry of EXPORTABLE wins."""
+    fields (the command line's), the controller's own options win
+    (:func:`omnimpc.controllers.mpc_variant`); ``sensor`` (encoder_cpr, noise_std) sets
+    the robust sign's thresholds of MPC-COMP-W / -OF; ``compensation`` False exports
+    the controller with u_f = 0."""
     if name not in CONTROLLERS:
         raise ParameterError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
-    if name in NOT_EXPORTABLE_YET:
-        raise ParameterError("controller", name, "is not exportable yet (robust sign / "
-                             "observer); exportable: " + ", ".join(EXPORTABLE))
-    if name not in EXPORTABLE:
-        raise ParameterError("controller", name, "does not run in the C core; exportable: "
-                             + ", ".join(EXPORTABLE))
-    fields = dict(tuning or {})
-    fields.update({k: v for k, v in EXPORTABLE[name].items() if k != "compensation"})
-    comp = EXPORTABLE[name].get("compensation", compensation)
-    t = MPCTuning(**fields)
+    t, comp = mpc_variant(name, params, sensor, tuning)
     if t.ubar == "given":
         raise ParameterError("ubar", t.ubar, "the exported step takes no ubar: use zero or steady")
     return controller_data(discretize(continuous_model(params)), t, u_max=params.u_max,
-                           compensation=comp)
+                           compensation=comp and compensation, params=params)
 
 
 def _num(v: float) -> str:
@@ -136,10 +122,12 @@ def _qp_reals(n: int) -> int:
 
 
 def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
-           summary: str = "", wheel_to_body=None) -> tuple[str, str]:
+           summary: str = "", wheel_to_body=None, T_s: float | None = None) -> tuple[str, str]:
     """(header, source) text for the controller data ``d``; ``wheel_to_body`` (3x3,
     x = W omega: eq. 3 inverted, :func:`omnimpc.model.body_twist`) adds
-    ``PREFIX_body_twist`` for firmware that measures wheel speeds."""
+    ``PREFIX_body_twist`` for firmware that measures wheel speeds, ``T_s`` [s] the
+    define ``PREFIX_T_S``.  The source carries one QP method, ``d.method``'s
+    (``OMQ_ONLY_*`` of core/src/boxqp.c)."""
     P, U = check_prefix(prefix), prefix.upper()
     src = core_sources()
     headers = src["include/omnimpc/boxqp.h"] + src["include/omnimpc/mpc.h"]
@@ -157,9 +145,14 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
         + f"#define {U}_HP {d.hp}          /* prediction horizon H_p [samples] */\n"
         + f"#define {U}_HU {d.hu}          /* control horizon H_u [samples] */\n"
         + f"#define {U}_XBAR_LEN {3 * d.hp}   /* xbar: H_p rows of [v, v_n, w] */\n"
-        + f"#define {U}_U_MAX {d.u_max!r}  /* [V] */\n\n"
+        + f"#define {U}_U_MAX {d.u_max!r}  /* [V] */\n"
+        + (f"#define {U}_T_S {T_s!r}  /* sample time T_s [s]: step once per T_s */\n"
+           if T_s is not None else "")
+        + f"#define {U}_CONTROLLER \"{name}\"\n\n"
         + "/* Once, before the first step: 0 (OMC_OK) or an omc_error of\n"
-        + " * omnimpc/mpc.h (1 dimension, 2 memory, 3 data, 4 solver). */\n"
+        + " * omnimpc/mpc.h (1 dimension, 2 memory, 3 data, 4 solver).  The controller's\n"
+        + " * state (plan, the robust sign's memory, the observer's estimate) lives in\n"
+        + " * this file's static buffer from step to step; setup starts it afresh. */\n"
         + f"int {P}_setup(void);\n\n"
         + "/* One control step (Barreto S. et al. 2014, eqs. 16-23): x = [v, v_n, w]\n"
         + " * measured [m/s, m/s, rad/s], xbar = x(k+1..k+H_p) row by row; u [V] is\n"
@@ -167,7 +160,8 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
         + " * 1 max_iter (u from the last iterate), 2..4 fallback (the previous plan\n"
         + " * shifted, or 0 V).  No allocation, no I/O. */\n"
         + f"int {P}_step(const double x[3], const double xbar[], double u[3]);\n\n"
-        + "/* Forget the stored plan (after the robot was stopped). */\n"
+        + "/* Forget the stored plan, the sign's memory and the observer's estimate\n"
+        + " * (after the robot was stopped). */\n"
         + f"void {P}_reset(void);\n\n"
         + ("/* Body twist x = [v, v_n, w] from the wheel speeds omega [rad/s] (eq. 3\n"
            " * inverted, the robot's r, b, delta). */\n"
@@ -202,6 +196,8 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
         head_comment
         + f'#include "{P}.h"\n\n#include <float.h>\n#include <math.h>\n#include <stddef.h>\n'
         + "#include <string.h>\n\n"
+        + "/* One QP method: the one this controller was exported with. */\n"
+        + f"#define {_ONLY_METHOD[d.method]}\n\n"
         + "/* The core's external names, prefixed (this file links beside the core). */\n"
         + renames + "\n" + core
         + "/* ---- the controller's data (omnimpc.design.controller_data) ---- */\n"
@@ -284,7 +280,8 @@ def export_controller(out_dir, d: ControllerData, name: str, prefix: str = "omni
 
     write = write or write_text
     header, source = render(d, name, prefix, summary,
-                            wheel_to_body(params) if params is not None else None)
+                            wheel_to_body(params) if params is not None else None,
+                            params.T_s if params is not None else None)
     out = Path(out_dir)
     h, c = out / f"{prefix}.h", out / f"{prefix}.c"
     write(h, header)

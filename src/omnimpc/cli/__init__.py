@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 
-from ..errors import InputError, ParameterError
+from ..errors import CompensationWarning, InputError, ParameterError
 from . import export, identify, link, model, reproduce, sweep
-from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, error, shorten
+from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, error, shorten, warn
 
 __all__ = ["main", "build_parser"]
 
@@ -56,6 +57,13 @@ def _describe_os_error(exc: OSError) -> str:
     return f"{where}{exc.strerror or exc}"
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    if issubclass(category, CompensationWarning):
+        warn(str(message))
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``omnimpc`` console script; returns the exit status."""
     from ..link.transport import LinkError
@@ -65,7 +73,10 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help (0) or a usage error (2), already reported
         return int(exc.code or 0)
     try:
-        return args.func(args)
+        with warnings.catch_warnings():  # the library's warnings as one line each, once
+            warnings.simplefilter("once", CompensationWarning)
+            warnings.showwarning = _show_warning
+            return args.func(args)
     except (ParameterError, InputError) as exc:
         error(shorten(str(exc), 400))
         return EXIT_FAILED
