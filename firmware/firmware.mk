@@ -50,7 +50,11 @@ FW_KELF    = $(FW_OUT)/$(1)-key/omnimpc-robot-$(1).elf
 firmware: $(FW_HOST)
 
 # Onboard mode (README "Onboard mode"): the same firmware with an exported controller
-# (omnimpc export, MPC-COMP of Table I) run in its tick: -DFW_ONBOARD; the M4F in float.
+# run in its tick: -DFW_ONBOARD; the M4F in float.  The controller: MPC-COMP-OF of
+# Table I (omnimpc run's default) with the active set, its robust sign for the
+# firmware's encoder (fw_config_default, firmware/src/drive.c: 512 x 4 x 19 counts/rev).
+FW_ONB_CTRL := MPC-COMP-OF
+FW_ONB_CPR  := 38912
 FW_ONB_DIR  := $(FW_OUT)/onboard
 FW_ONB_SRC  := $(FW_ONB_DIR)/omnimpc_robot.c
 FW_HOST_ONB := $(FW_OUT)/omnimpc-robot-host-onboard
@@ -59,8 +63,10 @@ ONB_mps2-an386 := -DOMC_FLOAT
 ONB_mps2-an500 :=
 
 $(FW_ONB_SRC): $(STAMP) core/src/boxqp.c core/src/mpc.c core/include/omnimpc/boxqp.h \
-               core/include/omnimpc/mpc.h src/omnimpc/export.py src/omnimpc/design.py
-	$(VENV)/bin/omnimpc export --controller MPC-COMP --out $(FW_ONB_DIR)
+               core/include/omnimpc/mpc.h src/omnimpc/export.py src/omnimpc/design.py \
+               src/omnimpc/controllers.py firmware/firmware.mk
+	$(VENV)/bin/omnimpc export --controller $(FW_ONB_CTRL) --solver active_set \
+	  --cpr $(FW_ONB_CPR) --out $(FW_ONB_DIR)
 
 $(FW_HOST_ONB): $(FW_APP) $(FW_SIM) $(FW_LINK) firmware/boards/host/hal_host.c $(FW_HDRS) \
                 $(FW_ONB_SRC)
@@ -157,9 +163,9 @@ firmware-qemu: firmware-qemu-build $(STAMP)
 	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b)-key --key $(FW_QKEY) \
 	  --out $(FW_OUT)/e2e-$(b)-key.json \
 	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_KELF,$(b)) &&) true
-	$(PY) firmware/tools/e2e.py --onboard --no-kill --name mps2-an386-onboard \
-	  --out $(FW_OUT)/e2e-mps2-an386-onboard.json -- python3 firmware/tools/qemu_run.py \
-	  --board mps2-an386 --kernel $(call FW_ELF_ONB,mps2-an386)
+	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --onboard --no-kill --name $(b)-onboard \
+	  --out $(FW_OUT)/e2e-$(b)-onboard.json -- python3 firmware/tools/qemu_run.py \
+	  --board $(b) --kernel $(call FW_ELF_ONB,$(b)) &&) true
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)))
 
 firmware-size: firmware-qemu-build

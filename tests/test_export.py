@@ -29,11 +29,10 @@ from omnimpc.cli import main
 from omnimpc.controllers import make_controller, mpc_variant
 from omnimpc.discretize import discretize
 from omnimpc.export import EXPORTABLE, design_for, export_controller
-from omnimpc.guidance import TABLE_II, FigureEightPath, GoalGuidance, PathGuidance
-from omnimpc.loop import run_closed_loop
 from omnimpc.model import continuous_model
 from omnimpc.mpc import MPCComp
-from omnimpc.plant import Plant, PlantConfig
+from omnimpc.plant import PlantConfig
+from omnimpc.sil import closed_loop_sequence as sil_sequence
 
 ROOT = Path(__file__).resolve().parents[1]
 HARNESS = ROOT / "tests" / "export_harness.c"
@@ -55,45 +54,19 @@ PLANT = PlantConfig(dt=0.005, encoder_cpr=SENSOR["encoder_cpr"],
                     noise_std=SENSOR["noise_std"], seed=3)
 
 
-class Recorder:
-    """A controller that records what it was given and what it answered."""
-
-    def __init__(self, ctrl):
-        self.ctrl, self.name, self.H_p, self.T_s = ctrl, ctrl.name, ctrl.H_p, ctrl.T_s
-        self.x, self.xbar, self.u, self.status = [], [], [], []
-
-    def reset(self):
-        assert not self.x, "the sequence must come from one fresh controller"
-        self.ctrl.reset()
-
-    def step(self, x, xbar):
-        r = self.ctrl.step(x, xbar)
-        self.x.append(np.array(x, dtype=float))
-        self.xbar.append(np.array(xbar, dtype=float).ravel())
-        self.u.append(r.u)
-        self.status.append(r.status)
-        return r
-
-
 _SEQUENCES = {}
 
 
-def closed_loop_sequence(name: str, params_key: str, solver: str) -> Recorder:
-    """The steps of ``name`` in the loop: the square, then a figure eight (6 laps)."""
+def closed_loop_sequence(name: str, params_key: str, solver: str):
+    """The steps of ``name`` in the loop (omnimpc.sil.closed_loop_sequence), once each."""
     key = (name, params_key, solver)
     if key not in _SEQUENCES:
         params = PARAMS[params_key]
         # the controller of omnimpc.controllers with this solver
         t, comp = mpc_variant(name, params, SENSOR, {"solver": solver})
-        rec = Recorder(MPCComp(discretize(continuous_model(params)), t, u_max=params.u_max,
-                               compensation=comp, name=name, params=params))
-        run_closed_loop(rec, GoalGuidance(TABLE_II), Plant(params, PLANT), 40.0)
-        path = FigureEightPath(size=0.6, period=16.0, laps=6.0)
-        plant = Plant(params, PLANT)
-        plant.reset(pose=path.pose(0.0))
-        run_closed_loop(rec, PathGuidance(path, params.T_s), plant, path.duration,
-                        stop_when_done=False)
-        _SEQUENCES[key] = rec
+        ctrl = MPCComp(discretize(continuous_model(params)), t, u_max=params.u_max,
+                       compensation=comp, name=name, params=params)
+        _SEQUENCES[key] = sil_sequence(ctrl, params, PLANT)
     return _SEQUENCES[key]
 
 
@@ -174,6 +147,34 @@ def test_setup_starts_the_state_afresh(tmp_path):
     assert len(lines) == 2 * n and lines[:n] == lines[n:]
     first = np.array([[float(v) for v in ln.split()[1:]] for ln in lines[:n]])
     assert np.max(np.abs(first - np.array(rec.u[:n]))) <= 1e-12
+
+
+def test_step_again_counts_the_period_once(tmp_path):
+    # onboard mode steps at the tick with the last references, then again when this
+    # period's REFERENCE arrives: that second step must leave the sign and the observer
+    # as one step would.  Every period stepped first with other references and then
+    # again with the loop's gives the loop's u, bit for bit.
+    rec = closed_loop_sequence("MPC-COMP-OF", "wheel", "active_set")
+    n = 600
+    out = tmp_path / "again"
+    export_controller(out, design_for("MPC-COMP-OF", WHEEL, {"solver": "active_set"},
+                                      sensor=SENSOR), "MPC-COMP-OF")
+    main_c = out / "again.c"
+    main_c.write_text(HARNESS.read_text().replace(
+        "status = omnimpc_robot_step(x, xbar, u);",
+        "for (i = 0; i < OMNIMPC_ROBOT_XBAR_LEN; ++i) xb2[i] = 0.5 * xbar[i] + 0.1;\n"
+        "        (void)omnimpc_robot_step(x, xb2, u);\n"
+        "        status = omnimpc_robot_step_again(x, xbar, u);").replace(
+        "double x[3], xbar[OMNIMPC_ROBOT_XBAR_LEN], u[3];",
+        "double x[3], xbar[OMNIMPC_ROBOT_XBAR_LEN], xb2[OMNIMPC_ROBOT_XBAR_LEN], u[3];"))
+    exe = out / "again"
+    subprocess.run([CC, *WARN, "-I", str(out), str(main_c), str(out / "omnimpc_robot.c"),
+                    "-o", str(exe), "-lm"], check=True)
+    res = subprocess.run([str(exe)], input=_text(rec.x[:n], rec.xbar[:n]), capture_output=True,
+                         text=True, check=True)
+    u = np.array([[float(v) for v in ln.split()[1:]] for ln in res.stdout.splitlines()])
+    assert u.shape == (n, 3)
+    assert np.max(np.abs(u - np.array(rec.u[:n]))) <= 1e-12
 
 
 def test_an_export_carries_one_solver(tmp_path):

@@ -17,8 +17,10 @@ struct omc_controller {
     omc_real *s_prev;                      /* OMC_SIGN_ROBUST: last sign (hysteresis) */
     omc_real *xhat, *dhat;                 /* observer: predicted x(k), d(k) */
     omc_real *d_last;                      /* d_hat of the last solved step (its plan) */
+    omc_real *s_prev0, *xhat0, *dhat0;     /* the same before the last step (omc_step_again) */
     int have_S;                            /* S given (else z = x) */
     int obs_init;                          /* the observer has a prediction */
+    int obs_init0;                         /* obs_init before the last step */
     int have_plan;                         /* a solved step exists */
     int plan_fresh;                        /* plan[] matches p_last / zb_last */
     int plan_pos;                          /* index into plan of the last applied move */
@@ -69,7 +71,8 @@ size_t omc_calculate_size(const omc_config *c)
         doubles = (c->data_in_place ? 0u : (size_t)(9 + 9 + nb * nb + nb * np + nf * nb +
                                                     nf * np + 9 + 9 + 9 + 18)) /* data, S Ad Bd L */
                   + (size_t)(np + 5 * nb) + (size_t)(np + nb) + (size_t)nz
-                  + (size_t)(3 + 3 + 3 + 3); /* state: s_prev xhat dhat d_last */
+                  + (size_t)(3 + 3 + 3 + 3 + 9); /* state: s_prev xhat dhat d_last, and the
+                                                  * first three before the last step */
     }
     /* the solver's block starts 8-aligned (an odd count of floats with OMC_FLOAT) */
     return align8(sizeof(struct omc_controller)) + align8(doubles * sizeof(omc_real)) +
@@ -129,7 +132,10 @@ int omc_assign(const omc_config *c, void *memory, size_t size, omc_controller **
     m->s_prev = d; d += 3;
     m->xhat = d; d += 3;
     m->dhat = d; d += 3;
-    m->d_last = d;
+    m->d_last = d; d += 3;
+    m->s_prev0 = d; d += 3;
+    m->xhat0 = d; d += 3;
+    m->dhat0 = d;
     qp_mem = (unsigned char *)memory + (need - omq_calculate_size(nb));
     err = omq_assign(nb, qp_mem, omq_calculate_size(nb), &m->qp);
     if (err != OMQ_OK) return OMC_ERR_MEMORY;
@@ -238,6 +244,10 @@ void omc_reset(omc_controller *m)
     memset(m->dhat, 0, 3 * sizeof(omc_real));
     memset(m->d_last, 0, 3 * sizeof(omc_real));
     m->obs_init = 0;
+    memset(m->s_prev0, 0, 3 * sizeof(omc_real));
+    memset(m->xhat0, 0, 3 * sizeof(omc_real));
+    memset(m->dhat0, 0, 3 * sizeof(omc_real));
+    m->obs_init0 = 0;
 }
 
 static omc_real sgn(omc_real a) { return (omc_real)((a > OMC_R(0.0)) - (a < OMC_R(0.0))); }
@@ -413,6 +423,12 @@ int omc_step(omc_controller *m, const omc_real *x, const omc_real *xbar, const o
     if (!m || !r) return OMC_STATUS_INVALID_INPUT;
     memset(r, 0, sizeof(*r));
     r->qp_status = -1;
+    if (m->ready) { /* the state this step starts from, for omc_step_again */
+        memcpy(m->s_prev0, m->s_prev, 3 * sizeof(omc_real));
+        memcpy(m->xhat0, m->xhat, 3 * sizeof(omc_real));
+        memcpy(m->dhat0, m->dhat, 3 * sizeof(omc_real));
+        m->obs_init0 = m->obs_init;
+    }
     if (!m->ready || !x || !xbar || (m->cfg.ubar_mode == OMC_UBAR_GIVEN && !ubar)) {
         apply_fallback(m, r, OMC_STATUS_INVALID_INPUT);
         return r->status;
@@ -538,6 +554,18 @@ int omc_step(omc_controller *m, const omc_real *x, const omc_real *xbar, const o
     r->status = qs == OMQ_SOLVED ? OMC_STATUS_SOLVED : OMC_STATUS_MAX_ITER;
     if (c->observer) observer_predict(m, r);
     return r->status;
+}
+
+int omc_step_again(omc_controller *m, const omc_real *x, const omc_real *xbar,
+                   const omc_real *ubar, omc_result *r)
+{
+    if (m && m->ready) {
+        memcpy(m->s_prev, m->s_prev0, 3 * sizeof(omc_real));
+        memcpy(m->xhat, m->xhat0, 3 * sizeof(omc_real));
+        memcpy(m->dhat, m->dhat0, 3 * sizeof(omc_real));
+        m->obs_init = m->obs_init0;
+    }
+    return omc_step(m, x, xbar, ubar, r);
 }
 
 int omc_nz(const omc_controller *m) { return m ? m->nz : 0; }

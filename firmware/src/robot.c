@@ -91,6 +91,8 @@ void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3])
     r->ref_tick = 0;
     r->steps = 0;
     r->step_errors = 0;
+    r->step_tick = 0;
+    r->stepped = 0;
     for (i = 0; i < 3; i++)
         r->x[i] = 0.0;
 #endif
@@ -142,9 +144,12 @@ static void on_command(fw_robot *r, const oml_frame *f)
 
 #ifdef FW_ONBOARD
 /* The controller's step for period `tick`: x measured at the tick, the rows of
- * the last REFERENCE shifted by the ticks since (docs/protocol.md sec. 6). */
+ * the last REFERENCE shifted by the ticks since (docs/protocol.md sec. 6).  A
+ * second step in the same period replaces the first (step_again): the
+ * controller's state (observer, robust sign) advances once per period. */
 static void onboard_step(fw_robot *r, uint32_t tick)
 {
+    int status, again = r->stepped && r->step_tick == tick;
     double xbar[OMNIMPC_ROBOT_XBAR_LEN], u[3];
     int16_t mV[3];
     uint32_t age = tick - r->ref_tick;
@@ -156,9 +161,12 @@ static void onboard_step(fw_robot *r, uint32_t tick)
         for (j = 0; j < 3; j++)
             xbar[3 * i + j] = r->xbar[row][j];
     }
-    if (omnimpc_robot_step(r->x, xbar, u) > 1) /* not solved: u is the fallback */
+    status = again ? omnimpc_robot_step_again(r->x, xbar, u) : omnimpc_robot_step(r->x, xbar, u);
+    if (status > 1) /* not solved: u is the fallback */
         r->step_errors++;
     r->steps++;
+    r->step_tick = tick;
+    r->stepped = 1;
     for (i = 0; i < 3; i++)
         if (oml_volts_to_mV(u[i], &mV[i]) != OML_OK) /* u is finite, |u| <= u_max */
             mV[i] = 0;
@@ -182,8 +190,10 @@ static void on_reference(fw_robot *r, const oml_frame *f)
         r->state = FW_OFF;
         return;
     }
-    if (!r->onboard || r->state != FW_DRIVE)
-        omnimpc_robot_reset(); /* a new run: no plan from an old one */
+    if (!r->onboard || r->state != FW_DRIVE) {
+        omnimpc_robot_reset(); /* a new run: no plan, sign or estimate from an old one */
+        r->stepped = 0;
+    }
     for (i = 0; i < OML_REF_ROWS; i++)
         oml_reference_row_get(&m, (int)i, r->xbar[i]);
     r->ref_tick = r->tick; /* computed from the STATUS of this tick */

@@ -20,7 +20,7 @@
 
 /* ---- the stand-in controller: u = 10 V/(m/s) x the first reference row's v, -v_n,
  * and 1 V/(rad/s) x w; it records the step's inputs */
-static int g_steps, g_resets, g_setups;
+static int g_steps, g_resets, g_setups, g_again;
 static double g_x[3], g_xbar[9], g_omega[3];
 
 int omnimpc_robot_setup(void)
@@ -38,6 +38,11 @@ int omnimpc_robot_step(const double x[3], const double xbar[], double u[3])
     u[2] = xbar[2];
     g_steps++;
     return 0;
+}
+int omnimpc_robot_step_again(const double x[3], const double xbar[], double u[3])
+{
+    g_again++;
+    return omnimpc_robot_step(x, xbar, u);
 }
 void omnimpc_robot_body_twist(const double omega[3], double x[3])
 {
@@ -126,6 +131,7 @@ int main(void)
     /* a REFERENCE during period 0: a new run (reset), a step at once with rows 1..3 */
     send_reference(&g_r, 7, 0, 1);
     CHECK(g_resets == 1 && g_steps == 1 && g_r.state == FW_DRIVE && g_r.onboard == 1);
+    CHECK(g_again == 0); /* no step in period 0 before it */
     CHECK(near(g_xbar[0], 0.1) && near(g_xbar[1], -0.01) && near(g_xbar[2], 0.5));
     CHECK(near(g_xbar[6], 0.3) && near(g_xbar[8], 1.5));
     /* u = (1 V, 0.1 V, 0.5 V): duty = mV at the default 12 V / top 12 000 */
@@ -147,6 +153,9 @@ int main(void)
     /* a new REFERENCE: no reset (the run goes on), rows from its own tick */
     send_reference(&g_r, 8, 5, 1); /* v + 5 mm/s */
     CHECK(g_resets == 1 && g_steps == 4 && near(g_xbar[0], 0.105));
+    CHECK(g_again == 1); /* the tick stepped period 2 already: the same period again */
+    send_reference(&g_r, 80, 5, 1); /* another in the same period: again */
+    CHECK(g_again == 2 && g_steps == 5);
     /* watchdog: periods 3, 4, 5 without a REFERENCE: zero at the tick ending the third,
      * and the controller stops */
     for (k = 3; k <= 5; k++) {
@@ -159,8 +168,10 @@ int main(void)
     fw_robot_tick(&g_r, 7, raw);
     CHECK((uint32_t)g_steps == k && (last_status()[29] & 0x02));
     /* REFERENCE again: a new run (reset); ENABLE clear: motors off, no step */
+    k = (uint32_t)g_again;
     send_reference(&g_r, 9, 0, 1);
     CHECK(g_resets == 2 && g_r.state == FW_DRIVE && fake_pwm[0] == 1000);
+    CHECK((uint32_t)g_again == k); /* after a reset: a first step, not again */
     k = (uint32_t)g_steps;
     send_reference(&g_r, 10, 0, 0);
     CHECK(g_r.state == FW_OFF && fake_pwm[0] == 0 && (uint32_t)g_steps == k);

@@ -1,30 +1,35 @@
-"""The exported controller on Cortex-M: checks, flash/RAM, stack, instructions per step.
+"""The exported controllers on Cortex-M: checks, flash/RAM, stack, instructions per step.
 
     python firmware/tools/footprint.py [--check] [--out build/footprint]
 
-Exports MPC-COMP (Table I, the paper's tuning) with both solvers (omnimpc
-export), then for the Cortex-M4F in single precision (-DOMC_FLOAT,
-FPv4-SP) and the Cortex-M7 in double (FPv5-D16):
+Exports every controller that runs in the C core (omnimpc.export.EXPORTABLE:
+MPC-COMP, -REF, -W, -OF, NOCOMP; Table I, the paper's tuning) with each QP
+method (an export carries the one it was made with), then for the Cortex-M4F
+in single precision (-DOMC_FLOAT, FPv4-SP) and the Cortex-M7 in double
+(FPv5-D16):
 
 * check: the exported source compiled freestanding with the firmware's
   warnings as errors; ``arm-none-eabi-nm -u`` of the object lists only
   memcpy/memset/memmove and sqrt/fabs (and, on the M4F, libgcc's
   double<->float conversions of the double API, ``__aeabi_d2f``/``__aeabi_f2d``).
-  ``--check`` stops here (``make export-check``, part of ``make test``).
+  ``--check`` stops here, for MPC-COMP and MPC-COMP-OF (``make export-check``,
+  part of ``make test``).
 * flash / RAM: text, data, bss of an image that calls setup and one step,
   less those of the same image without the controller (so the controller
-  with what it takes from libc and libgcc).
+  with what it takes from libc and libgcc); RAM also with the step's stack.
 * stack: GCC's -fstack-usage per function, through the call graph of the
   disassembly (firmware/tools/size_report.py's reading), from
   ``omnimpc_robot_step`` and ``omnimpc_robot_setup``.
 * instructions per step: firmware/footprint/bench_main.c on QEMU (mps2-an386,
-  mps2-an500) with -icount, over the benchmark's 2 039 instances
-  (benchmarks/bench.py make_instances), median and max; the u it returns
-  against MPCComp.step in double (max |u_target - u_double|).
+  mps2-an500) with -icount over a closed-loop sequence of the controller
+  (omnimpc.sil.closed_loop_sequence: the square of Table II and figure eights
+  on the simulated robot, 1216-count encoders, 0.02 rad/s noise; the first
+  SEQUENCE_STEPS steps), median and max; the u it returns against MPCComp.step
+  in double in that loop (max |u_target - u_double|).
 
-The square of Table II (fig. 6, simulated robot) is also run in-process with
-the exported controller compiled for the host as a shared library, in double
-and in float (-DOMC_FLOAT), beside MPCComp: the float build's metrics.
+The square of Table II is also run in process with MPC-COMP-OF (active set)
+exported and compiled for the host (omnimpc.sil), in double and in float,
+beside MPCComp.
 
 Prints a table and writes OUT/footprint.json.
 """
@@ -41,7 +46,6 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import size_report  # noqa: E402
@@ -71,12 +75,40 @@ def run(cmd, **kw):
     return subprocess.run([str(c) for c in cmd], check=True, capture_output=True, text=True, **kw)
 
 
-def export(out: Path, solver: str):
+CONTROLLERS = ("MPC-COMP", "MPC-COMP-REF", "MPC-COMP-W", "MPC-COMP-OF", "MPC-NOCOMP")
+CHECKED = ("MPC-COMP", "MPC-COMP-OF")  # --check: the paper's and the one with every option
+SOLVERS = ("active_set", "ipm")
+SENSOR = {"encoder_cpr": 1216, "noise_std": 0.02}
+SEQUENCE_STEPS = 2000  # 2 000 x 12 doubles: 188 KiB of the bench image's 256 KiB flash
+# targets of issue 22 for MPC-COMP-OF with the active set on the M4F (float)
+BUDGET = {"flash": 16 * 1024, "ram_with_stack": 4 * 1024, "insn_median": 2500}
+
+
+def export(out: Path, name: str, solver: str):
     from omnimpc import TABLE_I
     from omnimpc.export import design_for, export_controller
 
-    d = design_for("MPC-COMP", TABLE_I, {"solver": solver})
-    return export_controller(out, d, "MPC-COMP", summary=f"MPC-COMP, Table I, solver {solver}")
+    d = design_for(name, TABLE_I, {"solver": solver}, sensor=SENSOR)
+    return export_controller(out, d, name, summary=f"{name}, Table I, solver {solver}",
+                             params=TABLE_I)
+
+
+def sequence(name: str, solver: str):
+    """The controller's own closed loop (in process, double): x, xbar, u per step."""
+    from omnimpc import TABLE_I
+    from omnimpc.controllers import mpc_variant
+    from omnimpc.discretize import discretize
+    from omnimpc.model import continuous_model
+    from omnimpc.mpc import MPCComp
+    from omnimpc.plant import PlantConfig
+    from omnimpc.sil import closed_loop_sequence
+
+    t, comp = mpc_variant(name, TABLE_I, SENSOR, {"solver": solver})
+    ctrl = MPCComp(discretize(continuous_model(TABLE_I)), t, u_max=TABLE_I.u_max,
+                   compensation=comp, name=name, params=TABLE_I)
+    plant = PlantConfig(dt=0.005, encoder_cpr=SENSOR["encoder_cpr"],
+                        noise_std=SENSOR["noise_std"], seed=3)
+    return closed_loop_sequence(ctrl, TABLE_I, plant)
 
 
 def check(src_dir: Path, obj_dir: Path, cpu, defs, m4f: bool) -> list:
@@ -187,61 +219,30 @@ def qemu_steps(board: str, elf: Path):
     return status, insns, u, per_insn
 
 
-def instances_c(path: Path, inst) -> None:
-    rows_x = ",\n".join("{" + ", ".join(repr(float(v)) for v in x) + "}" for x in inst.x)
-    rows_b = ",\n".join("{" + ", ".join(repr(float(v)) for v in xb.ravel()) + "}"
-                        for xb in inst.xbar)
-    path.write_text(f"const long bench_n = {len(inst)};\n"
+def instances_c(path: Path, xs, xbars) -> None:
+    rows_x = ",\n".join("{" + ", ".join(repr(float(v)) for v in x) + "}" for x in xs)
+    rows_b = ",\n".join("{" + ", ".join(repr(float(v)) for v in xb) + "}" for xb in xbars)
+    path.write_text(f"const long bench_n = {len(xs)};\n"
                     f"const double bench_x[][3] = {{\n{rows_x}\n}};\n"
-                    f"const double bench_xbar[][{inst.xbar.shape[1] * 3}] = {{\n{rows_b}\n}};\n")
-
-
-class HostExported:
-    """An exported controller compiled for the host (ctypes), as an omnimpc Controller."""
-
-    def __init__(self, src_dir: Path, out: Path, single: bool, name: str, H_p: int = 3):
-        import ctypes
-
-        import numpy as np
-
-        lib = out / f"libctrl_{'f' if single else 'd'}.so"
-        run(["cc", "-std=c99", "-O2", "-fPIC", "-shared", *(["-DOMC_FLOAT"] if single else []),
-             "-I", src_dir, src_dir / "omnimpc_robot.c", "-o", lib, "-lm"])
-        self._lib = ctypes.CDLL(str(lib))
-        dp = ctypes.POINTER(ctypes.c_double)
-        self._lib.omnimpc_robot_step.argtypes = [dp, dp, dp]
-        self._np, self._dp = np, dp
-        self.name, self.H_p, self.T_s = name, H_p, None
-        self.reset()
-
-    def reset(self) -> None:
-        if self._lib.omnimpc_robot_setup() != 0:
-            raise SystemExit("footprint: setup of the host build failed")
-
-    def step(self, x, xbar):
-        from omnimpc.contracts import ControlResult
-
-        np = self._np
-        xa = np.ascontiguousarray(x, dtype=float)
-        xb = np.ascontiguousarray(xbar, dtype=float).ravel()
-        u = np.zeros(3)
-        st = self._lib.omnimpc_robot_step(xa.ctypes.data_as(self._dp),
-                                          xb.ctypes.data_as(self._dp), u.ctypes.data_as(self._dp))
-        return ControlResult(u=tuple(u), u_c=tuple(u), status=int(st), fallback=st > 1)
+                    f"const double bench_xbar[][{len(xbars[0])}] = {{\n{rows_b}\n}};\n")
 
 
 def float_square(out: Path) -> dict:
-    """fig. 6's square with MPCComp, the exported double and the exported float build."""
+    """Table II's square with MPCComp and MPC-COMP-OF exported (active set), double and
+    float, compiled for the host (omnimpc.sil): the float build's metrics."""
     from omnimpc import TABLE_I
     from omnimpc.controllers import make_controller
     from omnimpc.experiments.fig6 import square_metrics
     from omnimpc.experiments.setup import robot
     from omnimpc.guidance import TABLE_II, GoalGuidance
     from omnimpc.loop import run_closed_loop
+    from omnimpc.sil import ExportedController
 
-    ctrls = {"MPCComp (Python, double)": make_controller("MPC-COMP", TABLE_I),
-             "exported, double": HostExported(out / "ipm" / "src", out, False, "MPC-COMP"),
-             "exported, float": HostExported(out / "ipm" / "src", out, True, "MPC-COMP")}
+    src = out / "MPC-COMP-OF" / "active_set" / "src"
+    ctrls = {"MPC-COMP-OF, MPCComp (Python, double)": make_controller("MPC-COMP-OF", TABLE_I,
+                                                                       **SENSOR),
+             "MPC-COMP-OF exported, double": ExportedController(src),
+             "MPC-COMP-OF exported, float": ExportedController(src, single=True)}
     res = {}
     for key, c in ctrls.items():
         r = run_closed_loop(c, GoalGuidance(TABLE_II), robot(TABLE_I), 40.0)
@@ -255,70 +256,74 @@ def main(argv=None) -> int:
     ap.add_argument("--check", action="store_true", help="only the freestanding and nm checks")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    solvers = ("active_set", "ipm")
-    for s in solvers:
-        export(out / s / "src", s)
+    names = CHECKED if args.check else CONTROLLERS
     bad = 0
-    for target, (_, cpu, defs, _) in TARGETS.items():
-        for s in solvers:
-            extra, undef = check(out / s / "src", out / s / target.split()[0], cpu, defs,
-                                 "M4F" in target)
-            print(f"{target}, {s}: freestanding -Werror ok; undefined: {' '.join(undef)}"
-                  + (f"  NOT ALLOWED: {' '.join(extra)}" if extra else ""))
-            bad += bool(extra)
+    for name in names:
+        for s in SOLVERS:
+            export(out / name / s / "src", name, s)
+            for target, (_, cpu, defs, _) in TARGETS.items():
+                extra, undef = check(out / name / s / "src", out / name / s / target.split()[0],
+                                     cpu, defs, "M4F" in target)
+                print(f"{name}, {target}, {s}: freestanding -Werror ok; undefined: "
+                      f"{' '.join(undef)}" + (f"  NOT ALLOWED: {' '.join(extra)}" if extra else ""))
+                bad += bool(extra)
     if args.check or bad:
         return 1 if bad else 0
 
     import numpy as np
 
-    import bench
-    from omnimpc import TABLE_I
-    from omnimpc.discretize import discretize
-    from omnimpc.model import continuous_model
-    from omnimpc.mpc import MPCComp, MPCTuning
-
-    inst = bench.make_instances()
-    instances_c(out / "instances.c", inst)
     report = {}
-    for target, (board, _, _, hz) in TARGETS.items():
-        for s in solvers:
-            key = f"{target}, {s}"
-            elves = build(target, out / s / "src", out / s / target.split()[0],
-                          out / "instances.c")
-            a, b = sizes(elves["minimal"]), sizes(elves["empty"])
-            fp = {k: a[k] - b[k] for k in a}
-            st = stack_depth(elves["minimal"], out / s / target.split()[0],
-                             ["omnimpc_robot_step", "omnimpc_robot_setup"])
-            status, insns, u, per_insn = qemu_steps(board, elves["bench"])
-            ctrl = MPCComp(discretize(continuous_model(TABLE_I)), MPCTuning(solver=s))
-            u_py = np.array([ctrl.step(inst.x[k], inst.xbar[k]).u for k in range(len(inst))])
-            err = float(np.max(np.abs(np.array(u) - u_py))) if len(u) == len(inst) else None
-            med, mx = statistics.median(insns), max(insns)
-            report[key] = {
-                "board": board, "flash": fp["text"] + fp["data"], "ram": fp["data"] + fp["bss"],
-                **fp, "stack_step": st["omnimpc_robot_step"][0],
-                "stack_step_path": " > ".join(st["omnimpc_robot_step"][1]),
-                "stack_setup": st["omnimpc_robot_setup"][0], "steps": len(insns),
-                "status_nonzero": sum(1 for v in status if v != 0),
-                "insn_median": med, "insn_max": mx, "ticks_per_insn": per_insn,
-                "clock_hz": hz, "us_median_at_1_ipc": med / hz * 1e6,
-                "us_max_at_1_ipc": mx / hz * 1e6, "max_err_vs_double": err}
+    for name in CONTROLLERS:
+        for s in SOLVERS:
+            rec = sequence(name, s)
+            n = min(SEQUENCE_STEPS, len(rec.x))
+            inst_c = out / name / s / "sequence.c"
+            instances_c(inst_c, rec.x[:n], rec.xbar[:n])
+            u_py = np.array(rec.u[:n])
+            for target, (board, _, _, hz) in TARGETS.items():
+                key = f"{name}, {target}, {s}"
+                tdir = out / name / s / target.split()[0]
+                elves = build(target, out / name / s / "src", tdir, inst_c)
+                a, b = sizes(elves["minimal"]), sizes(elves["empty"])
+                fp = {k: a[k] - b[k] for k in a}
+                st = stack_depth(elves["minimal"], tdir,
+                                 ["omnimpc_robot_step", "omnimpc_robot_setup"])
+                status, insns, u, per_insn = qemu_steps(board, elves["bench"])
+                err = float(np.max(np.abs(np.array(u) - u_py))) if len(u) == n else None
+                med, mx = statistics.median(insns), max(insns)
+                ram = fp["data"] + fp["bss"]
+                report[key] = {
+                    "controller": name, "target": target, "solver": s,
+                    "board": board, "flash": fp["text"] + fp["data"], "ram": ram,
+                    "ram_with_stack": ram + st["omnimpc_robot_step"][0],
+                    **fp, "stack_step": st["omnimpc_robot_step"][0],
+                    "stack_step_path": " > ".join(st["omnimpc_robot_step"][1]),
+                    "stack_setup": st["omnimpc_robot_setup"][0], "steps": len(insns),
+                    "status_nonzero": sum(1 for v in status if v != 0),
+                    "insn_median": med, "insn_max": mx, "ticks_per_insn": per_insn,
+                    "clock_hz": hz, "us_median_at_1_ipc": med / hz * 1e6,
+                    "us_max_at_1_ipc": mx / hz * 1e6, "max_err_vs_double": err}
+                print(f"{key}: flash {report[key]['flash']} B, RAM {ram} B (+ stack "
+                      f"{st['omnimpc_robot_step'][0]} B), median {med:.0f} instructions",
+                      flush=True)
     print()
-    print("| target | solver | flash (text+data) | RAM (data+bss) | text / data / bss | "
-          "stack step / setup | instructions median / max | at 1 instr/cycle, median / max | "
-          "max abs(u - u_double) [V] |")
+    print("| controller | target | solver | flash (text+data) | RAM (data+bss) / with the "
+          "step's stack | stack step / setup | instructions median / max | at 1 instr/cycle, "
+          "median / max | max abs(u - u_double) [V] |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for key, r in report.items():
-        target, s = key.split(", ")
-        print(f"| {target} ({r['board']}) | {s} | {r['flash']} | {r['ram']} | {r['text']} / "
-              f"{r['data']} / {r['bss']} | {r['stack_step']} / {r['stack_setup']} | "
-              f"{r['insn_median']:.0f} / {r['insn_max']:.0f} | {r['us_median_at_1_ipc']:.2f} / "
-              f"{r['us_max_at_1_ipc']:.2f} µs at {r['clock_hz'] / 1e6:.0f} MHz | "
-              f"{r['max_err_vs_double']:.2e} |")
+    for r in report.values():
+        print(f"| {r['controller']} | {r['target']} ({r['board']}) | {r['solver']} | "
+              f"{r['flash']} | {r['ram']} / {r['ram_with_stack']} | {r['stack_step']} / "
+              f"{r['stack_setup']} | {r['insn_median']:.0f} / {r['insn_max']:.0f} | "
+              f"{r['us_median_at_1_ipc']:.2f} / {r['us_max_at_1_ipc']:.2f} µs at "
+              f"{r['clock_hz'] / 1e6:.0f} MHz | {r['max_err_vs_double']:.2e} |")
     for key, r in report.items():
         print(f"{key}: stack path {r['stack_step_path']}; {r['steps']} steps, "
               f"{r['status_nonzero']} not solved; {r['ticks_per_insn']:.2f} SysTick ticks "
               f"per instruction")
+    target = report["MPC-COMP-OF, Cortex-M4F float, active_set"]
+    verdict = {k: target[k] <= v for k, v in BUDGET.items()}
+    print(f"MPC-COMP-OF, active set, M4F float against the budget {BUDGET}: {verdict}")
     sq = float_square(out)
     print()
     print("| the square (Table II), in process | time to goal G1..G4 [s] | peak position error "
@@ -329,8 +334,9 @@ def main(argv=None) -> int:
               f"{m['peak_position_error_m'] * 1000:.3f} mm | "
               f"{m['max_orientation_error_deg']:.2f}° | {m['max_abs_u_V']:.2f} V |")
     report["square"] = sq
+    report["budget"] = {"limits": BUDGET, "met": verdict}
     (out / "footprint.json").write_text(json.dumps(report, indent=2) + "\n")
-    return 0
+    return 0 if all(verdict.values()) else 1
 
 
 if __name__ == "__main__":

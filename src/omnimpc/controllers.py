@@ -101,9 +101,18 @@ def make_controller(name: str, params: RobotParams, *, encoder_cpr: int | None =
     ``encoder_cpr`` (counts per wheel revolution; None: 1216) and ``noise_std``
     (measured wheel-speed noise [rad/s]) set the thresholds of the robust sign
     of MPC-COMP-W and MPC-COMP-OF (docs/mpc.md sec. 11); the others ignore them.
+    ``exported:DIR`` (or ``exported-float:DIR``) is the controller ``omnimpc export``
+    wrote into DIR, compiled for this machine (:mod:`omnimpc.sil`: software in the
+    loop); its options are those it was exported with.
     """
+    from .sil import ExportedController, parse_spec
+
+    spec = parse_spec(name)
+    if spec is not None:
+        return ExportedController(spec[0], single=spec[1])
     if name not in CONTROLLERS:
-        raise ParameterError("controller", name, f"must be one of {', '.join(CONTROLLERS)}")
+        raise ParameterError("controller", name, f"must be one of {', '.join(CONTROLLERS)} "
+                             "or exported:DIR")
     sensor = {"noise_std": float(noise_std)}
     if encoder_cpr is not None:
         sensor["encoder_cpr"] = encoder_cpr

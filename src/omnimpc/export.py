@@ -10,6 +10,7 @@ arrays (flash on a microcontroller; the controller reads them in place,
 
     int PREFIX_setup(void);    /* omc_error: 0 ok */
     int PREFIX_step(const double x[3], const double xbar[], double u[3]);   /* omc_status */
+    int PREFIX_step_again(const double x[3], const double xbar[], double u[3]);  /* same period */
 
 Compile it as C99 with ``-DOMC_FLOAT`` for single precision (the same file;
 constants are typed by ``OMC_R``).  The text depends only on the inputs: no
@@ -160,6 +161,10 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
         + " * 1 max_iter (u from the last iterate), 2..4 fallback (the previous plan\n"
         + " * shifted, or 0 V).  No allocation, no I/O. */\n"
         + f"int {P}_step(const double x[3], const double xbar[], double u[3]);\n\n"
+        + "/* The step of the same period again, with newer references (onboard mode: a\n"
+        + " * REFERENCE after the tick's step): the sign's memory and the observer's\n"
+        + " * estimate as they were before the last step, so the period counts once. */\n"
+        + f"int {P}_step_again(const double x[3], const double xbar[], double u[3]);\n\n"
         + "/* Forget the stored plan, the sign's memory and the observer's estimate\n"
         + " * (after the robot was stopped). */\n"
         + f"void {P}_reset(void);\n\n"
@@ -190,8 +195,9 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
     # (its rounding is ~1e-7); the polish still makes the answer exact to rounding
     tol_float = max(d.tol, 1e-5)
     # the work vectors and the state of the robust sign and the observer (s_prev, xhat,
-    # dhat, d_last; mpc.c keeps them with data_in_place too)
-    ctrl_reals = (np_ + 5 * nb) + (np_ + nb) + nz + 12
+    # dhat, d_last, and the first three before the last step; mpc.c keeps them with
+    # data_in_place too)
+    ctrl_reals = (np_ + 5 * nb) + (np_ + nb) + nz + 21
     source = (
         head_comment
         + f'#include "{P}.h"\n\n#include <float.h>\n#include <math.h>\n#include <stddef.h>\n'
@@ -225,7 +231,9 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
         + "        d = data;\n    }\n"
         + f"    err = omc_setup({P}_ctrl, &d);\n"
         + f"    if (err != OMC_OK) {P}_ctrl = NULL;\n    return err;\n}}\n\n"
-        + f"int {P}_step(const double x[3], const double xbar[], double u[3])\n{{\n"
+        + "/* omc_step, or omc_step_again for the period of the last step */\n"
+        + f"static int {P}_run(int again, const double x[3], const double xbar[], double u[3])"
+        + "\n{\n"
         + "    omc_result r;\n    int i, status;\n"
         + f"    if (!{P}_ctrl || !x || !xbar) {{\n"
         + "        if (u) u[0] = u[1] = u[2] = 0.0;\n"
@@ -234,12 +242,18 @@ def render(d: ControllerData, name: str, prefix: str = "omnimpc_robot",
         + f"        omc_real xr[3], xb[{3 * d.hp}];\n"
         + "        for (i = 0; i < 3; ++i) xr[i] = (omc_real)x[i];\n"
         + f"        for (i = 0; i < {3 * d.hp}; ++i) xb[i] = (omc_real)xbar[i];\n"
-        + f"        status = omc_step({P}_ctrl, xr, xb, NULL, &r);\n"
+        + f"        status = again ? omc_step_again({P}_ctrl, xr, xb, NULL, &r)\n"
+        + f"                       : omc_step({P}_ctrl, xr, xb, NULL, &r);\n"
         + "    }\n#else\n"
-        + f"    status = omc_step({P}_ctrl, x, xbar, NULL, &r);\n"
+        + f"    status = again ? omc_step_again({P}_ctrl, x, xbar, NULL, &r)\n"
+        + f"                   : omc_step({P}_ctrl, x, xbar, NULL, &r);\n"
         + "#endif\n"
         + "    for (i = 0; i < 3; ++i) u[i] = (double)r.u[i];\n"
         + "    return status;\n}\n\n"
+        + f"int {P}_step(const double x[3], const double xbar[], double u[3])\n{{\n"
+        + f"    return {P}_run(0, x, xbar, u);\n}}\n\n"
+        + f"int {P}_step_again(const double x[3], const double xbar[], double u[3])\n{{\n"
+        + f"    return {P}_run(1, x, xbar, u);\n}}\n\n"
         + f"void {P}_reset(void)\n{{\n    if ({P}_ctrl) omc_reset({P}_ctrl);\n}}\n"
         + (_body_twist(P, wheel_to_body) if wheel_to_body is not None else "")
     )

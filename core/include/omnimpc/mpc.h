@@ -148,6 +148,12 @@ void omc_reset(omc_controller *ctrl);
  * by one step, clipped to +-u_max; zero volts once the plan is used up. */
 int omc_step(omc_controller *ctrl, const omc_real *x, const omc_real *xbar, const omc_real *ubar,
              omc_result *result);
+/* The step of the same period again, with other references (onboard mode: a
+ * REFERENCE arriving after the tick's step): the robust sign's memory and the
+ * observer's estimate go back to where they were before the last omc_step, so
+ * the period counts once.  (The fallback plan is the last step's either way.) */
+int omc_step_again(omc_controller *ctrl, const omc_real *x, const omc_real *xbar,
+                   const omc_real *ubar, omc_result *result);
 /* Offset-free MPC (config observer = 1): with d_hat the input disturbance of
  *     x(k+1) = Ad x(k) + Bd (u(k) + d(k)) + Kd s(k),  d(k+1) = d(k)
  * (Pannocchia & Rawlings 2003), every move gets -d_hat on top of u_c (and

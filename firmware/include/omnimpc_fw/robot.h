@@ -114,6 +114,10 @@ typedef struct {
     double xbar[OML_REF_ROWS][3]; /* its rows x(ref_tick+1..ref_tick+4) */
     double x[3];              /* body twist measured at the last tick */
     uint32_t steps, step_errors; /* controller steps run, and those not solved */
+    uint32_t step_tick;       /* the period of the last step ... */
+    uint8_t stepped;          /* ... if one ran since the last reset: a REFERENCE in that
+                               * period steps it again (omnimpc_robot_step_again), so the
+                               * observer and the robust sign count each period once */
 #endif
     /* signing (docs/protocol.md sec. 8): keyed = hal_link_key() gave a key; then
      * every frame sent is signed (link id FW_LINK_ID), the decoder delivers only
@@ -137,7 +141,8 @@ void fw_robot_init(fw_robot *r, const fw_config *c, const uint16_t raw[3]);
  * frames get here (sec. 8 "Rules").  Built with
  * FW_ONBOARD (an exported controller, omnimpc_robot.h), a REFERENCE switches
  * to onboard mode: the controller's step runs at once for the current period
- * and again at every tick (fw_robot_tick) with the references shifted. */
+ * (again, in place of the tick's step, if the tick already ran it) and at every
+ * tick (fw_robot_tick) with the references shifted. */
 void fw_robot_rx_byte(fw_robot *r, uint8_t byte);
 /* Tick k (k = 0 at start-up): end period k-1, send STATUS (t_ms = k period)
  * and POSE, then apply the watchdog to period k. */

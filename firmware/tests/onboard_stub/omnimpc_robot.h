@@ -7,6 +7,7 @@
 #define OMNIMPC_ROBOT_XBAR_LEN 9
 int omnimpc_robot_setup(void);
 int omnimpc_robot_step(const double x[3], const double xbar[], double u[3]);
+int omnimpc_robot_step_again(const double x[3], const double xbar[], double u[3]);
 void omnimpc_robot_reset(void);
 void omnimpc_robot_body_twist(const double omega[3], double x[3]);
 #endif

@@ -50,12 +50,14 @@ def _cmd_compare(args) -> int:
     from ..controllers import CONTROLLERS
     from ..experiments import compare
     from ..experiments.output import write_metrics
+    from ..sil import parse_spec
 
     params = load_params(args.params)
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     for n in names:
-        if n not in CONTROLLERS:
-            raise ParameterError("controllers", n, f"unknown; choose from {', '.join(CONTROLLERS)}")
+        if n not in CONTROLLERS and parse_spec(n) is None:
+            raise ParameterError("controllers", n, f"unknown; choose from {', '.join(CONTROLLERS)}"
+                                 " or exported:DIR (an omnimpc export, compiled here)")
     out = output_dir(args.out)
     metrics, report = compare.run(out, names, args.experiment, params, args.waypoints,
                                   plant=plant_spec(args))
@@ -76,7 +78,9 @@ def add_parsers(sub) -> None:
     p = sub.add_parser("compare", help="compare controllers on one experiment")
     p.add_argument("--controllers", default="MPC-COMP,MPC-LMI,PID",
                    help="comma-separated names of omnimpc.controllers (MPC-COMP, MPC-COMP-REF, "
-                        "MPC-COMP-W, MPC-COMP-OF, MPC-NOCOMP, MPC-LMI, PID)")
+                        "MPC-COMP-W, MPC-COMP-OF, MPC-NOCOMP, MPC-LMI, PID), or exported:DIR / "
+                        "exported-float:DIR: the C that omnimpc export wrote into DIR, compiled "
+                        "and run in the loop (software in the loop)")
     p.add_argument("--experiment", default="square", choices=EXPERIMENTS)
     p.add_argument("--waypoints", metavar="FILE.csv", help="t,x,y,theta rows (waypoints)")
     p.add_argument("--out", required=True, metavar="DIR")

@@ -19,6 +19,7 @@ from ..guidance import CirclePath, FigureEightPath, PathGuidance, WaypointPath
 from ..loop import run_closed_loop
 from ..params import TABLE_I, RobotParams
 from . import fig5, fig6
+from .output import file_label
 from .setup import MODEL_PLANT, PlantSpec
 
 __all__ = ["run", "EXPERIMENTS", "path_metrics"]
@@ -69,7 +70,8 @@ def run(out_dir: str | Path, controllers, experiment: str = "square",
         res = run_closed_loop(make_controller(name, params, **plant.controller_options()),
                               PathGuidance(path, params.T_s),
                               plant.make(params, pose=start), path.duration,
-                              log_path=out / f"{experiment}_{name}.csv", stop_when_done=False)
+                              log_path=out / f"{experiment}_{file_label(name)}.csv",
+                              stop_when_done=False)
         runs[name], metrics[name] = res, path_metrics(res, path)
     fig, ax = plots.new_axes(f"{experiment}: trajectory", "x_r [m]", "y_r [m]", size=(5, 5))
     tt = np.linspace(0.0, path.duration, 400)

@@ -34,6 +34,7 @@ from ..controllers import make_controller
 from ..guidance import VelocityProfile
 from ..loop import run_closed_loop
 from ..params import TABLE_I, RobotParams
+from .output import file_label
 from .setup import MODEL_PLANT, PlantSpec
 
 __all__ = ["run", "CONTROLLERS_FIG5", "AMPLITUDE", "PERIOD", "deadzone_metrics", "DeadZone",
@@ -104,7 +105,8 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     for name in names:
         ctrl = make_controller(name, params, **plant.controller_options())
         res = run_closed_loop(ctrl, VelocityProfile(reference, params.T_s), plant.make(params),
-                              DURATION, log_path=out / f"fig5_{name}.csv", stop_when_done=False)
+                              DURATION, log_path=out / f"fig5_{file_label(name)}.csv",
+                              stop_when_done=False)
         runs[name] = res
 
     fig, ax = plots.new_axes("Fig. 5(a): velocity v, dead zone", "t [s]", "v [m/s]")

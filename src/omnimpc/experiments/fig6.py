@@ -33,6 +33,7 @@ from ..controllers import make_controller
 from ..guidance import TABLE_II, GoalGuidance
 from ..loop import run_closed_loop
 from ..params import TABLE_I, RobotParams
+from .output import file_label
 from .setup import MODEL_PLANT, PlantSpec
 
 __all__ = ["run", "square_metrics", "segment_distance", "PAPER"]
@@ -156,7 +157,7 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     for name in controllers:
         res = run_closed_loop(make_controller(name, params, **plant.controller_options()),
                               GoalGuidance(TABLE_II), plant.make(params), 40.0,
-                              log_path=out / f"fig6_{name}.csv")
+                              log_path=out / f"fig6_{file_label(name)}.csv")
         runs[name] = res
         per[name] = square_metrics(res)
     _panels(out, runs)

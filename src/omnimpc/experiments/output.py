@@ -5,11 +5,17 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_csv", "write_metrics", "jsonable"]
+__all__ = ["write_csv", "write_metrics", "jsonable", "file_label"]
+
+
+def file_label(name: str) -> str:
+    """A controller's name as part of a file name (``exported:DIR`` holds a path)."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "controller"
 
 
 def write_csv(path: str | Path, header: list[str], rows) -> Path:
