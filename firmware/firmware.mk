@@ -11,9 +11,10 @@
 #   make firmware-qemu-run BOARD=B    the emulated board B, UART0 on a pty (path on stdout)
 #   make firmware-size                text/data/bss, worst stack depth, what libc is linked
 #   make firmware-bench               instructions per sign / verify on both boards (QEMU -icount)
-#   make footprint                    the exported controller on Cortex-M4F (float) / M7 (double):
-#                                     flash, RAM, stack, instructions per step under QEMU -icount
-#   make export-check                 the exported controller: freestanding -Werror, nm -u
+#   make footprint                    every exported controller x solver on Cortex-M4F (float) /
+#                                     M7 (double): flash, RAM, stack, instructions per step under
+#                                     QEMU -icount over its closed loop (MPC-COMP-OF's budget)
+#   make export-check                 exported MPC-COMP / -OF, both solvers: freestanding -Werror, nm -u
 
 FW_OUT    := build/firmware
 FW_WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion

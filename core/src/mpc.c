@@ -12,7 +12,8 @@ struct omc_controller {
     const omc_real *S, *Ad, *Bd, *L;       /* robust sign map, observer model and gain (same) */
     omc_real *store;                       /* where copied data go (NULL: in place) */
     omc_real *p, *gr, *lb, *ub, *zb, *y;   /* per-step work */
-    omc_real *p_last, *zb_last;            /* last solved step, for the fallback plan */
+    omc_real *p_last, *zb_last;            /* last solved step, for the fallback plan (p, zb
+                                            * and these swap places after a solved step) */
     omc_real *plan;                        /* u(k..k+hu-1) of the last solved step */
     omc_real *s_prev;                      /* OMC_SIGN_ROBUST: last sign (hysteresis) */
     omc_real *xhat, *dhat;                 /* observer: predicted x(k), d(k) */
@@ -326,7 +327,8 @@ const omc_real *omc_plan(omc_controller *m)
  * sign_on_i and keeps its sign down to sign_off_i (hysteresis, so one stray
  * encoder count never flips it); at rest the sign of the reference's next
  * step (S xbar(k+1))_i where that is above sign_ref_i, else 0. */
-static void robust_sign(omc_controller *m, const omc_real *x, const omc_real *xbar, omc_real *s)
+static void robust_sign(omc_controller *m, const omc_real *x, const omc_real *xbar, omc_real *s,
+                        omc_real *s_ref)
 {
     const omc_config *c = &m->cfg;
     int i;
@@ -341,12 +343,13 @@ static void robust_sign(omc_controller *m, const omc_real *x, const omc_real *xb
             zr = xbar[i];
         }
         sz = sgn(z);
+        s_ref[i] = sgn(zr); /* sgn((S xbar(k+1))_i): also the steady input's (omc_step) */
         if (sz != OMC_R(0.0) && (OMC_FABS(z) >= c->sign_on[i] ||
                           (sz == m->s_prev[i] && OMC_FABS(z) > c->sign_off[i]))) {
             s[i] = sz;           /* moving (or still moving: hysteresis) */
             m->s_prev[i] = sz;
         } else {                 /* at rest, or creeping below sign_on: the reference */
-            s[i] = OMC_FABS(zr) > c->sign_ref[i] ? sgn(zr) : OMC_R(0.0);
+            s[i] = OMC_FABS(zr) > c->sign_ref[i] ? s_ref[i] : OMC_R(0.0);
             m->s_prev[i] = OMC_R(0.0);
         }
     }
@@ -418,7 +421,7 @@ int omc_step(omc_controller *m, const omc_real *x, const omc_real *xbar, const o
 {
     const omc_config *c;
     int i, j, nb, np, hp, hu, qs;
-    omc_real *p;
+    omc_real *p, s_ref[3];
     omq_info info;
     if (!m || !r) return OMC_STATUS_INVALID_INPUT;
     memset(r, 0, sizeof(*r));
@@ -446,7 +449,7 @@ int omc_step(omc_controller *m, const omc_real *x, const omc_real *xbar, const o
     p = m->p;
     /* sgn(x(k)), with the paper's sgn(0) = 0 or the reference's sign at rest */
     if (c->sign_mode == OMC_SIGN_ROBUST) {
-        robust_sign(m, x, xbar, r->sgn);
+        robust_sign(m, x, xbar, r->sgn, s_ref);
     } else {
         for (i = 0; i < 3; ++i) {
             omc_real s = sgn(x[i]);
@@ -472,30 +475,26 @@ int omc_step(omc_controller *m, const omc_real *x, const omc_real *xbar, const o
             memcpy(pu, ubar, (size_t)(3 * hu) * sizeof(omc_real));
         } else if (c->ubar_mode == OMC_UBAR_STEADY) {
             /* ubar(k+j) holds xbar(k+j+1) in steady state; for j = 0 it is the total
-             * input u(k), so it carries the friction term when compensating */
+             * input u(k), so it carries the friction term when compensating, with the
+             * signs of xbar(k+1) in the sign coordinates (S xbar: robust_sign made them) */
+            if (c->compensate && c->sign_mode != OMC_SIGN_ROBUST)
+                for (i = 0; i < 3; ++i) s_ref[i] = sgn(xbar[i]);
             for (j = 0; j < hu; ++j) {
                 const omc_real *xr = xbar + 3 * j;
                 for (i = 0; i < 3; ++i) {
                     omc_real a = m->Mss[3 * i] * xr[0] + m->Mss[3 * i + 1] * xr[1] +
                                m->Mss[3 * i + 2] * xr[2];
-                    if (j == 0 && c->compensate) {
-                        if (m->have_S) {
-                            const omc_real *Si = m->S;
-                            a += m->F[3 * i] * sgn(Si[0] * xr[0] + Si[1] * xr[1] + Si[2] * xr[2]) +
-                                 m->F[3 * i + 1] * sgn(Si[3] * xr[0] + Si[4] * xr[1] +
-                                                       Si[5] * xr[2]) +
-                                 m->F[3 * i + 2] * sgn(Si[6] * xr[0] + Si[7] * xr[1] +
-                                                       Si[8] * xr[2]);
-                        } else {
-                            a += m->F[3 * i] * sgn(xr[0]) + m->F[3 * i + 1] * sgn(xr[1]) +
-                                 m->F[3 * i + 2] * sgn(xr[2]);
-                        }
+                    if (j == 0) {
+                        if (c->compensate)
+                            a += m->F[3 * i] * s_ref[0] + m->F[3 * i + 1] * s_ref[1] +
+                                 m->F[3 * i + 2] * s_ref[2];
+                        /* offset-free: the target u_s of the actual input is the nominal
+                         * one minus d_hat (Pannocchia & Rawlings 2003); the slot holds the
+                         * reference of u_c(k) + u_f - d_hat (p[3..5] carries -d_hat).
+                         * For j >= 1 the slot is the reference of u_c(k+j) = u(k+j) +
+                         * d_hat, the nominal steady input itself. */
+                        if (c->observer) a -= r->d_hat[i];
                     }
-                    /* offset-free: the target u_s of the actual input is the nominal
-                     * one minus d_hat (Pannocchia & Rawlings 2003); the slot holds
-                     * the reference of u_c(k+j) - d_hat for j >= 1, of u_c(k) + u_f -
-                     * d_hat for j = 0 (where p[3..5] already carries -d_hat) */
-                    if (c->observer) a -= r->d_hat[i];
                     pu[3 * j + i] = a;
                 }
             }
@@ -503,8 +502,8 @@ int omc_step(omc_controller *m, const omc_real *x, const omc_real *xbar, const o
             memset(pu, 0, (size_t)(3 * hu) * sizeof(omc_real));
         }
         /* offset-free: u(k+j) = u_c(k+j) - d_hat for j >= 1, so the reference of
-         * u_c(k+j) is ubar(k+j) + d_hat */
-        if (c->observer)
+         * u_c(k+j) is ubar(k+j) + d_hat (the steady one has it already, above) */
+        if (c->observer && c->ubar_mode != OMC_UBAR_STEADY)
             for (j = 1; j < hu; ++j)
                 for (i = 0; i < 3; ++i) pu[3 * j + i] += r->d_hat[i];
     }
@@ -545,8 +544,14 @@ int omc_step(omc_controller *m, const omc_real *x, const omc_real *xbar, const o
         if (c->observer) observer_predict(m, r);
         return r->status;
     }
-    memcpy(m->p_last, p, (size_t)np * sizeof(omc_real));
-    memcpy(m->zb_last, m->zb, (size_t)nb * sizeof(omc_real));
+    { /* this step is the last solved one: swap the buffers instead of copying them */
+        omc_real *t = m->p_last;
+        m->p_last = p;
+        m->p = t;
+        t = m->zb_last;
+        m->zb_last = m->zb;
+        m->zb = t;
+    }
     if (c->observer) memcpy(m->d_last, r->d_hat, 3 * sizeof(omc_real));
     m->have_plan = 1;
     m->plan_fresh = 0;

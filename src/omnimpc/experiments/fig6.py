@@ -201,7 +201,8 @@ def _report(per: dict, controllers, plant: PlantSpec = MODEL_PLANT) -> str:
     if plant.physics:
         lines += ["", "On the physics robot the friction sits at the wheels (docs/model.md",
                   "sec. 11): the paper's per-axis compensation (MPC-COMP) compensates what its",
-                  "parameters carry per axis (nothing with a per-wheel parameter file), and",
+                  "parameters carry per axis (with a per-wheel parameter file the per-axis",
+                  "equivalent of the wheels' friction, with a warning), and",
                   "one encoder count switches it on all three axes; MPC-COMP-W compensates",
                   "each wheel from its own speed, MPC-COMP-OF also removes what is left",
                   "(docs/mpc.md sec. 11-12).  The last column is the largest true |w| after",
