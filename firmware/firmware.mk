@@ -16,9 +16,10 @@
 #                                     both cores (firmware/tools/stress.py); all must pass
 #   make firmware-size                text/data/bss, worst stack depth, what libc is linked
 #   make firmware-bench               instructions per sign / verify on both boards (QEMU -icount)
-#   make footprint                    the exported controller on Cortex-M4F (float) / M7 (double):
-#                                     flash, RAM, stack, instructions per step under QEMU -icount
-#   make export-check                 the exported controller: freestanding -Werror, nm -u
+#   make footprint                    every exported controller x solver on Cortex-M4F (float) /
+#                                     M7 (double): flash, RAM, stack, instructions per step under
+#                                     QEMU -icount over its closed loop (MPC-COMP-OF's budget)
+#   make export-check                 exported MPC-COMP / -OF, both solvers: freestanding -Werror, nm -u
 
 FW_OUT    := build/firmware
 FW_WARN   := -std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion
@@ -56,7 +57,11 @@ FW_KELF    = $(FW_OUT)/$(1)-key/omnimpc-robot-$(1).elf
 firmware: $(FW_HOST)
 
 # Onboard mode (README "Onboard mode"): the same firmware with an exported controller
-# (omnimpc export, MPC-COMP of Table I) run in its tick: -DFW_ONBOARD; the M4F in float.
+# run in its tick: -DFW_ONBOARD; the M4F in float.  The controller: MPC-COMP-OF of
+# Table I (omnimpc run's default) with the active set, its robust sign for the
+# firmware's encoder (fw_config_default, firmware/src/drive.c: 512 x 4 x 19 counts/rev).
+FW_ONB_CTRL := MPC-COMP-OF
+FW_ONB_CPR  := 38912
 FW_ONB_DIR  := $(FW_OUT)/onboard
 FW_ONB_SRC  := $(FW_ONB_DIR)/omnimpc_robot.c
 FW_HOST_ONB := $(FW_OUT)/omnimpc-robot-host-onboard
@@ -65,8 +70,10 @@ ONB_mps2-an386 := -DOMC_FLOAT
 ONB_mps2-an500 :=
 
 $(FW_ONB_SRC): $(STAMP) core/src/boxqp.c core/src/mpc.c core/include/omnimpc/boxqp.h \
-               core/include/omnimpc/mpc.h src/omnimpc/export.py src/omnimpc/design.py
-	$(VENV)/bin/omnimpc export --controller MPC-COMP --out $(FW_ONB_DIR)
+               core/include/omnimpc/mpc.h src/omnimpc/export.py src/omnimpc/design.py \
+               src/omnimpc/controllers.py firmware/firmware.mk
+	$(VENV)/bin/omnimpc export --controller $(FW_ONB_CTRL) --solver active_set \
+	  --cpr $(FW_ONB_CPR) --out $(FW_ONB_DIR)
 
 $(FW_HOST_ONB): $(FW_APP) $(FW_SIM) $(FW_LINK) firmware/boards/host/hal_host.c $(FW_HDRS) \
                 $(FW_ONB_SRC)
@@ -179,7 +186,7 @@ firmware-qemu: firmware-qemu-build $(STAMP)
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)))
 
 # One target per check, so that `make -k` runs every one whatever fails.
-FW_E2E_QEMU := $(foreach b,$(FW_BOARDS),fw-e2e-$(b) fw-e2e-$(b)-key) fw-e2e-mps2-an386-onboard
+FW_E2E_QEMU := $(foreach b,$(FW_BOARDS),fw-e2e-$(b) fw-e2e-$(b)-key fw-e2e-$(b)-onboard)
 .PHONY: $(FW_E2E_QEMU)
 fw-e2e-qemu: $(FW_E2E_QEMU)
 
@@ -190,13 +197,12 @@ fw-e2e-$(1): firmware-qemu-build $(STAMP)
 fw-e2e-$(1)-key: firmware-qemu-build $(STAMP)
 	$(PY) firmware/tools/e2e.py --name $(1)-key --key $(FW_QKEY) --out $(FW_OUT)/e2e-$(1)-key.json \
 	  -- python3 firmware/tools/qemu_run.py --board $(1) --kernel $(call FW_KELF,$(1))
+fw-e2e-$(1)-onboard: firmware-qemu-build $(STAMP)
+	$(PY) firmware/tools/e2e.py --onboard --no-kill --name $(1)-onboard \
+	  --out $(FW_OUT)/e2e-$(1)-onboard.json -- python3 firmware/tools/qemu_run.py \
+	  --board $(1) --kernel $(call FW_ELF_ONB,$(1))
 endef
 $(foreach b,$(FW_BOARDS),$(eval $(call FW_E2E_QEMU_RULE,$(b))))
-
-fw-e2e-mps2-an386-onboard: firmware-qemu-build $(STAMP)
-	$(PY) firmware/tools/e2e.py --onboard --no-kill --name mps2-an386-onboard \
-	  --out $(FW_OUT)/e2e-mps2-an386-onboard.json -- python3 firmware/tools/qemu_run.py \
-	  --board mps2-an386 --kernel $(call FW_ELF_ONB,mps2-an386)
 
 # The end-to-end checks under load: two busy processes on both cores, STRESS_RUNS rounds.
 STRESS_RUNS ?= 5

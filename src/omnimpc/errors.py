@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 __all__ = ["ParameterError", "InputError", "UsageError", "MissingExtraError", "require_extra",
-           "has_extra"]
+           "has_extra", "CompensationWarning"]
 
 #: optional extra -> the modules it installs (pyproject.toml [project.optional-dependencies])
 EXTRAS = {
@@ -70,3 +70,8 @@ def require_extra(extra: str, what: str) -> None:
             importlib.import_module(m)
         except ImportError as exc:
             raise MissingExtraError(what, extra, exc.name or m) from None
+
+
+class CompensationWarning(UserWarning):
+    """A controller compensates the friction in another form than the parameters give it
+    (omnimpc.design.controller_data: per-wheel friction, a per-axis controller)."""

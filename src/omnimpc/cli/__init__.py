@@ -22,10 +22,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 
-from ..errors import InputError, MissingExtraError, ParameterError, UsageError
+from ..errors import CompensationWarning, InputError, MissingExtraError, ParameterError, UsageError
 from . import export, identify, link, logs, model, reproduce, sweep
-from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, error, shorten
+from ._common import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, error, shorten, warn
 
 __all__ = ["main", "build_parser"]
 
@@ -57,6 +58,13 @@ def _describe_os_error(exc: OSError) -> str:
     return f"{where}{exc.strerror or exc}"
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    if issubclass(category, CompensationWarning):
+        warn(str(message))
+    else:
+        sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``omnimpc`` console script; returns the exit status."""
     from ..link.transport import LinkError
@@ -66,7 +74,10 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help (0) or a usage error (2), already reported
         return int(exc.code or 0)
     try:
-        return args.func(args)
+        with warnings.catch_warnings():  # the library's warnings as one line each, once
+            warnings.simplefilter("once", CompensationWarning)
+            warnings.showwarning = _show_warning
+            return args.func(args)
     except UsageError as exc:
         error(f"{args.command}: {shorten(str(exc), 300)} (see omnimpc {args.command} --help)")
         return EXIT_USAGE

@@ -33,6 +33,7 @@ from ..controllers import available, make_controller
 from ..guidance import TABLE_II, GoalGuidance
 from ..loop import run_closed_loop
 from ..params import TABLE_I, RobotParams
+from .output import file_label
 from .setup import MODEL_PLANT, PlantSpec
 
 __all__ = ["run", "square_metrics", "segment_distance", "PAPER"]
@@ -167,7 +168,7 @@ def run(out_dir: str | Path, params: RobotParams = TABLE_I,
     for name in controllers:
         res = run_closed_loop(make_controller(name, params, **plant.controller_options()),
                               GoalGuidance(TABLE_II), plant.make(params), 40.0,
-                              log_path=out / f"fig6_{name}.csv")
+                              log_path=out / f"fig6_{file_label(name)}.csv")
         runs[name] = res
         per[name] = square_metrics(res)
     _panels(out, runs)
@@ -214,7 +215,8 @@ def _report(per: dict, controllers, plant: PlantSpec = MODEL_PLANT) -> str:
     if plant.physics:
         lines += ["", "On the physics robot the friction sits at the wheels (docs/model.md",
                   "sec. 11): the paper's per-axis compensation (MPC-COMP) compensates what its",
-                  "parameters carry per axis (nothing with a per-wheel parameter file), and",
+                  "parameters carry per axis (with a per-wheel parameter file the per-axis",
+                  "equivalent of the wheels' friction, with a warning), and",
                   "one encoder count switches it on all three axes; MPC-COMP-W compensates",
                   "each wheel from its own speed, MPC-COMP-OF also removes what is left",
                   "(docs/mpc.md sec. 11-12).  The last column is the largest true |w| after",
