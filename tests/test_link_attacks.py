@@ -134,7 +134,8 @@ def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):
             att = subprocess.Popen([sys.executable, "-c", ATTACKER, robot_port, *attacker,
                                     str(tmp_path / "run.csv")], stdout=subprocess.PIPE, text=True)
         _, sup_err = sup.communicate(timeout=150)
-        sent = int(att.communicate(timeout=60)[0]) if att is not None else 0
+        # the attacker waits up to 120 s for the run to start (a hang guard), then attacks
+        sent = int(att.communicate(timeout=200)[0]) if att is not None else 0
         stop_file.write_text("")
         relay.wait(20)
         return {"rc": sup.returncode, "err": sup_err, "attack_sent": sent, "emu": emu,

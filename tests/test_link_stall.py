@@ -216,8 +216,9 @@ def test_square_survives_sigstop(stalled, side, seconds):
     assert again and again[0]["cmd_seq"] > rows[last]["cmd_seq"]  # re-enabled, driven on
     # the log says what happened: the stall as the supervisor saw it
     kinds = {st["side"] for st in s["stalls"]}
-    if side == "supervisor":
-        assert "pc" in kinds and gap >= round(seconds / T) - 1
+    if side == "supervisor":  # it saw itself woken late by the stop (its own clock)
+        late = max(st["periods"] for st in s["stalls"] if st["side"] == "pc")
+        assert late >= round(seconds / T) - 1
     elif seconds > 2 * T:
         assert "robot-silent" in kinds or "robot-behind" in kinds
     emu = json.loads((pair.dir / "emu.json").read_text())
