@@ -28,7 +28,7 @@ same log row), with the plant replaced by the link:
    an emulator making up its ticks) is caught up with, from its newest
    STATUS (the periods skipped are counted, never made up in a burst); a
    robot behind (its clock lost ticks: statuses come regularly but older
-   than expected, two periods in a row) is followed from its next tick.
+   than expected, four periods in a row) is followed from its next tick.
    When statuses come back, the next command enables the motors again (the
    robot's watchdog may have zeroed them) and the guidance goes on from the
    measured pose.
@@ -152,7 +152,8 @@ class Supervisor:
     MIN_WAIT = 0.2      # after a late wake-up, wait at least this long for the status [T_s]
     LAST_CALL = 0.9     # ... but never past this point of the period [T_s]
     NOT_ONBOARD = 5     # onboard: periods of REFERENCEs no STATUS acknowledges -> stop
-    BEHIND = 2          # periods in a row with only older statuses: the robot's clock is behind
+    BEHIND = 4          # periods in a row with only older statuses: the robot's clock is behind
+                        # (fewer: a robot running late, that will make its ticks up)
     MAX_STALLS = 100    # stall records kept in the summary (stall_counts counts them all)
 
     def __init__(self, session: LinkSession, controller, guidance, params: RobotParams, *,
@@ -368,9 +369,10 @@ class Supervisor:
                     k += ahead
                     deadline = t0 + k * T
             elif heard:
-                # Statuses come, but older than the schedule expects.  Once, it is a late
-                # status (the next one catches up); twice in a row, the robot's clock is
-                # behind ours (it lost ticks in a stall): follow it from here.
+                # Statuses come, but older than the schedule expects.  Once or twice, it is
+                # a late status or a robot running late (it makes its ticks up); BEHIND
+                # periods in a row, the robot's clock is behind ours (it lost ticks in a
+                # stall): follow it from here.
                 behind_run += 1
                 if behind_run >= self.BEHIND:
                     behind = want - self.odo.periods
