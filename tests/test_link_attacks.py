@@ -116,7 +116,7 @@ def finish(p, err):
 
 def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):
     """robot-sim + relay + run (+ an attacker process); returns the pieces to check."""
-    emu, robot_port, emu_err = start([*PY, "robot-sim", "--port", "pty", "--duration", "80",
+    emu, robot_port, emu_err = start([*PY, "robot-sim", "--port", "pty", "--duration", "300",
                                       "--log", str(tmp_path / "emu.csv"), "--summary",
                                       str(tmp_path / "emu.json"), *robot_args], tmp_path, "emu")
     stop_file = tmp_path / "stop"
