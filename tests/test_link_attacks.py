@@ -132,10 +132,15 @@ def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         if attacker is not None:
             att = subprocess.Popen([sys.executable, "-c", ATTACKER, robot_port, *attacker,
-                                    str(tmp_path / "run.csv")], stdout=subprocess.PIPE, text=True)
+                                    str(tmp_path / "run.csv")], stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True)
         _, sup_err = sup.communicate(timeout=150)
         # the attacker waits up to 120 s for the run to start (a hang guard), then attacks
-        sent = int(att.communicate(timeout=200)[0]) if att is not None else 0
+        sent = 0
+        if att is not None:
+            out, att_err = att.communicate(timeout=200)
+            assert att.returncode == 0, att_err[-1500:]
+            sent = int(out)
         stop_file.write_text("")
         relay.wait(20)
         return {"rc": sup.returncode, "err": sup_err, "attack_sent": sent, "emu": emu,
