@@ -374,9 +374,13 @@ def main():
                 res["stderr"] = err[-2000:]
             if not args.no_kill:
                 robot_desc = s.get("robot", {})
-                res["watchdog_kill"] = kill_supervisor_check(
-                    robot.port, tmp, robot_desc.get("period_ms", 50),
-                    robot_desc.get("watchdog_ms", 150), args.key)
+                for attempt in range(1, 4):  # again only when QEMU lost the deciding status
+                    res["watchdog_kill"] = kill_supervisor_check(
+                        robot.port, tmp, robot_desc.get("period_ms", 50),
+                        robot_desc.get("watchdog_ms", 150), args.key)
+                    res["watchdog_kill"]["attempts"] = attempt
+                    if res["watchdog_kill"].get("first_zero_is_seen", True):
+                        break
                 recorded = []
                 auth = None
                 if args.key:
