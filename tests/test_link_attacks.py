@@ -142,7 +142,7 @@ def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):
             assert att.returncode == 0, att_err[-1500:]
             sent = int(out)
         stop_file.write_text("")
-        relay.wait(20)
+        relay.wait(120)  # a hang guard: its writes to a robot slowed by a flood may block
         return {"rc": sup.returncode, "err": sup_err, "attack_sent": sent, "emu": emu,
                 "emu_err": emu_err, "robot_port": robot_port, "relay": (relay, relay_err)}
     except BaseException:
