@@ -122,7 +122,7 @@ def finish(p, err):
 
 def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):
     """robot-sim + relay + run (+ an attacker process); returns the pieces to check."""
-    emu, robot_port, emu_err = start([*PY, "robot-sim", "--port", "pty", "--duration", "80",
+    emu, robot_port, emu_err = start([*PY, "robot-sim", "--port", "pty", "--duration", "300",
                                       "--log", str(tmp_path / "emu.csv"), "--summary",
                                       str(tmp_path / "emu.json"),
                                       *(robot_args or ["--insecure"])], tmp_path, "emu")
@@ -140,11 +140,17 @@ def run_square(tmp_path, robot_args, run_args, attacker=None, replay_delay=0.0):
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         if attacker is not None:
             att = subprocess.Popen([sys.executable, "-c", ATTACKER, robot_port, *attacker,
-                                    str(tmp_path / "run.csv")], stdout=subprocess.PIPE, text=True)
+                                    str(tmp_path / "run.csv")], stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True)
         _, sup_err = sup.communicate(timeout=150)
-        sent = int(att.communicate(timeout=60)[0]) if att is not None else 0
+        # the attacker waits up to 120 s for the run to start (a hang guard), then attacks
+        sent = 0
+        if att is not None:
+            out, att_err = att.communicate(timeout=200)
+            assert att.returncode == 0, att_err[-1500:]
+            sent = int(out)
         stop_file.write_text("")
-        relay.wait(20)
+        relay.wait(120)  # a hang guard: its writes to a robot slowed by a flood may block
         return {"rc": sup.returncode, "err": sup_err, "attack_sent": sent, "emu": emu,
                 "emu_err": emu_err, "robot_port": robot_port, "relay": (relay, relay_err)}
     except BaseException:
