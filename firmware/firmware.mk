@@ -24,7 +24,7 @@ FW_APP    := firmware/src/drive.c firmware/src/timebase.c firmware/src/robot.c f
 FW_SIM    := firmware/sim/omc_plant.c firmware/sim/sim_robot.c
 FW_LINK   := core/src/link.c core/src/sha256.c
 FW_HDRS   := $(wildcard firmware/include/omnimpc_fw/*.h firmware/sim/*.h) core/include/omnimpc/link.h \
-             firmware/boards/mps2/mps2_regs.h
+             firmware/boards/mps2/mps2_regs.h firmware/boards/armv7m_regs.h
 FW_HOST   := $(FW_OUT)/omnimpc-robot-host
 FW_CC     ?= cc
 # -ffp-contract=off: no fused multiply-adds, the plant's arithmetic is CPython's
@@ -38,8 +38,13 @@ CPU_mps2-an500 := -mcpu=cortex-m7 -mthumb -mfloat-abi=hard -mfpu=fpv5-d16
 ARM_CFLAGS = $(FW_WARN) -O2 -g -ffp-contract=off -ffunction-sections -fdata-sections \
              -fstack-usage $(FW_INC)
 ARM_LDFLAGS := -nostartfiles --specs=nano.specs -Tfirmware/boards/mps2/mps2.ld -Wl,--gc-sections
-FW_MPS2   := firmware/boards/mps2/startup.c firmware/boards/mps2/hal_mps2.c
+FW_MPS2   := firmware/boards/mps2/startup.c firmware/boards/mps2/hal_mps2.c firmware/boards/link_key.c
 FW_ELF     = $(FW_OUT)/$(1)/omnimpc-robot-$(1).elf
+# STM32F405/407 (README "Bring-up"): the register-level HAL of firmware/boards/stm32f405/
+FW_ST      := firmware/boards/stm32f405
+FW_ST_SRC  := $(FW_ST)/startup_stm32f405.c $(FW_ST)/hal_stm32f405.c $(FW_ST)/stm32_periph.c \
+              firmware/boards/link_key.c
+FW_ST_HDRS := $(FW_ST)/stm32f405_regs.h $(FW_ST)/stm32_periph.h firmware/boards/armv7m_regs.h
 FW_PKGS   := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
 # signed link (docs/protocol.md sec. 8): the test key, and the images with a key in flash
 FW_E2E_KEY := $(FW_OUT)/e2e.key
@@ -47,9 +52,10 @@ FW_QKEY    := $(or $(KEY),$(FW_E2E_KEY))
 FW_KELF    = $(FW_OUT)/$(1)-key/omnimpc-robot-$(1).elf
 
 .PHONY: firmware firmware-test firmware-qemu firmware-qemu-build firmware-qemu-run \
-        firmware-toolchain firmware-size firmware-bench FW_FORCE footprint export-check
+        firmware-toolchain firmware-size firmware-bench FW_FORCE footprint export-check \
+        firmware-stm32 flash
 
-firmware: $(FW_HOST)
+firmware: $(if $(filter stm32f405,$(BOARD)),firmware-stm32,$(FW_HOST))
 
 # Onboard mode (README "Onboard mode"): the same firmware with an exported controller
 # (omnimpc export, MPC-COMP of Table I) run in its tick: -DFW_ONBOARD; the M4F in float.
@@ -86,14 +92,24 @@ $(FW_OUT)/test_fw_onboard: firmware/tests/test_fw_onboard.c firmware/tests/fake_
 	$(FW_CC) $(FW_CFLAGS) -DFW_ONBOARD -DFW_INSECURE -Ifirmware/tests -Ifirmware/tests/onboard_stub \
 	  firmware/tests/test_fw_onboard.c firmware/tests/fake_hal.c $(FW_APP) $(FW_LINK) -o $@ -lm
 
+# The STM32F405's motor-side code against a register file in RAM (firmware/tests/test_stm32_regs.c):
+# the peripheral base redirected, the IWDG's key writes logged.
+$(FW_OUT)/test_stm32_regs: firmware/tests/test_stm32_regs.c $(FW_ST)/stm32_periph.c $(FW_ST_HDRS) \
+                           firmware/src/drive.c $(FW_HDRS) core/tests/testkit.h
+	@mkdir -p $(FW_OUT)
+	$(FW_CC) $(FW_CFLAGS) -I$(FW_ST) -Icore/tests '-DSTM32_APB_BASE=((uintptr_t)stm32_regfile)' \
+	  '-DSTM32_IWDG_KEY(k)=test_iwdg_key(k)' -include firmware/tests/test_stm32_regs.h \
+	  firmware/tests/test_stm32_regs.c $(FW_ST)/stm32_periph.c firmware/src/drive.c -o $@ -lm
+
 # A key for the tests only (mode 0600, omnimpc.link.keys); never replaced once made.
 $(FW_E2E_KEY): | $(STAMP)
 	@mkdir -p $(FW_OUT)
 	$(PY) -c "import sys; from omnimpc.link.keys import generate_key_file as g; g(sys.argv[1])" $@
 
 firmware-test: $(FW_OUT)/test_fw $(FW_OUT)/test_fw_onboard $(FW_HOST) $(FW_HOST_ONB) $(STAMP) \
-               $(FW_E2E_KEY)
+               $(FW_E2E_KEY) $(FW_OUT)/test_stm32_regs
 	./$(FW_OUT)/test_fw
+	./$(FW_OUT)/test_stm32_regs
 	./$(FW_OUT)/test_fw_onboard
 	$(PY) -m pytest -q tests/test_firmware_key.py
 	$(PY) firmware/tools/e2e.py --name host --out $(FW_OUT)/e2e-host.json -- ./$(FW_HOST) --port pty \
@@ -147,6 +163,43 @@ $(call FW_KELF,$(1)): $(FW_APP) $(FW_SIM) $(FW_LINK) $(FW_MPS2) firmware/boards/
 endef
 $(foreach b,$(FW_BOARDS),$(eval $(call FW_KELF_RULE,$(b))))
 FW_FORCE:
+
+# The STM32F405 image: `make firmware BOARD=stm32f405 [KEY=FILE]` (without KEY: -DFW_INSECURE, an
+# unauthenticated link), .elf .bin .hex; `make flash BOARD=stm32f405 [KEY=FILE] [FLASH_TOOL=openocd]`.
+ST_CPU      := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
+ST_LDFLAGS  := -nostartfiles --specs=nano.specs -T$(FW_ST)/stm32f405.ld -Wl,--gc-sections
+FW_ST_OUT   := $(FW_OUT)/stm32f405$(if $(KEY),-key)
+FW_ST_ELF   := $(FW_ST_OUT)/omnimpc-robot-stm32f405.elf
+FLASH_TOOL  ?= st-flash
+FLASH_PKG_st-flash := stlink-tools
+FLASH_PKG_openocd  := openocd
+
+$(FW_OUT)/stm32f405-key/fw_link_key.h: FW_FORCE | $(FW_QKEY)
+	@mkdir -p $(@D)
+	@python3 firmware/tools/key_header.py $(FW_QKEY) $@
+
+$(FW_ST_ELF): $(FW_APP) $(FW_LINK) $(FW_ST_SRC) $(FW_ST)/stm32f405.ld $(FW_HDRS) $(FW_ST_HDRS) \
+              $(if $(KEY),$(FW_OUT)/stm32f405-key/fw_link_key.h)
+	@mkdir -p $(@D)
+	umask 077 && $(ARM_CC) $(ST_CPU) $(ARM_CFLAGS) -I$(FW_ST) \
+	  $(if $(KEY),-DFW_HAVE_LINK_KEY -I$(FW_OUT)/stm32f405-key,-DFW_INSECURE) \
+	  $(FW_APP) $(FW_LINK) $(FW_ST_SRC) $(ST_LDFLAGS) -Wl,-Map=$(@:.elf=.map) -o $@ -lm
+
+%.bin: %.elf
+	umask 077 && arm-none-eabi-objcopy -O binary $< $@
+%.hex: %.elf
+	umask 077 && arm-none-eabi-objcopy -O ihex $< $@
+
+firmware-stm32: firmware-toolchain
+	@$(MAKE) --no-print-directory $(FW_ST_ELF:.elf=.bin) $(FW_ST_ELF:.elf=.hex) >&2
+	python3 firmware/tools/size_report.py $(FW_ST_ELF)
+
+# Flashing needs the board on an ST-LINK (README "Bring-up"); not run by any test.
+flash: firmware-stm32
+	@command -v $(FLASH_TOOL) >/dev/null || apt-get install -y $(FLASH_PKG_$(FLASH_TOOL)) >&2 \
+	  || { apt-get update >&2 && apt-get install -y $(FLASH_PKG_$(FLASH_TOOL)) >&2; }
+	$(if $(filter openocd,$(FLASH_TOOL)),openocd -f board/stm32f4discovery.cfg \
+	  -c "program $(FW_ST_ELF) verify reset exit",st-flash --reset write $(FW_ST_ELF:.elf=.bin) 0x08000000)
 
 firmware-qemu-build: firmware-toolchain $(if $(KEY),,$(FW_E2E_KEY))
 	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)) \

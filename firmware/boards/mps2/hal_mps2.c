@@ -7,9 +7,7 @@
  * encoders.  A real board replaces the sim_robot calls with its PWM timers,
  * GPIOs, quadrature timers and ADC (README.md, "Bring-up").
  *
- * Link key (docs/protocol.md sec. 9): compiled in from a generated header
- * (`make firmware-qemu KEY=FILE` writes fw_link_key.h and defines
- * FW_HAVE_LINK_KEY); without it the board has no key (unauthenticated link).
+ * Link key (docs/protocol.md sec. 9): boards/link_key.c.
  * Entropy: these boards have no TRNG; hal_random() is a WEAK fallback (timer
  * jitter through SHA-256, below).  A real board must use its TRNG.
  */
@@ -220,28 +218,7 @@ int hal_pose(float pose[3], float twist[3])
     return 1;
 }
 
-/* ---- link key and entropy (docs/protocol.md sec. 8, 9) ----------------------- */
-#if !defined(FW_HAVE_LINK_KEY) && !defined(FW_INSECURE)
-#error "no link key: build with KEY=FILE (FW_HAVE_LINK_KEY), or -DFW_INSECURE for an unauthenticated image (docs/protocol.md sec. 9)"
-#endif
-#ifdef FW_HAVE_LINK_KEY
-#include "fw_link_key.h" /* FW_LINK_KEY_BYTES: 32 initialisers, generated at build time */
-static const uint8_t g_link_key[32] = {FW_LINK_KEY_BYTES};
-#endif
-
-int hal_link_key(uint8_t key[32])
-{
-#ifdef FW_HAVE_LINK_KEY
-    unsigned i;
-    for (i = 0; i < 32u; i++)
-        key[i] = g_link_key[i];
-    return 1;
-#else
-    (void)key;
-    return 0;
-#endif
-}
-
+/* ---- entropy (docs/protocol.md sec. 8); the key: boards/link_key.c ----------- */
 /* WEAK entropy, for the emulated boards only: the SysTick counter, free-running
  * at the core clock, sampled after busy loops whose lengths depend on what was
  * sampled so far, 64 samples hashed with SHA-256.  Under QEMU the counter

@@ -14,7 +14,7 @@ void SysTick_Handler(void);
 void UART0RX_Handler(void);
 void UART0TX_Handler(void);
 
-#define SCB_CPACR (*(volatile uint32_t *)0xE000ED88u)
+#include "../armv7m_regs.h"
 
 void Reset_Handler(void)
 {
