@@ -6,7 +6,8 @@
 #                                     signed (a test key build/firmware/e2e.key, made when missing),
 #                                     and onboard (an exported controller, README "Onboard mode");
 #                                     the watchdog under a PING flood (firmware/tools/flood.py)
-#   make firmware-qemu [KEY=FILE]     cross build + end to end on mps2-an386 and mps2-an500,
+#   make firmware BOARD=stm32f405 [KEY=FILE]   the STM32F405 image (.elf .bin .hex); make flash BOARD=...
+#   make firmware-qemu [KEY=FILE]     cross build + end to end on mps2-an386, mps2-an500 and netduinoplus2,
 #                                     unsigned (built -DFW_INSECURE: without it and without a
 #                                     key an image does not build), and signed with the key FILE compiled into the
 #                                     image (build/firmware/<board>-key/; default: e2e.key)
@@ -38,7 +39,8 @@ CPU_mps2-an500 := -mcpu=cortex-m7 -mthumb -mfloat-abi=hard -mfpu=fpv5-d16
 ARM_CFLAGS = $(FW_WARN) -O2 -g -ffp-contract=off -ffunction-sections -fdata-sections \
              -fstack-usage $(FW_INC)
 ARM_LDFLAGS := -nostartfiles --specs=nano.specs -Tfirmware/boards/mps2/mps2.ld -Wl,--gc-sections
-FW_MPS2   := firmware/boards/mps2/startup.c firmware/boards/mps2/hal_mps2.c firmware/boards/link_key.c
+FW_MPS2   := firmware/boards/mps2/startup.c firmware/boards/mps2/hal_mps2.c firmware/boards/link_key.c \
+             firmware/boards/weak_entropy.c
 FW_ELF     = $(FW_OUT)/$(1)/omnimpc-robot-$(1).elf
 # STM32F405/407 (README "Bring-up"): the register-level HAL of firmware/boards/stm32f405/
 FW_ST      := firmware/boards/stm32f405
@@ -167,7 +169,7 @@ FW_FORCE:
 # The STM32F405 image: `make firmware BOARD=stm32f405 [KEY=FILE]` (without KEY: -DFW_INSECURE, an
 # unauthenticated link), .elf .bin .hex; `make flash BOARD=stm32f405 [KEY=FILE] [FLASH_TOOL=openocd]`.
 ST_CPU      := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
-ST_LDFLAGS  := -nostartfiles --specs=nano.specs -T$(FW_ST)/stm32f405.ld -Wl,--gc-sections
+ST_LDFLAGS  = -nostartfiles --specs=nano.specs -L$(FW_ST) -T$(FW_ST)/$(1).ld -Wl,--gc-sections
 FW_ST_OUT   := $(FW_OUT)/stm32f405$(if $(KEY),-key)
 FW_ST_ELF   := $(FW_ST_OUT)/omnimpc-robot-stm32f405.elf
 FLASH_TOOL  ?= st-flash
@@ -178,12 +180,28 @@ $(FW_OUT)/stm32f405-key/fw_link_key.h: FW_FORCE | $(FW_QKEY)
 	@mkdir -p $(@D)
 	@python3 firmware/tools/key_header.py $(FW_QKEY) $@
 
-$(FW_ST_ELF): $(FW_APP) $(FW_LINK) $(FW_ST_SRC) $(FW_ST)/stm32f405.ld $(FW_HDRS) $(FW_ST_HDRS) \
+$(FW_ST_ELF): $(FW_APP) $(FW_LINK) $(FW_ST_SRC) $(wildcard $(FW_ST)/*.ld) $(FW_HDRS) $(FW_ST_HDRS) \
               $(if $(KEY),$(FW_OUT)/stm32f405-key/fw_link_key.h)
 	@mkdir -p $(@D)
 	umask 077 && $(ARM_CC) $(ST_CPU) $(ARM_CFLAGS) -I$(FW_ST) \
 	  $(if $(KEY),-DFW_HAVE_LINK_KEY -I$(FW_OUT)/stm32f405-key,-DFW_INSECURE) \
-	  $(FW_APP) $(FW_LINK) $(FW_ST_SRC) $(ST_LDFLAGS) -Wl,-Map=$(@:.elf=.map) -o $@ -lm
+	  $(FW_APP) $(FW_LINK) $(FW_ST_SRC) $(call ST_LDFLAGS,stm32f405) -Wl,-Map=$(@:.elf=.map) -o $@ -lm
+
+# The same HAL on QEMU's netduinoplus2 (an STM32F405): the simulated robot for PWM, encoders and
+# ADC (-DSTM32_SIM_ROBOT), USART1 on a pty; unsigned (-DFW_INSECURE) and keyed (FW_QKEY).
+FW_NP2      = $(FW_OUT)/netduinoplus2$(1)/omnimpc-robot-netduinoplus2.elf
+FW_NP2_SRC := $(FW_ST_SRC) firmware/boards/weak_entropy.c $(FW_SIM)
+$(call FW_NP2,): $(FW_APP) $(FW_LINK) $(FW_NP2_SRC) $(wildcard $(FW_ST)/*.ld) $(FW_HDRS) $(FW_ST_HDRS)
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ST_CPU) $(ARM_CFLAGS) -I$(FW_ST) -DSTM32_SIM_ROBOT -DFW_INSECURE $(FW_APP) $(FW_LINK) \
+	  $(FW_NP2_SRC) $(call ST_LDFLAGS,netduinoplus2) -Wl,-Map=$(@:.elf=.map) -o $@ -lm
+$(FW_OUT)/netduinoplus2-key/fw_link_key.h: FW_FORCE | $(FW_QKEY)
+	@mkdir -p $(@D)
+	@python3 firmware/tools/key_header.py $(FW_QKEY) $@
+$(call FW_NP2,-key): $(FW_APP) $(FW_LINK) $(FW_NP2_SRC) $(wildcard $(FW_ST)/*.ld) $(FW_HDRS) $(FW_ST_HDRS) \
+                     $(FW_OUT)/netduinoplus2-key/fw_link_key.h
+	umask 077 && $(ARM_CC) $(ST_CPU) $(ARM_CFLAGS) -I$(FW_ST) -DSTM32_SIM_ROBOT -DFW_HAVE_LINK_KEY \
+	  -I$(@D) $(FW_APP) $(FW_LINK) $(FW_NP2_SRC) $(call ST_LDFLAGS,netduinoplus2) -Wl,-Map=$(@:.elf=.map) -o $@ -lm
 
 %.bin: %.elf
 	umask 077 && arm-none-eabi-objcopy -O binary $< $@
@@ -203,7 +221,7 @@ flash: firmware-stm32
 
 firmware-qemu-build: firmware-toolchain $(if $(KEY),,$(FW_E2E_KEY))
 	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)) \
-	  $(call FW_ELF_ONB,$(b))) >&2
+	  $(call FW_ELF_ONB,$(b))) $(call FW_NP2,) $(call FW_NP2,-key) >&2
 
 # Everything but the pty path goes to stderr: the path is stdout's first line.
 firmware-qemu-run:
@@ -216,10 +234,16 @@ firmware-qemu: firmware-qemu-build $(STAMP)
 	$(foreach b,$(FW_BOARDS),$(PY) firmware/tools/e2e.py --name $(b)-key --key $(FW_QKEY) \
 	  --out $(FW_OUT)/e2e-$(b)-key.json \
 	  -- python3 firmware/tools/qemu_run.py --board $(b) --kernel $(call FW_KELF,$(b)) &&) true
+	$(PY) firmware/tools/e2e.py --name netduinoplus2 --out $(FW_OUT)/e2e-netduinoplus2.json \
+	  -- python3 firmware/tools/qemu_run.py --board netduinoplus2 --kernel $(call FW_NP2,)
+	$(PY) firmware/tools/e2e.py --name netduinoplus2-key --key $(FW_QKEY) \
+	  --out $(FW_OUT)/e2e-netduinoplus2-key.json \
+	  -- python3 firmware/tools/qemu_run.py --board netduinoplus2 --kernel $(call FW_NP2,-key)
 	$(PY) firmware/tools/e2e.py --onboard --no-kill --name mps2-an386-onboard \
 	  --out $(FW_OUT)/e2e-mps2-an386-onboard.json -- python3 firmware/tools/qemu_run.py \
 	  --board mps2-an386 --kernel $(call FW_ELF_ONB,mps2-an386)
-	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)))
+	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b))) \
+	  $(call FW_NP2,) $(call FW_NP2,-key)
 
 firmware-size: firmware-qemu-build
 	python3 firmware/tools/size_report.py $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)))

@@ -21,7 +21,7 @@ PTY = re.compile(r"char device redirected to (/dev/\S+)")
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--board", required=True, choices=["mps2-an386", "mps2-an500"])
+    ap.add_argument("--board", required=True, choices=["mps2-an386", "mps2-an500", "netduinoplus2"])
     ap.add_argument("--kernel", required=True)
     ap.add_argument("--qemu", default="qemu-system-arm")
     args = ap.parse_args()

@@ -97,7 +97,9 @@ def analyse(elf):
             memo[f, prune] = (frame.get(f, 0) + best, [f, *via])
         return memo[f, prune]
 
-    roots = {"main": "Reset_Handler", "uart_isr": "UART0RX_Handler", "tick_isr": "SysTick_Handler"}
+    # the UART's receive interrupt: mps2's CMSDK UART0, or the STM32F405's USART1
+    uart = next((f for f in ("UART0RX_Handler", "USART1_IRQHandler") if f in frame), "UART0RX_Handler")
+    roots = {"main": "Reset_Handler", "uart_isr": uart, "tick_isr": "SysTick_Handler"}
     for key, fn in roots.items():
         d, p = depth(fn)
         out[f"stack_{key}"] = d

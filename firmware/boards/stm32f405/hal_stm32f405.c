@@ -9,7 +9,8 @@
  *
  * -DSTM32_SIM_ROBOT (the QEMU netduinoplus2 image, README.md "Bring-up"): the
  * simulated robot (sim_robot.h) in place of PWM, encoders and ADC, and no clock
- * set-up (QEMU has no RCC model; its netduinoplus2 runs the core at 168 MHz).
+ * set-up (QEMU has no RCC model; its netduinoplus2 runs the core at 168 MHz), and
+ * the weak entropy of boards/weak_entropy.c (QEMU has no RNG model either).
  */
 #include <stdint.h>
 
@@ -53,6 +54,7 @@ static uint32_t irq_save(void)
 
 static void irq_restore(uint32_t primask) { __asm volatile("msr primask, %0" ::"r"(primask) : "memory"); }
 
+#ifndef STM32_SIM_ROBOT /* the clock and the RNG of real silicon */
 static int wait_set(volatile uint32_t *reg, uint32_t mask, uint32_t want)
 {
     uint32_t n;
@@ -61,6 +63,7 @@ static int wait_set(volatile uint32_t *reg, uint32_t mask, uint32_t want)
             return 1;
     return 0;
 }
+#endif
 
 /* RM0090 sec. 6.3.2-6.3.3 and 7.2: VCO in = 1 MHz (M = source / 1 MHz), VCO =
  * 336 MHz, SYSCLK = VCO / 2 = 168 MHz, 48 MHz = VCO / 7; AHB 168, APB1 42, APB2 84
@@ -296,6 +299,7 @@ int hal_pose(float pose[3], float twist[3])
 }
 #endif
 
+#ifndef STM32_SIM_ROBOT /* QEMU has no RNG: boards/weak_entropy.c there */
 /* The session nonce from the RNG (RM0090 sec. 24.3): 32-bit words, each after
  * DRDY; the first word after RNGEN only seeds the continuous test (each word must
  * differ from the one before, sec. 24.3.1); a seed or clock error restarts it.  No
@@ -339,6 +343,7 @@ void hal_random(uint8_t *buf, size_t n)
     prev = w = 0;
     RNG_CR = 0u;
 }
+#endif
 
 int main(void)
 {

@@ -2,7 +2,7 @@
  * startup_stm32f405.c - reset and vector table of the STM32F405/407: copy .data,
  * zero .bss, enable the FPU, main().  Exception numbers: ARMv7-M ARM B1.5.2; the
  * 82 external interrupts: RM0090 sec. 12.2, Table 61 (USART1 = IRQ 37).  The stack
- * is in the core-coupled RAM (stm32f405.ld), on at reset (RCC_AHB1ENR.CCMDATARAMEN).
+ * is in the core-coupled RAM (stm32f405.ld; in SRAM on QEMU, netduinoplus2.ld), on at reset (RCC_AHB1ENR.CCMDATARAMEN).
  */
 #include <stdint.h>
 

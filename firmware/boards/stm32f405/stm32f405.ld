@@ -10,46 +10,5 @@ MEMORY
   CCM   (rw)  : ORIGIN = 0x10000000, LENGTH = 64K
 }
 
-STACK_SIZE = 16K;
-
-SECTIONS
-{
-  .text :
-  {
-    KEEP(*(.isr_vector))
-    *(.text*)
-    *(.rodata*)
-    . = ALIGN(4);
-  } > FLASH
-
-  .ARM.exidx : { *(.ARM.exidx*) } > FLASH
-
-  _sidata = LOADADDR(.data);
-  .data :
-  {
-    . = ALIGN(4);
-    _sdata = .;
-    *(.data*)
-    . = ALIGN(4);
-    _edata = .;
-  } > RAM AT > FLASH
-
-  .bss (NOLOAD) :
-  {
-    . = ALIGN(4);
-    _sbss = .;
-    *(.bss*)
-    *(COMMON)
-    . = ALIGN(4);
-    _ebss = .;
-  } > RAM
-
-  .stack (NOLOAD) :
-  {
-    . = ALIGN(8);
-    _sstack = .;
-    . = . + STACK_SIZE;
-    . = ALIGN(8);
-    _estack = .;
-  } > CCM
-}
+REGION_ALIAS("STACK_RAM", CCM);
+INCLUDE stm32f405_sections.ld
