@@ -98,7 +98,8 @@ def analyse(elf):
         return memo[f, prune]
 
     # the UART's receive interrupt: mps2's CMSDK UART0, or the STM32F405's USART1
-    uart = next((f for f in ("UART0RX_Handler", "USART1_IRQHandler") if f in frame), "UART0RX_Handler")
+    uarts = ("UART0RX_Handler", "USART1_IRQHandler")
+    uart = next((f for f in uarts if f in frame), uarts[0])
     roots = {"main": "Reset_Handler", "uart_isr": uart, "tick_isr": "SysTick_Handler"}
     for key, fn in roots.items():
         d, p = depth(fn)
