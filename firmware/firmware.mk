@@ -166,11 +166,13 @@ endef
 $(foreach b,$(FW_BOARDS),$(eval $(call FW_KELF_RULE,$(b))))
 FW_FORCE:
 
-# The STM32F405 image: `make firmware BOARD=stm32f405 [KEY=FILE]` (without KEY: -DFW_INSECURE, an
-# unauthenticated link), .elf .bin .hex; `make flash BOARD=stm32f405 [KEY=FILE] [FLASH_TOOL=openocd]`.
+# The STM32F405 image: `make firmware BOARD=stm32f405 [KEY=FILE] [ONBOARD=1]` (without KEY:
+# -DFW_INSECURE, an unauthenticated link), .elf .bin .hex; `make flash BOARD=stm32f405 [KEY=FILE] [FLASH_TOOL=openocd]`.
 ST_CPU      := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 ST_LDFLAGS  = -nostartfiles --specs=nano.specs -L$(FW_ST) -T$(FW_ST)/$(1).ld -Wl,--gc-sections
-FW_ST_OUT   := $(FW_OUT)/stm32f405$(if $(KEY),-key)
+FW_ST_OUT   := $(FW_OUT)/stm32f405$(if $(ONBOARD),-onboard)$(if $(KEY),-key)
+# ONBOARD=1: the exported controller (MPC-COMP, README "Onboard mode") in the tick, in float
+FW_ST_ONB   := $(if $(ONBOARD),-DFW_ONBOARD -DOMC_FLOAT -I$(FW_ONB_DIR))
 FW_ST_ELF   := $(FW_ST_OUT)/omnimpc-robot-stm32f405.elf
 FLASH_TOOL  ?= st-flash
 FLASH_PKG_st-flash := stlink-tools
@@ -181,11 +183,11 @@ $(FW_OUT)/stm32f405-key/fw_link_key.h: FW_FORCE | $(FW_QKEY)
 	@python3 firmware/tools/key_header.py $(FW_QKEY) $@
 
 $(FW_ST_ELF): $(FW_APP) $(FW_LINK) $(FW_ST_SRC) $(wildcard $(FW_ST)/*.ld) $(FW_HDRS) $(FW_ST_HDRS) \
-              $(if $(KEY),$(FW_OUT)/stm32f405-key/fw_link_key.h)
+              $(if $(KEY),$(FW_OUT)/stm32f405-key/fw_link_key.h) $(if $(ONBOARD),$(FW_ONB_SRC))
 	@mkdir -p $(@D)
-	umask 077 && $(ARM_CC) $(ST_CPU) $(ARM_CFLAGS) -I$(FW_ST) \
+	umask 077 && $(ARM_CC) $(ST_CPU) $(ARM_CFLAGS) -I$(FW_ST) $(FW_ST_ONB) \
 	  $(if $(KEY),-DFW_HAVE_LINK_KEY -I$(FW_OUT)/stm32f405-key,-DFW_INSECURE) \
-	  $(FW_APP) $(FW_LINK) $(FW_ST_SRC) $(call ST_LDFLAGS,stm32f405) -Wl,-Map=$(@:.elf=.map) -o $@ -lm
+	  $(FW_APP) $(FW_LINK) $(FW_ST_SRC) $(if $(ONBOARD),$(FW_ONB_SRC)) $(call ST_LDFLAGS,stm32f405) -Wl,-Map=$(@:.elf=.map) -o $@ -lm
 
 # The same HAL on QEMU's netduinoplus2 (an STM32F405): the simulated robot for PWM, encoders and
 # ADC (-DSTM32_SIM_ROBOT), USART1 on a pty; unsigned (-DFW_INSECURE) and keyed (FW_QKEY).

@@ -10,7 +10,8 @@
  * Implementations in this tree: boards/host/hal_host.c (a POSIX process, a
  * pty as the UART, the simulated robot as motors and encoders) and
  * boards/mps2/hal_mps2.c (QEMU's mps2-an386 / mps2-an500: SysTick, CMSDK
- * UART0, the simulated robot); tests/fake_hal.c for the unit tests.
+ * UART0, the simulated robot), boards/stm32f405/hal_stm32f405.c (an STM32F405/407
+ * at register level; README.md "Bring-up"); tests/fake_hal.c for the unit tests.
  */
 #ifndef OMNIMPC_FW_HAL_H
 #define OMNIMPC_FW_HAL_H
