@@ -219,8 +219,13 @@ void SysTick_Handler(void)
 
 int hal_uart_getc(uint8_t *byte)
 {
-    if (g_rx_tail == g_rx_head)
-        return 0;
+    if (g_rx_tail == g_rx_head) {
+        uint32_t s = irq_save();
+        rx_drain(); /* a byte whose interrupt has not run yet (as boards/mps2) */
+        irq_restore(s);
+        if (g_rx_tail == g_rx_head)
+            return 0;
+    }
     *byte = g_rx[g_rx_tail];
     g_rx_tail = (uint8_t)(g_rx_tail + 1u);
     return 1;
