@@ -8,7 +8,9 @@
 #   make firmware-qemu [KEY=FILE]     cross build + end to end on mps2-an386 and mps2-an500,
 #                                     unsigned, and signed with the key FILE compiled into the
 #                                     image (build/firmware/<board>-key/; default: e2e.key)
-#   make firmware-qemu-run BOARD=B    the emulated board B, UART0 on a pty (path on stdout)
+#   make firmware-qemu-run BOARD=B [KEY=FILE | ONBOARD=1]
+#                                     the emulated board B, UART0 on a pty (path on stdout):
+#                                     unsigned, keyed with FILE, or onboard (exported MPC-COMP)
 #   make fw-e2e                       only the end-to-end checks of the two above (host, QEMU)
 #   make test-stress [STRESS_RUNS=5]  fw-e2e STRESS_RUNS times while two busy processes load
 #                                     both cores (firmware/tools/stress.py); all must pass
@@ -163,10 +165,20 @@ firmware-qemu-build: firmware-toolchain $(if $(KEY),,$(FW_E2E_KEY))
 	@$(MAKE) --no-print-directory $(foreach b,$(FW_BOARDS),$(call FW_ELF,$(b)) $(call FW_KELF,$(b)) \
 	  $(call FW_ELF_ONB,$(b))) >&2
 
-# Everything but the pty path goes to stderr: the path is stdout's first line.
+# Everything but the pty path goes to stderr: the path is stdout's first line.  The image:
+# KEY=FILE the keyed one (that key in flash), ONBOARD=1 the onboard one (exported MPC-COMP);
+# by hand, any built image: python3 firmware/tools/qemu_run.py --board B --kernel ELF.
+FW_RUN_ELF = $(if $(ONBOARD),$(call FW_ELF_ONB,$(BOARD)),$(if $(KEY),$(call FW_KELF,$(BOARD)),$(call FW_ELF,$(BOARD))))
 firmware-qemu-run:
-	@$(MAKE) --no-print-directory -s firmware-toolchain $(call FW_ELF,$(BOARD)) >&2
-	@exec python3 firmware/tools/qemu_run.py --board $(BOARD) --kernel $(call FW_ELF,$(BOARD))
+	@if [ -n "$(KEY)" ] && [ -n "$(ONBOARD)" ]; then \
+	  echo "firmware-qemu-run: no keyed onboard QEMU image: KEY=FILE or ONBOARD=1 (a keyed" \
+	       "onboard robot: $(FW_HOST_ONB) --port pty --key FILE)" >&2; exit 2; fi
+	@if [ -n "$(KEY)" ] && [ ! -f "$(KEY)" ]; then \
+	  echo "firmware-qemu-run: KEY=$(KEY): no such file (omnimpc keygen --out FILE makes one)" >&2; \
+	  exit 2; fi
+	@$(MAKE) --no-print-directory -s firmware-toolchain $(FW_RUN_ELF) >&2
+	@echo "firmware-qemu-run: $(FW_RUN_ELF)" >&2
+	@exec python3 firmware/tools/qemu_run.py --board $(BOARD) --kernel $(FW_RUN_ELF)
 
 firmware-qemu: firmware-qemu-build $(STAMP)
 	@$(MAKE) --no-print-directory fw-e2e-qemu

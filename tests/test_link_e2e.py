@@ -500,3 +500,49 @@ def test_onboard_against_a_robot_without_a_controller_stops_with_one_line(tmp_pa
         assert sup.returncode == 1
     finally:
         pair.kill_all()
+
+
+def test_run_takes_the_robust_signs_encoder_from_the_robots_pong(tmp_path):
+    """Issue 25 item 4: without --cpr the robust sign is built for the counts/rev the robot
+    reports (robot-sim: the experiments' robot, 38 912); a --cpr that disagrees is used and
+    warned about; --onboard without --controller does not name a controller it cannot know."""
+    cpr = robot(TABLE_I).config.encoder_cpr  # what robot-sim's PONG reports
+    assert cpr == 512 * 4 * 19 != 1216
+    pair = Pair(tmp_path, name="cpr")
+    try:
+        pair.start_supervisor("--controller", "MPC-COMP-OF", "--duration", "0.5")
+        assert pair.wait_supervisor() == 1, pair.err()  # 0.5 s: the square is not done
+        s = pair.summary()
+        assert s["sign_cpr"] == s["robot"]["counts_per_rev"] == cpr
+        assert "warning" not in (pair.dir / "run.err").read_text()
+        pair.start_supervisor("--controller", "MPC-COMP-OF", "--duration", "0.5", "--cpr", "1216")
+        pair.wait_supervisor()
+        assert pair.summary()["sign_cpr"] == 1216
+        warns = [ln for ln in (pair.dir / "run.err").read_text().splitlines()
+                 if ln.startswith("omnimpc: warning:")]
+        assert warns == [f"omnimpc: warning: --cpr 1216 but the robot reports {cpr} counts/rev: "
+                         "the robust sign uses --cpr 1216 (odometry the robot's); leave --cpr "
+                         "out to use the robot's"]
+        out = subprocess.run(
+            [*PY, "run", "--port", pair.port, "--onboard", "--summary", str(tmp_path / "o.json"),
+             "--quiet", "--connect-timeout", HANG], capture_output=True, text=True, timeout=90)
+        assert out.returncode == 1, out.stderr  # robot-sim runs no controller: not-onboard
+        assert json.loads((tmp_path / "o.json").read_text())["controller"] == "onboard"
+    finally:
+        pair.kill_all()
+
+
+def test_the_controller_run_builds_for_the_robot_has_its_encoder():
+    from types import SimpleNamespace
+
+    from omnimpc.cli.link import _for_robot
+
+    pong = SimpleNamespace(counts_per_rev=38912)
+    first = make_controller("MPC-COMP-OF", TABLE_I)  # what run builds before connecting
+    chosen = {}
+    ctrl = _for_robot(first, SimpleNamespace(cpr=None, controller="MPC-COMP-OF"), TABLE_I,
+                      pong, chosen)
+    assert ctrl is not first and ctrl.tuning.encoder_cpr == 38912 == chosen["sign_cpr"]
+    same = _for_robot(first, SimpleNamespace(cpr=None, controller="MPC-COMP-OF"), TABLE_I,
+                      SimpleNamespace(counts_per_rev=1216), {})
+    assert same is first  # built for 1216 already: not built twice

@@ -356,7 +356,8 @@ def main():
     args = ap.parse_args()
     cmd = args.cmd[1:] if args.cmd[:1] == ["--"] else args.cmd
     if args.onboard:
-        ONBOARD.append("--onboard")
+        # the onboard images export MPC-COMP (firmware/firmware.mk): the summary names it
+        ONBOARD.extend(["--onboard", "--controller", "MPC-COMP"])
     tmp = ROOT / "build" / "firmware" / f"e2e-{args.name}"
     tmp.mkdir(parents=True, exist_ok=True)
     with open(tmp / "robot.err", "w") as log:

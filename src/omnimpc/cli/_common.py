@@ -113,8 +113,10 @@ def _volts3(text: str):
     return vals[0] if len(vals) == 1 else tuple(vals)
 
 
-def add_plant(p, *, cpr_default=None, noise_default=None, seed_delay: bool = True) -> None:
-    """--plant {model,mujoco} and the MuJoCo robot's options (omnimpc.mujoco_robot)."""
+def add_plant(p, *, cpr_default=None, noise_default=None, seed_delay: bool = True,
+              noise_help: str = "default 0") -> None:
+    """--plant {model,mujoco} and the MuJoCo robot's options (omnimpc.mujoco_robot);
+    ``noise_help`` states the default of --noise where the command picks one per plant."""
     g = p.add_argument_group("plant", "the simulated robot (docs/model.md sec. 10, "
                              "omnimpc.mujoco_robot)")
     g.add_argument("--plant", choices=["model", "mujoco"], default="model",
@@ -131,7 +133,7 @@ def add_plant(p, *, cpr_default=None, noise_default=None, seed_delay: bool = Tru
                    help="encoder counts per wheel revolution, 0: exact speeds (model: "
                         "38912, MuJoCo: 1216)")
     g.add_argument("--noise", type=nonneg_float, default=noise_default, metavar="RAD_S",
-                   help="std of the wheel-speed noise [rad/s] (default 0)")
+                   help=f"std of the wheel-speed noise [rad/s] ({noise_help})")
     if seed_delay:
         g.add_argument("--plant-seed", type=int, default=0, metavar="N",
                        help="seed of the plant's noise (default 0)")

@@ -176,7 +176,7 @@ def add_parsers(sub) -> None:
     q.add_argument("--out", required=True, metavar="LOG.csv|.mcap")
     add_params(q, "the simulated robot's true parameters")
     # --cpr, --noise: model plant 38912 counts/rev and 0.02 rad/s, MuJoCo 1216 and 0
-    add_plant(q, seed_delay=False)
+    add_plant(q, seed_delay=False, noise_help="default: model plant 0.02, MuJoCo 0")
     q.add_argument("--input-delay", type=int, default=0, choices=[0, 1])
     q.add_argument("--seed", type=int, default=0)
     add_viz_options(q, live=False)

@@ -23,6 +23,7 @@ from ._common import (
     plant_spec,
     positive_float,
     positive_int,
+    warn,
     write_json,
 )
 from .logs import add_viz_options, viz_session
@@ -32,6 +33,9 @@ from .logs import add_viz_options, viz_session
 #: the wheels, quantised encoders): it removes the friction and model mismatch the
 #: identification left in steady state (docs/mpc.md sec. 12).
 DEFAULT_CONTROLLER = "MPC-COMP-OF"
+#: ``run --onboard``'s name of the controller: the robot's exported one, which the link
+#: does not name (the Makefile's onboard images export MPC-COMP)
+ONBOARD_NAME = "onboard"
 
 __all__ = ["add_parsers"]
 
@@ -137,6 +141,31 @@ class _LiveLine:
             sys.stderr.write("\n")
 
 
+def _cpr(cpr, pong) -> int:
+    """The encoder resolution of the robust sign: the robot's (its PONG's counts_per_rev)
+    unless ``--cpr`` says otherwise, with a warning when the two disagree."""
+    if cpr is None:
+        return pong.counts_per_rev
+    if cpr != pong.counts_per_rev:
+        warn(f"--cpr {cpr} but the robot reports {pong.counts_per_rev} counts/rev: the robust "
+             f"sign uses --cpr {cpr} (odometry the robot's); leave --cpr out to use the "
+             "robot's")
+    return cpr
+
+
+def _for_robot(controller, args, params, pong, chosen: dict):
+    """``controller`` (``run --controller``), rebuilt for the robot's encoder when the
+    resolution it was built for (``--cpr`` or the default) is not the one to use; the one
+    used goes to ``chosen["sign_cpr"]`` (the summary's)."""
+    from ..controllers import make_controller
+    from ..design import DEFAULT_ENCODER_CPR
+
+    cpr = chosen["sign_cpr"] = _cpr(args.cpr, pong)
+    if cpr == (args.cpr or DEFAULT_ENCODER_CPR):
+        return controller
+    return make_controller(args.controller, params, encoder_cpr=cpr)
+
+
 def _cmd_run(args) -> int:
     from ..controllers import make_controller
     from ..link.session import LinkSession
@@ -146,6 +175,8 @@ def _cmd_run(args) -> int:
 
     params = load_params(args.params)
     settle = args.settle
+    if args.controller is None:  # onboard: the robot's own, which it does not name
+        args.controller = ONBOARD_NAME if args.onboard else DEFAULT_CONTROLLER
     if args.onboard and args.plan:
         raise ParameterError("--onboard", "--plan", "a plan plays voltages: run it without "
                              "--onboard")
@@ -164,12 +195,15 @@ def _cmd_run(args) -> int:
         controller = OnboardReference(args.controller)
         guidance, default_duration = _guidance(args, params)
     else:
+        # built now to refuse a bad name or parameters before connecting; again for the
+        # robot's encoder once its PONG is in, if that is not the one assumed here
         controller = make_controller(args.controller, params, encoder_cpr=args.cpr)
         guidance, default_duration = _guidance(args, params)
     output_file(args.log, "--log")
     output_file(args.summary, "--summary")
     viz = viz_session(args, "run", params=params, guidance=guidance)
     key = _key(args, "run")
+    chosen = {}  # what was taken from the robot (_for_robot)
     transport = SerialTransport(args.port, args.baud)
     stop = StopFlag()
     live = _LiveLine(args.quiet)
@@ -178,7 +212,9 @@ def _cmd_run(args) -> int:
                      pose_source=args.pose, link_loss=args.link_loss,
                      link_timeout=args.link_timeout, window=args.window,
                      log_path=viz.target(args.log), on_period=live, should_stop=stop,
-                     connect_timeout=args.connect_timeout, onboard=args.onboard)
+                     connect_timeout=args.connect_timeout, onboard=args.onboard,
+                     for_robot=None if args.plan or args.onboard else
+                     lambda pong: _for_robot(controller, args, params, pong, chosen))
     try:
         result = sup.run()
     finally:
@@ -187,7 +223,7 @@ def _cmd_run(args) -> int:
         viz.close()
     summary = dict(result.summary, arrivals=result.arrivals,
                    controller="identify-plan" if args.plan else args.controller,
-                   trajectory=args.plan or args.trajectory)
+                   trajectory=args.plan or args.trajectory, **chosen)
     print(f"omnimpc run: {result.reason}; {dumps(summary)}", file=sys.stderr)
     for line in _stall_lines(result.summary, params.T_s):
         print(f"omnimpc run: {line}", file=sys.stderr)
@@ -274,6 +310,12 @@ def _cmd_link_test(args) -> int:
               f"{pc['framing_errors']} framing errors, {pc['seq_lost']} lost by seq")
         print(f"robot side: {rb['frames']} frames, {rb['crc_errors']} CRC errors, "
               f"{rb['framing_errors']} framing errors, {rb['seq_lost']} lost by seq")
+        rj = rep.get("robot_rejects")
+        if rj is not None:  # the robot's SESSION: what its decoder refused since its start
+            print(f"robot rejects (SESSION): {rj['bad_signature']} bad signature, "
+                  f"{rj['stale']} stale, {rj['unsigned']} unsigned")
+        elif key is not None:
+            print("robot rejects (SESSION): no SESSION after the handshake's")
     errors = rep["lost"] + sum(rep["pc_decoder"][k] for k in ("crc_errors", "framing_errors",
                                                              "seq_lost"))
     return EXIT_OK if errors == 0 else EXIT_FAILED
@@ -281,8 +323,12 @@ def _cmd_link_test(args) -> int:
 
 # ---- keygen --------------------------------------------------------------
 def _cmd_keygen(args) -> int:
-    from ..link.keys import generate_key_file
+    from pathlib import Path
 
+    from ..link.keys import KeyFileError, generate_key_file
+
+    if not args.force and Path(args.out).exists():  # the library's words are overwrite=True
+        raise KeyFileError(f"{args.out}: exists; not replacing a key (--force replaces it)")
     path = generate_key_file(args.out, overwrite=args.force)
     print(f"omnimpc keygen: wrote a new 32-byte link key to {path} (mode 0600); copy it to "
           "the robot over a trusted channel, never over the radio", file=sys.stderr)
@@ -348,13 +394,15 @@ def add_parsers(sub) -> None:
     _add_port(p)
     # not choices=CONTROLLERS: importing the controllers here would slow every command;
     # make_controller() rejects an unknown name with the list of known ones
-    p.add_argument("--controller", default=DEFAULT_CONTROLLER, metavar="NAME",
+    p.add_argument("--controller", default=None, metavar="NAME",
                    help=f"a controller of omnimpc.controllers (default {DEFAULT_CONTROLLER}: "
                         "per-wheel friction compensation, robust sign, offset-free; the "
-                        "paper's is MPC-COMP)")
-    p.add_argument("--cpr", type=positive_int, default=1216, metavar="COUNTS",
-                   help="the robot's encoder counts per wheel revolution, for the robust "
-                        "sign of MPC-COMP-W/-OF (default 1216)")
+                        "paper's is MPC-COMP); with --onboard only the name the log and "
+                        f"summary give the robot's controller (default {ONBOARD_NAME!r})")
+    p.add_argument("--cpr", type=positive_int, default=None, metavar="COUNTS",
+                   help="encoder counts per wheel revolution for the robust sign of "
+                        "MPC-COMP-W/-OF (default: what the robot reports in its PONG; a "
+                        "value that disagrees with it is warned about)")
     p.add_argument("--trajectory", choices=TRAJECTORIES, default="square")
     p.add_argument("--onboard", action="store_true",
                    help="the robot runs the controller (firmware with an exported one): send "

@@ -29,10 +29,13 @@ def _cmd_sweep(args) -> int:
     res = driver.run_sweep(cfg, out, params, workers=args.workers, scheduler=args.scheduler,
                            limit=args.limit, progress=not args.quiet)
     rows = res["rows"]
-    summary, md = driver.summarise(rows, cfg.swept)
+    summary, md = driver.summarise(rows, cfg.swept, res["subset"])
     summary["_run"] = {"runs": len(rows), "computed": res["computed"],
                        "skipped": res["skipped"], "wall_s": res["wall_s"],
-                       "workers": args.workers, "scheduler": args.scheduler}
+                       "workers": args.workers, "scheduler": args.scheduler,
+                       "subset": res["subset"]}
+    if res["subset"]:
+        info(res["subset"])
     figs = out / "plots"
     written = []
     if len(cfg.swept) >= 2:
@@ -61,7 +64,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="an existing Dask scheduler (tcp://host:8786) instead of a local one")
     p.add_argument("--limit", type=positive_int, default=None,
-                   help="run only the first N runs of the config")
+                   help="run about N runs: whole design points (every experiment, "
+                        "controller and seed), a stratified shuffle seeded by sweep.seed "
+                        "spanning the swept axes (stated in summary.md)")
     p.add_argument("--example", action="store_true",
                    help="print a ready config (where compensation pays off) and exit")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

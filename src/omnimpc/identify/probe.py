@@ -146,11 +146,18 @@ class Probe:
     def summary(self) -> str:
         lines = ["break-away probe: motion = a wheel speed above "
                  f"{self.threshold:.3g} rad/s"]
+        notes = list(dict.fromkeys(self.notes))  # both signs' ramps may say the same
         for t in TARGETS:
             b = self.breakaway.get(t, math.nan)
-            lines.append(f"  {t:>6}: break-away U = {b:.3g} V" + (
+            # no number without a motion: say why (its ramps' notes), once
+            why = [n.split(": ", 1)[1] for n in notes
+                   if n.startswith(f"{t}: ") and not math.isfinite(b)]
+            notes = [n for n in notes if not (n.startswith(f"{t}: ") and why)]
+            head = (f"break-away U = {b:.3g} V" if math.isfinite(b) else
+                    "no break-away measured: " + ("; ".join(why) or "no ramp in the log"))
+            lines.append(f"  {t:>6}: {head}" + (
                 f", 95 % rise {self.t95[t]:.2f} s" if t in self.t95 else ""))
-        lines += [f"  note: {n}" for n in self.notes]
+        lines += [f"  note: {n}" for n in notes]
         return "\n".join(lines)
 
 

@@ -29,13 +29,19 @@ def report_text(res: Identification) -> str:
              f"{delay}", f"{100 * level:.0f} % confidence intervals: {res.ci_method}", "",
              f"{'param':<6} {'estimate':>11} {'CI low':>11} {'CI high':>11} {'+-%':>6} "
              f"{'given':>11} {'n':>4}  unit"]
+    # the per-axis B and C were fitted but not written when the wheel model was (the
+    # file then has B_* = C_* = 0: the same friction is not counted twice)
+    axis_written = res.friction_model != "wheel"
     for name in _ORDER:
         e = res.estimates.get(name)
-        if e is None:
+        if e is None or (not axis_written and name[0] in "BC"):
             continue
         pm = 100 * (e.ci[1] - e.value) / e.value if e.value > 0 else math.inf
         lines.append(f"{name:<6} {e.value:>11.5g} {e.ci[0]:>11.5g} {e.ci[1]:>11.5g} "
                      f"{pm:>6.2f} {e.prior:>11.5g} {e.n:>4}  {e.unit}")
+    if not axis_written:
+        lines.append("(per-axis B and C not written: the wheel model was, below; --json has "
+                     "their fits)")
     lines.append("")
     lines.append("friction fit F = B vel + C sgn(vel) (steady states), residuals:")
     for ax, f in res.friction.items():

@@ -19,21 +19,27 @@ def link_test(session: LinkSession, count: int = 50, interval: float = 0.02,
     Returns a dict: the robot's description (first PONG), round-trip times
     [s] (min, median, p95, max), replies lost, the PC decoder's counters over
     the test and the robot decoder's counters (differences between the first
-    and the last PONG, mod 2^16).
+    and the last PONG, mod 2^16); with a key also ``robot_rejects``, the reject
+    counters of the robot's last SESSION (since its start: bad signature, stale,
+    unsigned), else None.
     """
     clock = session.clock
     session.transport.discard_input()
     first, _ = session.handshake(connect_timeout)
     session.clear_counters()
     rtts, lost, last = [], 0, first
+    keyed, rejects = session.auth is not None, None
+    # with a key every PONG is followed by a SESSION: wait for that one (its counters)
+    answer = codec.Session if keyed else codec.Pong
     base = (int(clock() * 1e6) & 0xFFFF) << 16
     for i in range(count):
         token = (base + i) & 0xFFFFFFFF
         start = clock()
         session.send_ping(token)
         msgs = session.receive_until(
-            start + timeout, lambda m, tok=token: isinstance(m, codec.Pong) and m.token == tok)
+            start + timeout, lambda m, tok=token: isinstance(m, answer) and m.token == tok)
         reply = [(t, m) for t, m in msgs if isinstance(m, codec.Pong) and m.token == token]
+        rejects = next((m for _, m in reversed(msgs) if isinstance(m, codec.Session)), rejects)
         if reply:
             rtts.append(reply[0][0] - start)
             last = reply[0][1]
@@ -59,4 +65,7 @@ def link_test(session: LinkSession, count: int = 50, interval: float = 0.02,
         "robot_decoder": {"frames": diff("rx_frames"), "crc_errors": diff("rx_crc_errors"),
                           "framing_errors": diff("rx_framing_errors"),
                           "seq_lost": diff("rx_lost")},
+        "robot_rejects": None if rejects is None else {
+            "bad_signature": rejects.rx_bad_signature, "stale": rejects.rx_stale,
+            "unsigned": rejects.rx_unsigned},
     }

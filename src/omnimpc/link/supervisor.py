@@ -144,6 +144,10 @@ class Supervisor:
         Called after each period with its statistics (the CLI's live line).
     should_stop : callable() -> bool, or None
         Polled once per period; true stops the run cleanly.
+    for_robot : callable(Pong) -> controller, or None
+        Called once after the handshake: the controller to run, built from the robot's
+        description (e.g. the robust sign for the encoder's ``counts_per_rev``); it
+        replaces ``controller``.
     """
 
     LEAD = 0.002        # wake this long before a status is expected [s]
@@ -161,7 +165,7 @@ class Supervisor:
                  link_timeout: float = 2.0, window: float = 0.5,
                  log_path=None, on_period=None, should_stop=None,
                  connect_timeout: float = 3.0, start_pose=(0.0, 0.0, 0.0),
-                 sleep=time.sleep, onboard: bool = False) -> None:
+                 sleep=time.sleep, onboard: bool = False, for_robot=None) -> None:
         if not (math.isfinite(duration) and duration > 0):
             raise ParameterError("duration", duration, "must be > 0 s")
         if pose_source not in ("odometry", "robot"):
@@ -187,6 +191,9 @@ class Supervisor:
         self.log_path, self.on_period, self.should_stop = log_path, on_period, should_stop
         self.connect_timeout, self.start_pose, self.sleep = connect_timeout, start_pose, sleep
         self.robot = None  # the PONG: the robot's description
+        # for_robot(pong) -> controller: a controller built from what the robot reports
+        # (its encoder's counts_per_rev), after the handshake and before the first period
+        self.for_robot = for_robot
         self.link_error = None  # what the link said when it failed
         self._origin = None  # the robot's own pose at the origin status
 
@@ -231,6 +238,8 @@ class Supervisor:
     def run(self) -> SupervisorResult:
         """Connect, run the cascade, stop the motors; see the module docstring."""
         arrival, base = self._connect()
+        if self.for_robot is not None and not self.onboard:
+            self.controller = self.for_robot(self.robot)
         try:
             with CsvLog(self.log_path, extra=SUPERVISOR_COLUMNS) as log:
                 reason = self._loop(arrival, base, log)

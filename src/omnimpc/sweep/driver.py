@@ -33,7 +33,7 @@ from ..params import RobotParams
 from .config import SweepConfig
 from .runner import run_points
 
-__all__ = ["run_sweep", "need_extra", "read_results", "write_parquet"]
+__all__ = ["run_sweep", "need_extra", "read_results", "write_parquet", "limited", "summarise"]
 
 def need_extra():
     """Import the sweep's optional dependencies, or one clear error (MissingExtraError)."""
@@ -105,25 +105,67 @@ def _batches(todo, c_batch: int = 40, py_batch: int = 2):
     return out
 
 
+def limited(points, limit: int, seed: int) -> tuple[list, str]:
+    """About ``limit`` of ``points`` that span the design: ``(index, point)`` pairs (index in
+    ``points``) and a sentence saying how they were chosen.
+
+    Whole design points (an axis combination with every experiment, controller and seed
+    of it, so that the controllers are compared on the same cells) are taken, as many as
+    ``limit`` runs hold (at least one), drawn by a seeded shuffle and stratified: each
+    next one is, of those left, the one whose axis values were taken least so far.  The
+    first ``limit`` in design order would cover only the first value of the first axis.
+    """
+    import numpy as np
+
+    cells: dict = {}
+    for i, p in enumerate(points):
+        cells.setdefault(p.axes, []).append(i)
+    keys = list(cells)
+    per = len(points) // max(len(keys), 1)
+    want = min(len(keys), max(1, limit // max(per, 1)))
+    order = [keys[k] for k in np.random.default_rng(seed).permutation(len(keys))]
+    varying = [n for n, _ in keys[0] if len({dict(k)[n] for k in keys}) > 1] if keys else []
+    taken: dict = {}
+    chosen = []
+    if want * len(order) <= 2_000_000:  # stratified; beyond that the shuffle alone
+        left = order
+        for _ in range(want):
+            best = min(range(len(left)), key=lambda j: sum(
+                taken.get((n, dict(left[j])[n]), 0) for n in varying))
+            pick = left.pop(best)
+            chosen.append(pick)
+            for n in varying:
+                taken[(n, dict(pick)[n])] = taken.get((n, dict(pick)[n]), 0) + 1
+    else:
+        chosen = order[:want]
+    picked = sorted(i for k in chosen for i in cells[k])
+    how = (f"--limit {limit}: {want} of {len(keys)} design points ({len(picked)} runs, "
+           f"{per} per point: every experiment, controller and seed), a stratified shuffle "
+           f"(seed {seed}) spanning the swept axes")
+    return [(i, points[i]) for i in picked], how
+
+
 def run_sweep(cfg: SweepConfig, out, params: RobotParams, *, workers: int | None = None,
               scheduler: str | None = None, limit: int | None = None,
               progress: bool = True) -> dict:
-    """Run the missing points of ``cfg`` (the first ``limit``) into ``out``; return
-    ``{"rows": all result rows, "computed": n, "skipped": n, "wall_s": s}``."""
+    """Run the missing points of ``cfg`` (about ``limit`` runs of them: :func:`limited`)
+    into ``out``; return ``{"rows": all result rows, "computed": n, "skipped": n,
+    "wall_s": s, "subset": how the points were chosen or None}``."""
     need_extra()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    points = cfg.points()
-    if limit is not None:
-        points = points[:limit]
+    points = list(enumerate(cfg.points()))
+    subset = None
+    if limit is not None and limit < len(points):
+        points, subset = limited([p for _, p in points], limit, cfg.seed)
     previous = read_results(out)
     done = {r["run_id"] for r in previous}
-    todo = [(i, p) for i, p in enumerate(points) if p.run_id not in done]
+    todo = [(i, p) for i, p in points if p.run_id not in done]
     t0 = time.perf_counter()
     if todo:
         _compute(todo, out, params, workers, scheduler, progress)
     wall = time.perf_counter() - t0
-    wanted = {p.run_id for p in points}
+    wanted = {p.run_id for _, p in points}
     rows = {r["run_id"]: r for r in read_results(out)}
     merged = sorted(rows.values(), key=lambda r: r["index"])
     write_parquet(merged, out / "results.parquet")
@@ -133,7 +175,7 @@ def run_sweep(cfg: SweepConfig, out, params: RobotParams, *, workers: int | None
         (out / "parts").rmdir()
     these = [r for r in merged if r["run_id"] in wanted]
     return {"rows": these, "computed": len(todo), "skipped": len(points) - len(todo),
-            "wall_s": wall}
+            "wall_s": wall, "subset": subset}
 
 
 def _compute(todo, out: Path, params, workers, scheduler, progress) -> None:
@@ -182,37 +224,72 @@ def _compute(todo, out: Path, params, workers, scheduler, progress) -> None:
             cluster.close()
 
 
-def summarise(rows: list[dict], swept: list[str]) -> tuple[dict, str]:
-    """Per experiment and controller: runs, completion/stall/spin rates, and the median of
-    each metric that applies; as a JSON-ready dict and a Markdown table."""
-    from .metrics import METRIC_COLUMNS
+def _cell(r: dict, swept: list[str]) -> tuple:
+    """A run's cell: its swept axis values and its noise seed."""
+    return (*(r.get(a) for a in swept), r.get("seed"))
 
-    groups: dict = {}
-    for r in rows:
-        groups.setdefault((r["experiment"], r["controller"]), []).append(r)
-    summary, lines = {}, ["# Sweep summary", "",
-                          f"{len(rows)} runs; swept: {', '.join(swept) or 'nothing'}.", ""]
-    for (exp, ctrl), rs in sorted(groups.items()):
-        s = {"runs": len(rs)}
-        for flag in ("completed", "stalled", "spin"):
-            s[f"{flag}_fraction"] = sum(bool(r[flag]) for r in rs) / len(rs)
-        for m in METRIC_COLUMNS:
-            vals = sorted(float(r[m]) for r in rs if r[m] is not None
-                          and not isinstance(r[m], bool) and math.isfinite(float(r[m])))
-            if vals and m not in ("rows",):
-                s[f"{m}_median"] = vals[len(vals) // 2] if len(vals) % 2 else \
-                    0.5 * (vals[len(vals) // 2 - 1] + vals[len(vals) // 2])
-        summary.setdefault(exp, {})[ctrl] = s
+
+def _median(vals: list[float]) -> float:
+    vals = sorted(vals)
+    h = len(vals) // 2
+    return vals[h] if len(vals) % 2 else 0.5 * (vals[h - 1] + vals[h])
+
+
+def summarise(rows: list[dict], swept: list[str], subset: str | None = None) -> tuple[dict, str]:
+    """Per experiment and controller: runs, completion/stall/spin rates, and the median of
+    each metric that applies; as a JSON-ready dict and a Markdown table.
+
+    The controllers of an experiment are compared on the cells (swept axis values and
+    seed) where every one of them ran; the runs outside those are counted and left out
+    (``summary["_compared"]``).  Medians below round-off are 0 (metrics.rounded).
+    ``subset`` says how a ``--limit`` chose the runs (:func:`limited`).
+    """
+    from .metrics import METRIC_COLUMNS, rounded
     from .plots import MAIN_METRICS
 
-    for exp, per in summary.items():
-        first = next(iter(per.values()))
+    by_exp: dict = {}
+    for r in rows:
+        by_exp.setdefault(r["experiment"], {}).setdefault(r["controller"], []).append(r)
+    summary: dict = {"_compared": {}}
+    lines = ["# Sweep summary", "",
+             f"{len(rows)} runs; swept: {', '.join(swept) or 'nothing'}.", ""]
+    if subset:
+        lines += [f"A subset: {subset}.", ""]
+    for exp, per in sorted(by_exp.items()):
+        cells = [{_cell(r, swept) for r in rs} for rs in per.values()]
+        common = set.intersection(*cells)
+        left = sum(_cell(r, swept) not in common for rs in per.values() for r in rs)
+        summary["_compared"][exp] = {"cells": len(common), "runs_left_out": left}
+        out: dict = {}
+        for ctrl, rs in sorted(per.items()):
+            rs = [r for r in rs if _cell(r, swept) in common]
+            if not rs:
+                continue
+            s = {"runs": len(rs)}
+            for flag in ("completed", "stalled", "spin"):
+                s[f"{flag}_fraction"] = sum(bool(r[flag]) for r in rs) / len(rs)
+            for m in METRIC_COLUMNS:
+                vals = [float(r[m]) for r in rs if r[m] is not None
+                        and not isinstance(r[m], bool) and math.isfinite(float(r[m]))]
+                if vals and m not in ("rows",):
+                    s[f"{m}_median"] = rounded(_median(vals), max(abs(v) for v in vals))
+            out[ctrl] = s
+        summary[exp] = out
+        lines += [f"## {exp}", ""]
+        if len(per) > 1:
+            lines += [f"All {len(per)} controllers on the same {len(common)} cells (swept "
+                      "values and seed)" + (f"; {left} runs outside them left out." if left
+                                            else "."), ""]
+        if not out:
+            lines += ["No cell where every controller ran: nothing to compare.", ""]
+            continue
+        first = next(iter(out.values()))
         keys = [f"{m}_median" for m in (*MAIN_METRICS.get(exp, ()), "stall_s")
                 if f"{m}_median" in first]
-        lines += [f"## {exp}", "", "| controller | runs | completed | stalled | spin | "
+        lines += ["| controller | runs | completed | stalled | spin | "
                   + " | ".join(k.removesuffix("_median") + " (median)" for k in keys) + " |",
                   "|---|---|---|---|---|" + "---|" * len(keys)]
-        for ctrl, s in per.items():
+        for ctrl, s in out.items():
             vals = " | ".join(f"{s.get(k, float('nan')):.4g}" for k in keys)
             lines.append(f"| {ctrl} | {s['runs']} | {s['completed_fraction']:.0%} | "
                          f"{s['stalled_fraction']:.0%} | {s['spin_fraction']:.0%} | {vals} |")

@@ -36,7 +36,21 @@ from ..experiments.compare import path_metrics
 from ..experiments.fig5 import deadzone_metrics
 from ..experiments.fig6 import square_metrics
 
-__all__ = ["raw_from_log", "flatten", "METRIC_COLUMNS", "STALL_MIN_S", "SPIN_MARGIN"]
+__all__ = ["raw_from_log", "flatten", "METRIC_COLUMNS", "STALL_MIN_S", "SPIN_MARGIN",
+           "ROUNDOFF", "rounded"]
+
+#: A metric smaller than this times its scale is round-off, shown as 0: the metrics are SI
+#: quantities computed from signals of order 0.01..10 in double precision (2.2e-16 per
+#: operation, a few thousand operations per run), and every physical resolution they see
+#: (an encoder count, 1 mV) is more than 1e-6 of them.
+ROUNDOFF = 1e-12
+
+
+def rounded(value: float, scale: float = 1.0) -> float:
+    """``value`` with round-off removed: 0.0 where ``|value|`` <= ROUNDOFF x max(scale, 1)
+    (``scale``: the largest magnitude of the same quantity shown beside it), else itself;
+    an exact zero then prints as 0, not 7.35e-17."""
+    return 0.0 if abs(value) <= ROUNDOFF * max(abs(scale), 1.0) else value
 
 STALL_MIN_S = 1.0
 SPIN_MARGIN = 1.0  # rad/s
