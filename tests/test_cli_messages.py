@@ -97,7 +97,8 @@ def test_qemu_run_with_a_key_starts_the_keyed_image_or_says_why_not(tmp_path):
     assert out.returncode != 0 and "no keyed onboard QEMU image" in out.stderr
     # the image each variant starts (make -n: what would run)
     for extra, elf in (((), "build/firmware/mps2-an386/omnimpc-robot-mps2-an386.elf"),
-                       ((f"KEY={key}",), "build/firmware/mps2-an386-key/omnimpc-robot-mps2-an386.elf"),
+                       ((f"KEY={key}",),
+                        "build/firmware/mps2-an386-key/omnimpc-robot-mps2-an386.elf"),
                        (("ONBOARD=1",),
                         "build/firmware/mps2-an386/omnimpc-robot-mps2-an386-onboard.elf")):
         out = _make("-n", "firmware-qemu-run", "BOARD=mps2-an386", *extra)
