@@ -254,27 +254,31 @@ def _read(path):
 def test_sweep_cli_runs_resumes_and_is_deterministic(small_config, tmp_path, capsys):
     out = tmp_path / "a"
     # MPC-LMI runs in the Python loop (an SDP per step): keep them few with --limit
-    assert main(["sweep", str(small_config), "--out", str(out), "--limit", "20",
+    # (--limit takes whole cells, axis values and seed: 2 of 6 runs, every controller)
+    assert main(["sweep", str(small_config), "--out", str(out), "--limit", "12",
                  "--workers", "2", "--quiet"]) == 0
     err = capsys.readouterr().err
-    assert "20 computed" in err
+    assert "12 computed" in err and "--limit 12: 2 of 8 cells (axis values and seed; 12 " in err
     rows = _read(out / "results.parquet")
-    assert len(rows) == 20 and [r["index"] for r in rows] == list(range(20))
+    assert len(rows) == 12
+    cells = {(r["noise_std"], r["cs_ratio"], r["seed"]) for r in rows}
+    assert len(cells) == 2 and len({c[0] for c in cells}) == 2  # both noise levels
+    assert "A subset: --limit 12" in (out / "summary.md").read_text()
     assert {r["engine"] for r in rows} == {"c", "python"}
     assert (out / "summary.md").exists() and (out / "summary.json").exists()
     assert (out / "plots" / "compensation_map.png").exists()
     assert "NaN" not in (out / "summary.json").read_text()
-    # a rerun computes nothing; a bigger limit computes only the new points
-    assert main(["sweep", str(small_config), "--out", str(out), "--limit", "20",
+    # a rerun computes nothing
+    assert main(["sweep", str(small_config), "--out", str(out), "--limit", "12",
                  "--workers", "1", "--quiet"]) == 0
-    assert "0 computed, 20 already" in capsys.readouterr().err
+    assert "0 computed, 12 already" in capsys.readouterr().err
     # the same config into another directory gives the same numbers (wall time aside)
     out2 = tmp_path / "b"
     assert main(["sweep", str(small_config), "--out", str(out2), "--limit", "12",
                  "--workers", "1", "--quiet"]) == 0
     capsys.readouterr()
     again = _read(out2 / "results.parquet")
-    for a, b in zip(rows[:12], again, strict=True):
+    for a, b in zip(rows, again, strict=True):  # the same cells: the draw is seeded
         a, b = dict(a), dict(b)
         a.pop("wall_s"), b.pop("wall_s")
         assert repr(a) == repr(b)
@@ -292,3 +296,87 @@ def test_sweep_cli_errors(tmp_path, capsys, monkeypatch):
     assert main(["sweep", str(bad), "--out", str(tmp_path / "o")]) == 1
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "pip install 'omnimpc[sweep]'" in err
+
+
+# ---- issue 25 item 5: subsets that span the design, like-for-like summaries, plots --
+def test_limit_takes_whole_cells_spanning_the_grid():
+    from collections import Counter
+
+    from omnimpc.sweep.driver import limited
+
+    c = cfg(sweep={"controllers": ["MPC-COMP", "MPC-NOCOMP"], "seeds": 2},
+            grid={"noise_std": [0.0, 0.05, 0.1], "cs_ratio": [1.0, 1.5, 2.0]})
+    points = c.points()  # 9 axis combinations x 2 seeds = 18 cells of 2 controllers
+    picked, how = limited(points, 12, c.seed)
+    assert len(picked) == 12 and all(points[i] is p for i, p in picked)
+    cells = {}
+    for _, p in picked:
+        cells.setdefault((p.axes, p.seed), set()).add(p.controller)
+    # 6 whole cells (both controllers in each) ...
+    assert len(cells) == 6 and all(v == {"MPC-COMP", "MPC-NOCOMP"} for v in cells.values())
+    # ... that take each noise level, each Cs/C twice and each seed three times (the first
+    # 12 runs in grid order are noise 0 only)
+    for name, n in (("noise_std", 2), ("cs_ratio", 2)):
+        assert set(Counter(dict(a)[name] for a, _ in cells).values()) == {n}, name
+    assert set(Counter(s for _, s in cells).values()) == {3}
+    assert {dict(p.axes)["noise_std"] for p in points[:12]} == {0.0}
+    assert "6 of 18 cells (axis values and seed; 12 runs" in how and "(seed 0)" in how
+    assert limited(points, 12, c.seed) == (picked, how)  # seeded: the same again
+    one, _ = limited(points, 1, c.seed)  # fewer runs than a cell has: one whole cell
+    assert len(one) == 2
+
+
+def _row(ctrl, noise, seed, width, **kw):
+    from omnimpc.sweep.metrics import METRIC_COLUMNS
+
+    base = {m: None for m in METRIC_COLUMNS}
+    base.update({"experiment": "deadzone", "controller": ctrl, "noise_std": noise,
+                 "cs_ratio": 1.25, "seed": seed, "completed": True, "stalled": False,
+                 "spin": False, "deadzone_width_mps": width})
+    base.update(kw)
+    return base
+
+
+def test_summary_compares_controllers_on_the_cells_all_ran_and_zero_is_zero():
+    from omnimpc.sweep.driver import summarise
+
+    rows = [_row("MPC-COMP", 0.0, 0, 0.01), _row("MPC-COMP", 0.1, 0, 0.05),
+            _row("MPC-NOCOMP", 0.0, 0, 0.03),
+            # round-off of an exact zero (2^-53 of a 0.75 m/s span)
+            _row("MPC-COMP", 0.0, 1, 7.35e-17), _row("MPC-NOCOMP", 0.0, 1, 0.04)]
+    summary, md = summarise(rows, ["noise_std"])
+    # MPC-COMP's run at noise 0.1 has no MPC-NOCOMP beside it: left out of both
+    assert summary["_compared"]["deadzone"] == {"cells": 2, "runs_left_out": 1}
+    comp, nocomp = summary["deadzone"]["MPC-COMP"], summary["deadzone"]["MPC-NOCOMP"]
+    assert comp["runs"] == nocomp["runs"] == 2
+    assert comp["deadzone_width_mps_median"] == pytest.approx(0.5 * (0.0 + 0.01), abs=1e-15)
+    assert nocomp["deadzone_width_mps_median"] == pytest.approx(0.035, abs=1e-15)
+    assert "same 2 cells" in md and "1 runs outside them left out" in md
+    one = summarise([_row("MPC-COMP", 0.0, 0, 7.35e-17)], ["noise_std"])
+    assert one[0]["deadzone"]["MPC-COMP"]["deadzone_width_mps_median"] == 0.0
+    assert "e-17" not in one[1] and "| MPC-COMP | 1 | 100% | 0% | 0% | 0 |" in one[1]
+
+
+def test_random_designs_are_binned_and_box_plots_stay_narrow(tmp_path):
+    import numpy as np
+    from PIL import Image
+
+    rng = np.random.default_rng(3)
+    rows = [_row(c, float(rng.uniform(0, 0.1)), 0, float(rng.uniform(0.01, 0.05)),
+                 cs_ratio=float(rng.uniform(1, 2)), max_abs_u_V=1.0, deadzone_span_mps=0.1)
+            for c in ("MPC-COMP", "MPC-NOCOMP", "MPC-LMI") for _ in range(20)]
+    labels, index_of = sweep_plots._categories([r["noise_std"] for r in rows])
+    assert len(labels) == sweep_plots.BINS
+    lo = min(r["noise_std"] for r in rows)
+    hi = max(r["noise_std"] for r in rows)
+    for r in rows:  # each value in the bin whose bounds hold it
+        k = index_of(r["noise_std"])
+        a = lo + k * (hi - lo) / sweep_plots.BINS
+        assert a - 1e-12 <= r["noise_std"] <= a + (hi - lo) / sweep_plots.BINS + 1e-12
+    few, _ = sweep_plots._categories([0.0, 0.05, 0.05, 0.1])  # a grid's values stay
+    assert few == ["0", "0.05", "0.1"]
+    (path,) = [p for p in sweep_plots.box_plots(rows, "noise_std", tmp_path)
+               if p.name == "box_deadzone_deadzone_width_mps.png"]
+    assert Image.open(path).size[0] <= sweep_plots.BOX_MAX_WIDTH * 120  # plots.save: 120 dpi
+    assert sweep_plots.heat_maps(rows, ["noise_std", "cs_ratio"], tmp_path)
+    assert sweep_plots.compensation_map(rows, tmp_path) is not None

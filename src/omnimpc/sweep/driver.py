@@ -109,39 +109,46 @@ def limited(points, limit: int, seed: int) -> tuple[list, str]:
     """About ``limit`` of ``points`` that span the design: ``(index, point)`` pairs (index in
     ``points``) and a sentence saying how they were chosen.
 
-    Whole design points (an axis combination with every experiment, controller and seed
-    of it, so that the controllers are compared on the same cells) are taken, as many as
-    ``limit`` runs hold (at least one), drawn by a seeded shuffle and stratified: each
-    next one is, of those left, the one whose axis values were taken least so far.  The
-    first ``limit`` in design order would cover only the first value of the first axis.
+    Whole cells are taken (an axis combination and a seed, with every experiment and
+    controller of it: the summary compares the controllers on the same cells), as many
+    as ``limit`` runs hold (at least one), drawn by a shuffle seeded by ``seed`` and
+    stratified: each next cell is, of those left, the one whose axis values and seed were
+    taken least so far.  The first ``limit`` runs in design order would cover only the
+    first value of the first axis.
     """
     import numpy as np
 
     cells: dict = {}
     for i, p in enumerate(points):
-        cells.setdefault(p.axes, []).append(i)
+        cells.setdefault((p.axes, p.seed), []).append(i)
     keys = list(cells)
     per = len(points) // max(len(keys), 1)
     want = min(len(keys), max(1, limit // max(per, 1)))
     order = [keys[k] for k in np.random.default_rng(seed).permutation(len(keys))]
-    varying = [n for n, _ in keys[0] if len({dict(k)[n] for k in keys}) > 1] if keys else []
+
+    def strata(key):  # the values a cell takes: its varying axes' and its seed
+        axes, s = key
+        return [(n, v) for n, v in axes if n in varying] + [("seed", s)]
+
+    varying = {n for n, _ in keys[0][0] if len({dict(k[0])[n] for k in keys}) > 1} \
+        if keys else set()
     taken: dict = {}
     chosen = []
     if want * len(order) <= 2_000_000:  # stratified; beyond that the shuffle alone
         left = order
         for _ in range(want):
-            best = min(range(len(left)), key=lambda j: sum(
-                taken.get((n, dict(left[j])[n]), 0) for n in varying))
+            best = min(range(len(left)),
+                       key=lambda j: sum(taken.get(v, 0) for v in strata(left[j])))
             pick = left.pop(best)
             chosen.append(pick)
-            for n in varying:
-                taken[(n, dict(pick)[n])] = taken.get((n, dict(pick)[n]), 0) + 1
+            for v in strata(pick):
+                taken[v] = taken.get(v, 0) + 1
     else:
         chosen = order[:want]
     picked = sorted(i for k in chosen for i in cells[k])
-    how = (f"--limit {limit}: {want} of {len(keys)} design points ({len(picked)} runs, "
-           f"{per} per point: every experiment, controller and seed), a stratified shuffle "
-           f"(seed {seed}) spanning the swept axes")
+    how = (f"--limit {limit}: {want} of {len(keys)} cells (axis values and seed; "
+           f"{len(picked)} runs, every experiment and controller of each), a stratified "
+           f"shuffle (seed {seed}) spanning the swept axes")
     return [(i, points[i]) for i in picked], how
 
 
