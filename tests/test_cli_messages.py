@@ -103,3 +103,21 @@ def test_qemu_run_with_a_key_starts_the_keyed_image_or_says_why_not(tmp_path):
                         "build/firmware/mps2-an386/omnimpc-robot-mps2-an386-onboard.elf")):
         out = _make("-n", "firmware-qemu-run", "BOARD=mps2-an386", *extra)
         assert f"qemu_run.py --board mps2-an386 --kernel {elf}" in out.stdout, out.stdout
+
+
+def test_probe_summary_says_why_there_is_no_breakaway_and_each_note_once():
+    """Issue 25 item 8: a target whose ramps never moved has no number (not "nan V"): the
+    line says why, and the two ramps' identical notes are not repeated."""
+    import math
+
+    from omnimpc.identify.probe import TARGETS, Probe
+
+    never = "vn: the ramp to 3.6 V never moved"
+    probe = Probe(breakaway={t: (math.nan if t == "vn" else 1.5) for t in TARGETS},
+                  t95={"v": 0.4}, threshold=0.01, notes=[never, never, "w: a note"])
+    lines = probe.summary().splitlines()
+    assert "nan" not in probe.summary()
+    assert "      vn: no break-away measured: the ramp to 3.6 V never moved" in lines
+    assert sum("never moved" in ln for ln in lines) == 1
+    assert "  note: w: a note" in lines and "       v: break-away U = 1.5 V, 95 % rise 0.40 s" \
+        in lines

@@ -91,6 +91,15 @@ def test_identification_workflow_finds_the_wheel_friction(tmp_path):
     assert np.allclose(res.wheel.Bw, truth.viscous_Nms, rtol=0.10)
     assert any("also moved other axes" in w for w in res.warnings)
     assert res.params.C_v == 0.0 and res.params.Cw1 == pytest.approx(res.wheel.Cw[0])
+    # the table shows only the friction written (issue 25 item 8): no per-axis B, C rows
+    from omnimpc.identify import report_text
+
+    table = report_text(res).split("\n\n")[1].splitlines()
+    assert [ln.split()[0] for ln in table[1:-1]] == ["M", "I_n"], table
+    assert table[-1].startswith("(per-axis B and C not written: the wheel model was")
+    # and the probe's summary has no NaN, no note twice
+    lines = probe.summary().splitlines()
+    assert "nan" not in probe.summary() and len(set(lines)) == len(lines)
 
 
 def test_cli_compare_on_the_mujoco_plant(tmp_path):
