@@ -6,9 +6,11 @@ project(omnimpc LANGUAGES C)
 # CPython extension omnimpc._core.
 add_subdirectory(core)
 
-find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module NumPy)
 Python_add_library(_core MODULE WITH_SOABI src/omnimpc/_core.c)
-target_link_libraries(_core PRIVATE omnimpc_core)
+# numpy's C API (headers only, imported target: system includes): the step reads a
+# float64 array's data directly instead of through a buffer export
+target_link_libraries(_core PRIVATE omnimpc_core Python::NumPy)
 # The binding is held to the core's warnings (core/CMakeLists.txt) as errors,
 # and C99 like the core; it needs no exception, not even the core's
 # -Wno-sign-conversion.  (CPython's headers come in through the imported

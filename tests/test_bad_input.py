@@ -282,3 +282,52 @@ def test_logs_with_short_rows_name_the_line(tmp_path):
     code, _, err = cli(["identify", "fit", str(f)])
     check_error_output(code, err)
     assert code == 1 and ":3:" in err and "2 values" in err
+
+
+# ---- step_into's output buffer: its dtype (kind, byte order) is checked, not its item size
+def _writable(dtype, n=3):
+    return np.zeros(n, dtype=dtype)
+
+
+@pytest.mark.parametrize("out", [
+    _writable(object), _writable(np.int64), _writable(np.uint64), _writable(">f8"),
+    _writable(np.complex64), _writable("M8[s]"), _writable("m8[ms]"), _writable(np.float32),
+    np.zeros(6)[::2], np.zeros(4), np.zeros((3, 1)).T.copy()[:, :2], bytearray(24),
+    memoryview(np.zeros(3)).toreadonly(), "abc", None, [0.0, 0.0, 0.0],
+], ids=lambda o: type(o).__name__ + str(getattr(o, "dtype", "")))
+def test_step_into_refuses_every_output_that_is_not_native_float64(out):
+    before = out.copy() if isinstance(out, np.ndarray) else None
+    with pytest.raises((TypeError, ValueError), match="^out: "):
+        CTRL.step_into(out, np.zeros(3), np.zeros((3, 3)))
+    if before is not None:  # nothing written (the raw bits of a double are not volts)
+        assert (out == before).all()
+
+
+def test_step_into_refuses_a_read_only_array():
+    out = np.zeros(3)
+    out.flags.writeable = False
+    with pytest.raises(TypeError, match="^out: .*read-only"):
+        CTRL.step_into(out, np.zeros(3), np.zeros((3, 3)))
+    assert (out == 0).all()
+
+
+def test_step_into_writes_a_native_float64_buffer_of_any_kind():
+    import array
+
+    want = CTRL.step(np.array([0.1, 0.0, 0.0]), np.full((3, 3), 0.3)).u
+    for out in (np.empty(3), array.array("d", [0.0] * 3), np.empty((1, 3)), np.empty(3, "=f8")):
+        CTRL.reset()
+        assert CTRL.step_into(out, np.array([0.1, 0.0, 0.0]), np.full((3, 3), 0.3)) == 0
+        assert tuple(np.asarray(out, dtype=float).ravel()) == want
+
+
+@pytest.mark.parametrize("bad", [{0: 0.1, 1: 0.0, 2: 0.0}, (v for v in (0.1, 0.0, 0.0)),
+                                 iter([0.1, 0.0, 0.0]), {0.1, 0.0, 0.2}, "0.1 0 0", b"abc",
+                                 None, [10**400, 0, 0], np.array(["0.1", "0", "0"]),
+                                 np.zeros(3, "M8[s]"), np.zeros(3, object)],
+                         ids=lambda o: type(o).__name__)
+def test_step_refuses_mappings_iterators_and_text_as_vectors(bad):
+    with pytest.raises(TypeError, match="^x: "):
+        CTRL.step(bad, np.zeros((3, 3)))
+    with pytest.raises(TypeError, match="^out: |^x: "):
+        CTRL.step_into(np.empty(3), bad, np.zeros((3, 3)))

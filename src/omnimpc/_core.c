@@ -16,6 +16,10 @@
 
 #include "omnimpc/omnimpc.h"
 
+/* numpy's C API: the fast path reads a float64 array's data without a buffer export */
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
+
 /* ---- helpers -------------------------------------------------------- */
 
 /* A library that runs AVX code and returns without VZEROUPPER (proxsuite 0.8's
@@ -41,78 +45,155 @@ static double now_s(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-/* Read exactly n doubles from obj into out (buffer of float64, or a sequence
- * of numbers, possibly nested one level).  Sets a ValueError naming `name`. */
-static int read_doubles(PyObject *obj, double *out, Py_ssize_t n, const char *name)
+/* The array rule of the API is omnimpc.arrays.as_float64 (one converter for every
+ * argument).  The binding reads the two cases that need no conversion itself, without
+ * creating an object: a native-endian float64 ndarray in C order, and a list or tuple
+ * (nested one level) of exact floats and ints.  Everything else goes through
+ * as_float64, which converts other real dtypes, byte orders and layouts once and refuses
+ * text, mappings, generators, complex, datetime and object data by name. */
+static PyObject *as_float64 = NULL; /* omnimpc.arrays.as_float64, imported on first use */
+
+static int fast_ndarray(PyObject *obj)
 {
-    Py_buffer view;
-    if (PyObject_CheckBuffer(obj) &&
-        PyObject_GetBuffer(obj, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) == 0) {
-        int ok = view.itemsize == 8 && view.format && (strcmp(view.format, "d") == 0 ||
-                                                       strcmp(view.format, "<d") == 0 ||
-                                                       strcmp(view.format, "=d") == 0);
-        if (ok && view.len == n * 8) {
-            memcpy(out, view.buf, (size_t)n * sizeof(double));
-            PyBuffer_Release(&view);
-            return 0;
+    PyArrayObject *a = (PyArrayObject *)obj;
+    return PyArray_Check(obj) && PyArray_TYPE(a) == NPY_DOUBLE && PyArray_ISNOTSWAPPED(a) &&
+           PyArray_IS_C_CONTIGUOUS(a);
+}
+
+static int count_error(const char *name, Py_ssize_t n, Py_ssize_t got)
+{
+    PyErr_Format(PyExc_ValueError, "%s: expected %zd values, got %zd", name, n, got);
+    return -1;
+}
+
+/* 1: read; 0: not a plain list/tuple of floats and ints (nothing set); -1: error set. */
+static int read_list(PyObject *obj, double *out, Py_ssize_t n, const char *name)
+{
+    Py_ssize_t i, j, k = 0, len = PySequence_Fast_GET_SIZE(obj);
+    PyObject **items = PySequence_Fast_ITEMS(obj);
+    for (i = 0; i < len; ++i) {
+        PyObject *item = items[i];
+        Py_ssize_t jn = 1;
+        PyObject **inner = &items[i];
+        if (PyList_CheckExact(item) || PyTuple_CheckExact(item)) {
+            jn = PySequence_Fast_GET_SIZE(item);
+            inner = PySequence_Fast_ITEMS(item);
         }
-        PyBuffer_Release(&view);
-        if (ok) {
-            PyErr_Format(PyExc_ValueError, "%s: expected %zd values, got %zd", name, n,
-                         (Py_ssize_t)(view.len / 8));
-            return -1;
-        }
-    }
-    if (PyObject_CheckBuffer(obj)) {
-        /* a buffer of another type or layout: omnimpc.mpc converts it once, with numpy's
-         * dtype rules (so complex or text data is refused, not truncated) */
-        PyErr_Clear();
-        PyErr_Format(PyExc_TypeError, "%s: not a C-contiguous float64 buffer", name);
-        return -1;
-    }
-    PyErr_Clear();
-    {
-        PyObject *seq = PySequence_Fast(obj, "");
-        Py_ssize_t i, k = 0, len;
-        if (!seq) {
-            PyErr_Format(PyExc_TypeError, "%s: expected a sequence of %zd numbers", name, n);
-            return -1;
-        }
-        len = PySequence_Fast_GET_SIZE(seq);
-        for (i = 0; i < len; ++i) {
-            PyObject *item = PySequence_Fast_GET_ITEM(seq, i);
-            if (PyList_Check(item) || PyTuple_Check(item)) {
-                Py_ssize_t jn = PySequence_Size(item), j;
-                for (j = 0; j < jn; ++j) {
-                    PyObject *e = PySequence_GetItem(item, j);
-                    double v = !e ? -1.0
-                               : PyComplex_Check(e) ? (PyErr_SetNone(PyExc_TypeError), -1.0)
-                                                    : PyFloat_AsDouble(e);
-                    Py_XDECREF(e);
-                    if (PyErr_Occurred()) goto bad;
-                    if (k < n) out[k] = v;
-                    ++k;
+        for (j = 0; j < jn; ++j) {
+            PyObject *e = inner[j];
+            double v;
+            if (PyFloat_CheckExact(e)) {
+                v = PyFloat_AS_DOUBLE(e);
+            } else if (PyLong_CheckExact(e)) { /* exact: a bool takes the rule of as_float64 */
+                v = PyLong_AsDouble(e);
+                if (v == -1.0 && PyErr_Occurred()) { /* beyond a double: as_float64 says */
+                    PyErr_Clear();
+                    return 0;
                 }
             } else {
-                double v = PyComplex_Check(item) ? (PyErr_SetNone(PyExc_TypeError), -1.0)
-                                                 : PyFloat_AsDouble(item);
-                if (PyErr_Occurred()) goto bad;
-                if (k < n) out[k] = v;
-                ++k;
+                return 0;
             }
+            if (k < n) out[k] = v;
+            ++k;
         }
-        Py_DECREF(seq);
-        if (k != n) {
-            PyErr_Format(PyExc_ValueError, "%s: expected %zd values, got %zd", name, n, k);
-            return -1;
-        }
+    }
+    if (k != n) return count_error(name, n, k);
+    return 1;
+}
+
+/* Read exactly n doubles of obj into out; a TypeError or ValueError naming `name`. */
+static int read_doubles(PyObject *obj, double *out, Py_ssize_t n, const char *name)
+{
+    PyObject *conv;
+    if (fast_ndarray(obj)) {
+        PyArrayObject *a = (PyArrayObject *)obj;
+        if (PyArray_SIZE(a) != n) return count_error(name, n, PyArray_SIZE(a));
+        memcpy(out, PyArray_DATA(a), (size_t)n * sizeof(double));
         return 0;
-    bad:
-        Py_DECREF(seq);
-        PyErr_Clear();
-        PyErr_Format(PyExc_TypeError, "%s: expected numbers", name);
+    }
+    if (PyList_CheckExact(obj) || PyTuple_CheckExact(obj)) {
+        int rc = read_list(obj, out, n, name);
+        if (rc != 0) return rc < 0 ? -1 : 0;
+    }
+    if (!as_float64) {
+        PyObject *m = PyImport_ImportModule("omnimpc.arrays");
+        if (!m) return -1;
+        as_float64 = PyObject_GetAttrString(m, "as_float64");
+        Py_DECREF(m);
+        if (!as_float64) return -1;
+    }
+    conv = PyObject_CallFunction(as_float64, "sO", name, obj);
+    if (!conv) return -1;
+    if (!fast_ndarray(conv)) { /* as_float64 returns one; anything else is a bug here */
+        Py_DECREF(conv);
+        PyErr_Format(PyExc_SystemError, "%s: as_float64 returned no float64 array", name);
         return -1;
     }
+    if (PyArray_SIZE((PyArrayObject *)conv) != n) {
+        Py_ssize_t got = PyArray_SIZE((PyArrayObject *)conv);
+        Py_DECREF(conv);
+        return count_error(name, n, got);
+    }
+    memcpy(out, PyArray_DATA((PyArrayObject *)conv), (size_t)n * sizeof(double));
+    Py_DECREF(conv);
+    return 0;
+}
+
+/* The output of step_into: 3 writable native float64 values in one block, as an ndarray
+ * or any buffer of format 'd'.  The dtype (kind, size and byte order) is checked, not the
+ * item size, so object, integer, complex, datetime and big-endian buffers are refused by
+ * name; *view is filled (and must be released) only for a non-ndarray buffer. */
+static double *out_buffer(PyObject *obj, Py_buffer *view, int *have_view)
+{
+    static const char rule[] = "out: need a writable, C-contiguous float64 array of 3 values "
+                               "in native byte order (e.g. numpy.empty(3))";
+    *have_view = 0;
+    if (PyArray_Check(obj)) {
+        PyArrayObject *a = (PyArrayObject *)obj;
+        if (!fast_ndarray(obj)) {
+            PyErr_Format(PyExc_TypeError, "%s; got dtype %R%s", rule, (PyObject *)PyArray_DESCR(a),
+                         PyArray_IS_C_CONTIGUOUS(a) ? "" : " (not C-contiguous)");
+            return NULL;
+        }
+        if (!PyArray_ISWRITEABLE(a)) {
+            PyErr_Format(PyExc_TypeError, "%s; got a read-only array", rule);
+            return NULL;
+        }
+        if (PyArray_SIZE(a) != 3) {
+            PyErr_Format(PyExc_ValueError, "%s; got %zd values", rule,
+                         (Py_ssize_t)PyArray_SIZE(a));
+            return NULL;
+        }
+        return (double *)PyArray_DATA(a);
+    }
+    if (!PyObject_CheckBuffer(obj)) {
+        PyErr_Format(PyExc_TypeError, "%s; got %.80s", rule, Py_TYPE(obj)->tp_name);
+        return NULL;
+    }
+    if (PyObject_GetBuffer(obj, view, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_TypeError, "%s; got a read-only or non-contiguous %.80s", rule,
+                     Py_TYPE(obj)->tp_name);
+        return NULL;
+    }
+    *have_view = 1;
+    /* struct syntax: 'd' and '@d', '=d' are native doubles; '<d' is native on this host
+     * only when it is little-endian */
+    if (view->itemsize != (Py_ssize_t)sizeof(double) || !view->format ||
+        !(strcmp(view->format, "d") == 0 || strcmp(view->format, "@d") == 0 ||
+          strcmp(view->format, "=d") == 0 ||
+          (PY_LITTLE_ENDIAN && strcmp(view->format, "<d") == 0) ||
+          (!PY_LITTLE_ENDIAN && strcmp(view->format, ">d") == 0))) {
+        PyErr_Format(PyExc_TypeError, "%s; got a buffer of format '%.20s'", rule,
+                     view->format ? view->format : "B");
+        return NULL;
+    }
+    if (view->len != 3 * (Py_ssize_t)sizeof(double)) {
+        PyErr_Format(PyExc_ValueError, "%s; got %zd values", rule,
+                     view->len / (Py_ssize_t)sizeof(double));
+        return NULL;
+    }
+    return (double *)view->buf;
 }
 
 /* A float64 C-contiguous buffer of exactly n values, for setup data. */
@@ -499,7 +580,9 @@ static PyObject *Controller_step_into(ControllerObject *self, PyObject *const *a
 {
     omc_result r;
     step_inputs in;
-    Py_buffer out;
+    Py_buffer view;
+    int have_view;
+    double *u;
     PyObject *shifted[3];
     Py_ssize_t i;
     if (!ready(self)) return NULL;
@@ -513,16 +596,15 @@ static PyObject *Controller_step_into(ControllerObject *self, PyObject *const *a
         return NULL;
     }
     if (parse_step(self, shifted, nargs - 1, &in) < 0) return NULL;
-    if (PyObject_GetBuffer(args[0], &out, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) < 0) return NULL;
-    if (out.len != 3 * (Py_ssize_t)sizeof(double) || out.itemsize != 8) {
-        PyBuffer_Release(&out);
-        PyErr_SetString(PyExc_ValueError, "out: need a writable float64 buffer of 3 values");
+    u = out_buffer(args[0], &view, &have_view);
+    if (!u) {
+        if (have_view) PyBuffer_Release(&view);
         return NULL;
     }
     CLEAR_UPPER_STATE();
     omc_step(self->ctrl, in.x, in.xbar, in.ubar_used, &r);
-    memcpy(out.buf, r.u, 3 * sizeof(double));
-    PyBuffer_Release(&out);
+    memcpy(u, r.u, 3 * sizeof(double));
+    if (have_view) PyBuffer_Release(&view);
     return PyLong_FromLong(r.status);
 }
 
@@ -819,6 +901,7 @@ PyMODINIT_FUNC PyInit__core(void)
 {
     PyObject *m;
     DETECT_AVX();
+    import_array();
     if (PyType_Ready(&ControllerType) < 0 || PyType_Ready(&StepResultType) < 0) return NULL;
     m = PyModule_Create(&core_module);
     if (!m) return NULL;

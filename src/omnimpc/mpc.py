@@ -222,26 +222,6 @@ class MPCTuning:
                                  "need (x, d, y) > 0 (y may be None: one encoder count)")
 
 
-def _as_float64(**arrays) -> list:
-    """Each array as C-ordered native float64 (converted once), or a TypeError naming it.
-
-    The C step reads float64 buffers and sequences of numbers directly; this is the way in
-    for every other real numpy dtype, byte order and layout."""
-    out = []
-    for name, value in arrays.items():
-        if value is None:
-            out.append(None)
-            continue
-        try:
-            a = np.asarray(value)
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"{name}: expected real numbers ({exc})") from None
-        if a.dtype.kind not in "biuf":
-            raise TypeError(f"{name}: expected real numbers, got dtype {a.dtype}")
-        out.append(np.ascontiguousarray(a, dtype=np.float64))
-    return out
-
-
 class MPCComp:
     """The friction-compensated MPC of the paper (MPC-COMP), built once per robot.
 
@@ -271,10 +251,11 @@ class MPCComp:
     Notes
     -----
     :meth:`step` is one C call (``omc_step`` in ``core/src/mpc.c``);
-    :meth:`step_into` is the same step without a result object.  Inputs may
-    be any real numpy dtype, byte order or layout, or nested sequences of
-    numbers (converted once); anything else is a ``TypeError`` naming the
-    argument.
+    :meth:`step_into` is the same step without a result object.  Inputs
+    follow :func:`omnimpc.arrays.as_float64`: any integer or floating numpy
+    dtype, byte order or layout, or nested lists/tuples of numbers (converted
+    once; native float64 in C order and lists of floats are read as they are);
+    anything else is a ``TypeError`` naming the argument.
 
     Thread safety: a step reads its inputs into its own memory first and then
     runs without releasing the GIL, so threads may share a controller and each
@@ -369,10 +350,7 @@ class MPCComp:
         step and clipped to +-u_max (zero once the plan is used up) and
         ``fallback`` is True; ``u`` is always finite and within +-u_max.
         """
-        try:
-            return self._step(x, xbar, ubar)
-        except TypeError:  # not float64 in C order: numpy arrays of other kinds, layouts
-            return self._step(*_as_float64(x=x, xbar=xbar, ubar=ubar))
+        return self._step(x, xbar, ubar)
 
     def step_into(self, out, x, xbar, ubar=None) -> int:
         """The step of :meth:`step` writing u(k) into ``out``; returns the status.
@@ -380,7 +358,10 @@ class MPCComp:
         Parameters
         ----------
         out : writable float64 buffer of 3 values (e.g. ``np.empty(3)``)
-            Receives u(k) [V].
+            Receives u(k) [V]: a C-contiguous, native-endian float64 array (or
+            a buffer of format ``d``); any other dtype, byte order, layout, or
+            a read-only array is a ``TypeError`` naming ``out`` (nothing is
+            written).
         x, xbar, ubar
             As for :meth:`step`.
 
@@ -390,10 +371,7 @@ class MPCComp:
             The status (:class:`Status` names it).  No object is created:
             the fast path for loops and benchmarks.
         """
-        try:
-            return self._step_into(out, x, xbar, ubar)
-        except TypeError:
-            return self._step_into(out, *_as_float64(x=x, xbar=xbar, ubar=ubar))
+        return self._step_into(out, x, xbar, ubar)
 
     def reset(self) -> None:
         """Forget the stored plan, the sign's memory and the observer's estimate."""
