@@ -216,7 +216,9 @@ def kill_supervisor_check(port, tmp, period_ms, watchdog_ms, key=None):
         # by their robot time - the first zeroed period is wd[0]'s if the period before it
         # was seen (held or driven), and every held one seen kept the voltages
         seen = {m.t_ms for m in st}
-        res["first_zero_is_seen"] = wd[0].t_ms - period_ms in seen
+        # ... and the last fresh one is the last only if the status after it came too
+        res["first_zero_is_seen"] = (wd[0].t_ms - period_ms in seen
+                                     and t_last + period_ms in seen)
         res["ok"] = (t_zero - t_last == watchdog_ms and wd[0].u == (0.0, 0.0, 0.0)
                      and not wd[0].flags & StatusFlag.ENABLED and res["first_zero_is_seen"]
                      and all(m.flags & StatusFlag.STALE and m.flags & StatusFlag.ENABLED
@@ -374,7 +376,7 @@ def main():
                 res["stderr"] = err[-2000:]
             if not args.no_kill:
                 robot_desc = s.get("robot", {})
-                for attempt in range(1, 4):  # again only when QEMU lost the deciding status
+                for attempt in range(1, 4):  # again only when QEMU lost a deciding status
                     res["watchdog_kill"] = kill_supervisor_check(
                         robot.port, tmp, robot_desc.get("period_ms", 50),
                         robot_desc.get("watchdog_ms", 150), args.key)
