@@ -95,7 +95,7 @@ def mjcf_truth(mjcf: str) -> dict:
     return {"coulomb_Nm": c, "viscous_Nms": b}
 
 
-def run_workflow(robot: Robot, work: Path, *, square: bool = True) -> dict:
+def run_workflow(robot: Robot, work: Path, *, with_square: bool = True) -> dict:
     """The README workflow on ``robot`` in ``work``; the identified TOML's square.
 
     Returns the exit codes, the wall time of the identification steps, the fit's
@@ -132,7 +132,7 @@ def run_workflow(robot: Robot, work: Path, *, square: bool = True) -> dict:
     out["wall_s"] = time.perf_counter() - t0
     out["fit"] = json.loads((work / "fit.json").read_text())
     out["truth"] = mjcf_truth(robot_mjcf(robot.params, robot.mujoco_config()))
-    if square:
+    if with_square:
         from omnimpc.params import load_params
 
         t1 = time.perf_counter()

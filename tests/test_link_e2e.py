@@ -405,8 +405,11 @@ def test_link_test_reports_latency_and_no_errors(stops):
     assert lt.returncode == 0, lt.stderr
     rep = json.loads(lt.stdout)
     assert rep["answered"] == rep["pings"] == 20 and rep["lost"] == 0
-    assert rep["robot"] == {"version": 2, "period_ms": 50, "watchdog_ms": 150,
-                            "counts_per_rev": 38912}
+    # the robot reports the protocol of the one codec (core/include/omnimpc/link.h): v3
+    # since freshness bound to STATUS (docs/protocol.md)
+    assert codec.PROTOCOL_VERSION == 3
+    assert rep["robot"] == {"version": codec.PROTOCOL_VERSION, "period_ms": 50,
+                            "watchdog_ms": 150, "counts_per_rev": 38912}
     assert rep["pc_decoder"]["crc_errors"] == 0 and rep["robot_decoder"]["crc_errors"] == 0
     assert 0 < rep["rtt_s"]["median"] <= rep["rtt_s"]["max"]
     print(f"\nlink-test on a pty: round trip median {rep['rtt_s']['median'] * 1e3:.3f} ms, "
@@ -526,7 +529,8 @@ def test_run_takes_the_robust_signs_encoder_from_the_robots_pong(tmp_path):
                          "the robust sign uses --cpr 1216 (odometry the robot's); leave --cpr "
                          "out to use the robot's"]
         out = subprocess.run(
-            [*PY, "run", "--port", pair.port, "--onboard", "--summary", str(tmp_path / "o.json"),
+            [*PY, "run", "--port", pair.port, "--insecure", "--onboard", "--summary",
+             str(tmp_path / "o.json"),
              "--quiet", "--connect-timeout", HANG], capture_output=True, text=True, timeout=90)
         assert out.returncode == 1, out.stderr  # robot-sim runs no controller: not-onboard
         assert json.loads((tmp_path / "o.json").read_text())["controller"] == "onboard"

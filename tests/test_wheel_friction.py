@@ -251,10 +251,11 @@ def test_first_measurement_is_a_measurement():
     assert abs(seen[1][0]) > 0.05  # the first sample's counts
 
 
-def test_fast_loop_leaves_the_new_variants_to_the_python_loop():
-    """The C batch loop's controller spec has no robust sign, wheel map or observer."""
+def test_fast_loop_runs_the_new_variants_in_c():
+    """The C batch loop's controller spec carries the robust sign, wheel map and observer
+    (issue 22); their agreement with the Python loop is tests/test_fastloop.py's."""
     from omnimpc.fastloop import supports
 
     assert supports(make_controller("MPC-COMP", TABLE_I))
-    assert not supports(make_controller("MPC-COMP-W", WHEEL))
-    assert not supports(make_controller("MPC-COMP-OF", TABLE_I))
+    assert supports(make_controller("MPC-COMP-W", WHEEL))
+    assert supports(make_controller("MPC-COMP-OF", TABLE_I))

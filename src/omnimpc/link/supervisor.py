@@ -582,6 +582,11 @@ class Supervisor:
         whether the robot's watchdog had cut the motors (the next command enables them
         again)."""
         self._stall_counts[side] = self._stall_counts.get(side, 0) + 1
+        # Commands sent across a stall answered statuses the robot had left behind (or none
+        # came): they die by freshness, which is the stall, reported here, not a takeover or
+        # a jammed stream; the not-applied count starts again from the next fresh command.
+        self._pending.clear()
+        self._unapplied = 0
         if len(self.stalls) < self.MAX_STALLS:
             self.stalls.append({"side": side, "period": k, "periods": periods,
                                 "robot_t_s": self._status.t_ms / 1000.0,
