@@ -162,8 +162,10 @@ int main(void)
     send_reference(&g_r, 8, 5, 1); /* v + 5 mm/s */
     CHECK(g_resets == 1 && g_steps == 4 && near(g_xbar[0], 0.105));
     CHECK(g_again == 1); /* the tick stepped period 2 already: the same period again */
-    send_reference(&g_r, 80, 5, 1); /* another in the same period: again */
-    CHECK(g_again == 2 && g_steps == 5);
+    /* another answering the same STATUS: refused, each STATUS is answered once
+     * (freshness, docs/protocol.md sec. 6): no step, the period's step stands */
+    send_reference(&g_r, 80, 5, 1);
+    CHECK(g_again == 1 && g_steps == 4);
     /* watchdog: periods 3, 4, 5 without a REFERENCE: zero at the tick ending the third,
      * and the controller stops */
     for (k = 3; k <= 5; k++) {
