@@ -30,6 +30,7 @@ import select
 import shlex
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -231,6 +232,15 @@ class _Scheduler:
                         pass
                 sched.wait(0.1) if sched.poll() is not None else select.select([], [], [], 0.1)
             assert self._address, "dask scheduler did not start"
+            # the file can be there before the scheduler listens, and a worker that finds
+            # nobody exits (its nanny fails): wait until the port takes a connection
+            host, port = self._address.removeprefix("tcp://").rsplit(":", 1)
+            for _ in range(600):
+                try:
+                    socket.create_connection((host, int(port)), timeout=1).close()
+                    break
+                except OSError:
+                    select.select([], [], [], 0.1)
             self.procs.append(subprocess.Popen(
                 [str(bindir / "dask"), "worker", self._address, "--nworkers", "1",
                  "--nthreads", "1", "--no-dashboard"], cwd=cwd, stdout=subprocess.DEVNULL,
