@@ -82,7 +82,7 @@ def test_truth_is_read_from_the_mjcf_the_generator_wrote():
     assert 'damping="2e-05"' in text
 
 
-def test_roller_options_are_checked_and_belong_to_the_mujoco_plant():
+def test_roller_options_are_checked_and_belong_to_the_mujoco_plant(tmp_path):
     from omnimpc import ParameterError
     from omnimpc.cli import main
     from omnimpc.mujoco_robot import MuJoCoConfig
@@ -92,4 +92,5 @@ def test_roller_options_are_checked_and_belong_to_the_mujoco_plant():
     with pytest.raises(ParameterError, match="roller_damping"):
         MuJoCoConfig(roller_damping=-1.0)
     assert main(["compare", "--plant", "model", "--roller-damping", "1e-5", "--controllers",
-                 "PID", "--out", "unused"]) == 1
+                 "PID", "--out", str(tmp_path / "out")]) == 1
+    assert not (tmp_path / "out").exists()  # refused before anything is written

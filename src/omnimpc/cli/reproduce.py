@@ -64,13 +64,14 @@ def _cmd_compare(args) -> int:
                                  " or exported:DIR (an omnimpc export, compiled here)")
         if n in EXTRA_OF and not has_extra(EXTRA_OF[n]):  # asked for by name: not skipped
             raise MissingExtraError(n, EXTRA_OF[n])
+    plant = plant_spec(args)  # options checked before anything is written
     out = output_dir(args.out, run=f"compare {args.experiment}, plant {args.plant}",
                      force=args.force)
     viz = viz_session(args, "compare", params=params)
     try:
         with viz.defaults():
             metrics, report = compare.run(out, names, args.experiment, params, args.waypoints,
-                                          plant=plant_spec(args))
+                                          plant=plant)
     finally:
         viz.close()
     write_metrics(out / "metrics.json", metrics)
